@@ -131,6 +131,12 @@ def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
     loop_rates, bare_rates = [], []
     steps_flown = n
     reason = None
+    # One short untimed flight first: it loads the compiled kernel (numba's on-disk cache, or
+    # a compilation on the first run after an install), a once-per-process cost like imports.
+    t0 = time.perf_counter()
+    short = sc.with_overrides({"simulation.duration_s": 1.0, "faults": []})
+    jsbsim_loop.fly_jsbsim(short, design, None, plant=jsbsim_loop._plant(short, design))
+    warm_up_s = time.perf_counter() - t0
     for _ in range(max(1, repeats)):
         plant = jsbsim_loop._plant(sc, design)
         run = plant.fdm.run
@@ -152,7 +158,8 @@ def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
          "closed_loop_steps_per_s": loop, "bare_steps_per_s": bare,
          "closed_loop_us_per_step": 1e6 / loop, "bare_us_per_step": 1e6 / bare,
          "repeats": repeats, "all_closed_loop_steps_per_s": loop_rates,
-         "all_bare_steps_per_s": bare_rates, "diverged_reason": reason})
+         "all_bare_steps_per_s": bare_rates, "diverged_reason": reason,
+         "warm_up_s": warm_up_s})
 
 
 # ---------------------------------------------------------------------------------------------

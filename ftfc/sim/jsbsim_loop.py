@@ -21,13 +21,11 @@ import math
 
 import numpy as np
 
-from ..actuators import ActuatorDynamics
 from ..design.closed_loop import ClosedLoopDesign
 from ..errors import ScenarioError
 from ..faults import FaultSpec
 from ..scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
 from .linear import BatchResult, draw_noise, fault_arrays, RunSpec
-from .runtime import SingleRunFdi
 
 __all__ = ["run_jsbsim_scenario", "fly_jsbsim", "KT_TO_FPS"]
 
@@ -76,198 +74,113 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
     if model.state_names != ("beta", "p", "r", "phi") or model.input_names != ("aileron", "rudder"):
         raise ScenarioError(f"{scenario.path}: the JSBSim loop flies the lateral model "
                             "[beta, p, r, phi] x [aileron, rudder]")
+    from .kernel import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_STEP_FAILED, IO_BETA,
+                         IO_H, IO_OK, IO_SEG, KernelRun, advance)
+
     sim = scenario.section("simulation")
     div = int(sim["rate_divisor"])
     N, dt = scenario.n_steps, design.dt
     plant = plant if plant is not None else _plant(scenario, design)
-    spec = RunSpec(scenario.seed, fault)
-    s_faults, _ = fault_arrays([spec], model, design, dt, N)
+    s_faults, _ = fault_arrays([RunSpec(scenario.seed, fault)], model, design, dt, N)
     std = noise_std(scenario, model.output_names)
-    noise = draw_noise([scenario.seed], N, 8) if std is not None and np.any(std) else None
-    fdi = SingleRunFdi(design)
-    sup = fdi.supervisor
-    replica = ActuatorDynamics(design.layout, dt, 1)
+    noise = None
+    if std is not None and np.any(std):
+        draws = draw_noise([scenario.seed], N, 8)[:, 0, :]
+        noise = draws * np.concatenate([std, std])  # primary, then redundant sensors
     ref = reference_profile(scenario)
     exc = excitation_profile(scenario, model.input_names)
-    tracked = [model.index("output", n) for n in design.controller.reference_names]
+    onset = N if fault is None else int(round(fault.onset_s / dt))
+    act_fault = fault if fault is not None and fault.target == "actuator" else None
+    s_fault = None
+    if fault is not None and fault.target == "sensor":
+        s_fault = (model.index("output", fault.component), fault.kind, float(fault.magnitude),
+                   s_faults.noise[:, 0] if s_faults.noise is not None else None)
+    x_abs = [0.0] * 4
+    plant.lateral_state(x_abs)
+    x_trim = tuple(x_abs)
+    h0 = plant.altitude_ft
+    max_bank = sim["max_bank_deg"] * DEG
+    max_loss = sim["max_altitude_loss_ft"]
+    run = KernelRun(design, N, x_trim, noise=noise, reference=ref, excitation=exc,
+                    sensor_fault=s_fault, onset=onset,
+                    limits=(max_bank, max_loss, h0, plant.aileron_rad, plant.rudder_rad))
+    sup = run.supervisor
     layout = design.layout
-    ch_slices = []
-    start = 0
+    ch_slices, start = [], 0
     for n_ in layout.per_channel:
         ch_slices.append(slice(start, start + n_))
         start += n_
     channels = layout.channels
-    S = layout.n_segments
     n_res = design.observers.n_observers
-    q = len(tracked)
+    q = len(design.controller.reference_names)
 
-    x_abs = [0.0] * 4
-    plant.lateral_state(x_abs)
-    x_trim = tuple(x_abs)
-    t0, t1, t2, t3 = x_trim
-    h0 = plant.altitude_ft
-    eff_trim = (plant.aileron_rad, plant.rudder_rad)
-    max_bank = sim["max_bank_deg"] * DEG
-    max_loss = sim["max_altitude_loss_ft"]
-    onset = N if fault is None else int(round(fault.onset_s / dt))
-    act_fault = fault if fault is not None and fault.target == "actuator" else None
-
-    # Sensors (Sensors.measure with SensorFaults.apply, as Python floats): primary and
-    # redundant readings are the scaled noise plus the true value, the same products and sums.
-    if noise is None:
-        n_p = n_r = None
-    else:
-        n_p = (noise[:, 0, :4] * np.asarray(std)).tolist()
-        n_r = (noise[:, 0, 4:] * np.asarray(std)).tolist()
-    s_fault = fault if fault is not None and fault.target == "sensor" else None
-    if s_fault is not None:
-        s_j = model.index("output", s_fault.component)
-        s_kind, s_mag = s_fault.kind, float(s_fault.magnitude)
-        s_noise = s_faults.noise[:, 0].tolist() if s_faults.noise is not None else None
-    s_held = 0.0
-    # The healthy actuator replica (ActuatorDynamics.step) as Python floats
-    ideal = replica.ideal
-    ca, cb = replica.ca.tolist(), replica.cb.tolist()
-    has_lag, rate_limited = replica.has_lag.tolist(), replica.rate_limited
-    max_step, lim = replica.max_step.tolist(), replica.limit.tolist()
-    lag_in, lag_out, rate_out = [0.0] * S, [0.0] * S, [0.0] * S
-    seg_range = range(S)
-    ch_of = layout.channel_of.tolist()
-    # u_known = expected @ summing matrix: with one or two actuators per channel the sum of
-    # the channel's outputs is that product exactly; otherwise the product itself.
-    pair_sum = max(layout.per_channel) <= 2
-    s_sum = layout.summing_matrix()
-    ch_pos = [(sl.start, sl.stop - sl.start) for sl in ch_slices]
-    no_ref = (0.0,) * q
-
-    # One row of floats per sample, split into the series at the end (no per-sample array
-    # writes): x, y_used, y_primary, y_redundant, u_cmd, u_known, norms, reference, segments,
-    # u_eff, altitude, kcas, mach, |phi|, running tracking sum.
-    cols = [4, 4, 4, 4, 2, 2, n_res, q, S, 2, 1, 1, 1, 1, 1]
-    rec = np.zeros((N, sum(cols)))
-    fired_rows: list[tuple[int, np.ndarray, bool, int]] = []  # (k, fired, detected, label)
+    decisions: list[tuple[int, bool, int]] = []  # (k, detected, label) where the supervisor ran
     config_events: list[tuple[int, list[float], list[bool]]] = [
-        (0, list(fdi.gains), list(fdi.switched))]
-    seg_buf = [[0.0] * n_ for n_ in layout.per_channel]
-    peak_before, peak_after = np.zeros(n_res), np.zeros(n_res)
+        (0, run.gains, sup.sensor_switched[0].tolist())]
     det_after = iso_after = iso_after_f = -1
-    run_sum = 0.0
     reason = None
     last = N
-    set_cmd = plant.set_lateral_command
+    # Per sample: read what JSBSim reached into io, one kernel call (finishes the last sample,
+    # computes this one), the supervisor only when the kernel asks, two commands, the steps.
+    io = run.io
+    args = run.args
+    getters = plant.hot_getters() + tuple(g for c in channels for g in plant.segment_getters(c))
+    n_read = len(getters)  # io[IO_BETA:IO_SEG + S]: beta, p, r, phi, h, kcas, mach, ail, rud, segs
+    cmd = IO_SEG + layout.n_segments
+    set_ail, set_rud = plant.command_setters()
     step = plant.step
-    lateral_state = plant.lateral_state
-    segment_outputs = plant.segment_outputs
-    ch_pairs = list(zip(channels, seg_buf))
-    for k in range(N):
-        lateral_state(x_abs)
-        a0, a1, a2, a3 = x_abs
-        x = (a0 - t0, a1 - t1, a2 - t2, a3 - t3)
-        if n_p is None:
-            y_p = list(x)
-            y_r = x
-        else:
-            np_k, nr_k = n_p[k], n_r[k]
-            y_p = [np_k[0] + x[0], np_k[1] + x[1], np_k[2] + x[2], np_k[3] + x[3]]
-            y_r = (nr_k[0] + x[0], nr_k[1] + x[1], nr_k[2] + x[2], nr_k[3] + x[3])
-        if s_fault is not None and k >= onset:
-            v = y_p[s_j]
-            if s_kind == "bias":
-                y_p[s_j] = v + s_mag
-            elif s_kind == "drift":
-                y_p[s_j] = v + s_mag * ((k - onset) * dt)
-            elif s_kind == "stuck":
-                if k == onset:
-                    s_held = v
-                y_p[s_j] = s_held
-            elif s_kind == "noise":
-                y_p[s_j] = v + s_mag * s_noise[k]
-        sw = fdi.switched
-        y_u = [r_ if w else p_ for p_, r_, w in zip(y_p, y_r, sw)] if True in sw else y_p
-        rk = None if ref is None else ref[k]
-        u = fdi.control(y_u, rk, None if exc is None else exc[k])
-        gains = fdi.gains
-        seg_cmd = [u[ch_of[i]] * gains[i] for i in seg_range]
-        set_cmd(u[0], u[1])
-        if act_fault is not None and k == onset:
+    io[IO_BETA:IO_BETA + n_read] = [g() for g in getters]
+    code = advance(*args)
+    k = 0
+    while True:
+        if code == CODE_DECIDE:
+            if run.decide(k):  # reconfigured: the new allocation drives the actuators from now
+                g = np.asarray(run.gains)
+                for c, sl in zip(channels, ch_slices):
+                    plant.set_allocation(c, g[sl])
+                config_events.append((k, run.gains, sup.sensor_switched[0].tolist()))
+            decisions.append((k, run.detected, int(sup.label[0])))
+            if k >= onset:
+                if det_after < 0 and run.detected:
+                    det_after = k
+                if iso_after < 0 and run.isolated:
+                    iso_after, iso_after_f = k, int(sup.label[0])
+        set_ail(io[cmd])
+        set_rud(io[cmd + 1])
+        if k == onset and act_fault is not None:
             _inject(plant, act_fault)
-        if ideal:
-            expected = seg_cmd
-        else:
-            expected = [0.0] * S
-            for i in seg_range:
-                c = seg_cmd[i]
-                lo = ca[i] * (c + lag_in[i]) + cb[i] * lag_out[i] if has_lag[i] else c
-                lag_in[i] = c
-                lag_out[i] = lo
-                d = lo - rate_out[i]
-                if rate_limited:
-                    m_ = max_step[i]
-                    d = -m_ if d < -m_ else (m_ if d > m_ else d)
-                ro = rate_out[i] + d
-                rate_out[i] = ro
-                li = lim[i]
-                expected[i] = -li if ro < -li else (li if ro > li else ro)
-        if pair_sum:
-            u_known = [expected[i0] + expected[i0 + 1] if n2 == 2 else expected[i0]
-                       for i0, n2 in ch_pos]
-        else:
-            u_known = (np.asarray(expected) @ s_sum).tolist()
-        norms = fdi.monitor(k, u_known)
-        if fdi.pending:  # reconfigured now: the new allocation drives the actuators from k + 1
-            g = np.asarray(fdi.gains)
-            for c, sl in zip(channels, ch_slices):
-                plant.set_allocation(c, g[sl])
-            config_events.append((k, list(fdi.gains), list(fdi.switched)))
-        if fdi.decided:
-            fired_rows.append((k, sup.evaluator.fired[0].copy(), fdi.detected, int(sup.label[0])))
-        nv = np.asarray(norms)
-        if k >= onset:
-            np.maximum(peak_after, nv, out=peak_after)
-            if det_after < 0 and fdi.detected:
-                det_after = k
-            if iso_after < 0 and fdi.isolated:
-                iso_after, iso_after_f = k, int(sup.label[0])
-        else:
-            np.maximum(peak_before, nv, out=peak_before)
-        if q == 1 and rk is not None:
-            e = x[tracked[0]] - rk[0]
-            run_sum += e * e * dt
-        else:
-            e = (np.asarray(x)[tracked] - rk) if tracked and rk is not None else np.asarray(x)
-            run_sum += float(np.dot(e, e)) * dt
-        ok = True
-        for _ in range(div):
+        if div == 1:
             if not step():
-                ok = False
-                break
-        # Actuator monitoring: the healthy replica's response to this step's commands against
-        # the positions JSBSim's actuators reached.
-        meas = []
-        for c, b in ch_pairs:
-            segment_outputs(c, b)
-            meas += b
-        fdi.actuator_monitor(expected, meas)
-        h = plant.altitude_ft
-        rec[k] = (*x, *y_u, *y_p, *y_r, *u, *u_known, *norms, *(rk if rk is not None else no_ref),
-                  *meas, plant.aileron_rad - eff_trim[0], plant.rudder_rad - eff_trim[1],
-                  h, plant.kcas, plant.mach, x_abs[3], run_sum)
-        if not ok:
-            reason = plant.failure_reason or "JSBSim step failed"
-        elif abs(x_abs[3]) > max_bank:
-            reason = (f"bank angle {math.degrees(x_abs[3]):.1f} deg beyond the limit "
-                      f"{sim['max_bank_deg']:.0f} deg at t = {k * dt:.2f} s")
-        elif h0 - h > max_loss:
-            reason = (f"altitude loss {h0 - h:.0f} ft beyond the limit {max_loss:.0f} ft at "
-                      f"t = {k * dt:.2f} s")
-        elif not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
-                  and math.isfinite(a3)):
-            reason = f"non-finite state at t = {k * dt:.2f} s"
-        if reason is not None:
-            last = k + 1
+                io[IO_OK] = 0.0
+        else:
+            for _ in range(div):
+                if not step():
+                    io[IO_OK] = 0.0
+                    break
+        io[IO_BETA:IO_BETA + n_read] = [g() for g in getters]
+        k += 1
+        code = advance(*args)
+        if code >= CODE_STEP_FAILED:
+            t = (k - 1) * dt
+            phi = float(run.state("x_abs")[3])
+            if code == CODE_STEP_FAILED:
+                reason = plant.failure_reason or "JSBSim step failed"
+            elif code == CODE_BANK:
+                reason = (f"bank angle {math.degrees(phi):.1f} deg beyond the limit "
+                          f"{sim['max_bank_deg']:.0f} deg at t = {t:.2f} s")
+            elif code == CODE_ALTITUDE:
+                reason = (f"altitude loss {h0 - io[IO_H]:.0f} ft beyond the limit {max_loss:.0f} ft "
+                          f"at t = {t:.2f} s")
+            else:
+                reason = f"non-finite state at t = {t:.2f} s"
+            last = k
             break
-    series, extra, track = _series(rec, cols, N, last, n_res, S, q, fired_rows, config_events,
+        if k >= N:
+            break
+    series, extra, track = _series(run.rec, list(run.columns().values()), N, last, n_res,
+                                   layout.n_segments, q, decisions, config_events,
                                    ref is not None)
+    peak_before, peak_after = run.state("peak_before"), run.state("peak_after")
     batch = BatchResult(
         dt=dt, n_steps=N,
         first_detection_step=sup.first_detection_step.copy(),
@@ -278,8 +191,8 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
         onset_step=np.array([onset]), detected_after_onset_step=np.array([det_after]),
         isolated_after_onset_step=np.array([iso_after]),
         isolated_after_onset_fault=np.array([iso_after_f]),
-        peak_before=peak_before[None, :], peak_after=peak_after[None, :], track_sq_cumsum=track,
-        series=series,
+        peak_before=peak_before[None, :].copy(), peak_after=peak_after[None, :].copy(),
+        track_sq_cumsum=track, series=series,
     )
     extra["trim"] = np.array(x_trim)
     extra["steps_flown"] = np.array(last)
@@ -287,10 +200,11 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
 
 
 def _series(rec: np.ndarray, cols: list[int], N: int, last: int, n_res: int, S: int, q: int,
-            fired_rows: list, config_events: list, has_ref: bool):
+            decisions: list, config_events: list, has_ref: bool):
     """The recorded series (as the linear simulation's, one run) from the per-sample rows."""
     parts = np.split(rec, np.cumsum(cols)[:-1], axis=1)
-    (x, y_u, y_p, y_r, u, uk, norms, refc, seg, ueff, h, kcas, mach, phi, track) = parts
+    (x, y_u, y_p, y_r, u, uk, norms, refc, seg, ueff, h, kcas, mach, phi, track,
+     fired_bits) = parts
     series = {
         "x": x[:, None, :], "y_used": y_u[:, None, :], "y_primary": y_p[:, None, :],
         "y_redundant": y_r[:, None, :], "u_cmd": u[:, None, :], "u_eff": ueff[:, None, :],
@@ -301,8 +215,9 @@ def _series(rec: np.ndarray, cols: list[int], N: int, last: int, n_res: int, S: 
         "reference": (refc[:, None, :] if has_ref else np.zeros((N, 1, q))),
     }
     series = {k_: np.ascontiguousarray(v) for k_, v in series.items()}
-    for k, fired, detected, label in fired_rows:
-        series["fired"][k, 0] = fired
+    bits = fired_bits[:, 0].astype(np.int64)
+    series["fired"][:, 0] = (bits[:, None] >> np.arange(n_res)) & 1 != 0
+    for k, detected, label in decisions:
         series["detected"][k, 0] = detected
         series["label"][k, 0] = label
     for k, gains, switched in config_events:  # a configuration holds until the next one

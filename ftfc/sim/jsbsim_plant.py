@@ -418,6 +418,22 @@ class JsbsimPlant:
             out[i] = g()
         return out
 
+    def hot_getters(self) -> tuple:
+        """Bound readers for a hot loop, in this order: beta, p, r, phi [rad, rad/s], altitude
+        [ft], calibrated airspeed [kt], Mach, effective aileron and rudder [rad]."""
+        return (self._beta, self._p, self._r, self._phi, self._h, self._vc, self._mach,
+                self._eff_ail, self._eff_rud)
+
+    def segment_getters(self, channel: str) -> tuple:
+        """Bound readers of each segment's contribution to ``channel``'s deflection [rad]."""
+        self._segments(channel)
+        return self._seg_out[channel]
+
+    def command_setters(self) -> tuple:
+        """Bound writers of the aileron and rudder channel commands [rad] (as
+        :meth:`set_lateral_command`)."""
+        return self._set_ail, self._set_rud
+
     def n_segments(self, channel: str) -> int:
         """Number of segments of ``channel``."""
         return len(self._segments(channel))
