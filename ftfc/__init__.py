@@ -17,18 +17,40 @@ Typical use::
 
 __version__ = "0.1.0"
 
-from .design.banks import actuator_bank, sensor_bank, stack_observers
-from .design.closed_loop import ClosedLoopDesign, design_closed_loop, export_design
-from .design.lqr import StateFeedback, lqr_design, state_feedback
-from .design.signature import SignatureTable, fault_signature
-from .design.uio import UIOInfo, UnknownInputObserver, design_uio
-from .errors import (AircraftError, CampaignError, DesignError, FtfcError, LinearisationError,
-                     ModelError, ReportError, ScenarioError, SimulationError, TrimError)
-from .faults import FaultSpec
-from .models import LinearModel, paper_model
-from .runner import RunResult, build_design, run_linear_batch, run_scenario
-from .scenarios import Scenario, load_scenario
-from .sim.linear import RunSpec, simulate_linear
+# The public names, imported on first use (PEP 562): `import ftfc` stays light, so a campaign
+# worker that only flies a design does not import the design tools (scipy.signal, control).
+_EXPORTS = {
+    "actuator_bank": "design.banks", "sensor_bank": "design.banks",
+    "stack_observers": "design.banks",
+    "ClosedLoopDesign": "design.closed_loop", "design_closed_loop": "design.closed_loop",
+    "export_design": "design.closed_loop",
+    "StateFeedback": "design.lqr", "lqr_design": "design.lqr", "state_feedback": "design.lqr",
+    "SignatureTable": "design.signature", "fault_signature": "design.signature",
+    "UIOInfo": "design.uio", "UnknownInputObserver": "design.uio", "design_uio": "design.uio",
+    "FaultSpec": "faults", "LinearModel": "models", "paper_model": "models",
+    "RunResult": "runner", "build_design": "runner", "run_linear_batch": "runner",
+    "run_scenario": "runner", "Scenario": "scenarios", "load_scenario": "scenarios",
+    "RunSpec": "sim.linear", "simulate_linear": "sim.linear",
+}
+_EXPORTS.update({name: "errors" for name in (
+    "AircraftError", "CampaignError", "DesignError", "FtfcError", "LinearisationError",
+    "ModelError", "ReportError", "ScenarioError", "SimulationError", "TrimError")})
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ftfc' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "__version__",

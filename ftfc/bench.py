@@ -518,16 +518,24 @@ def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path) -> tuple
     return info
 
 
-def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path) -> BenchLine:
-    """Wall time of a JSBSim campaign on 1 and 2 workers (child processes, from start to end)."""
+def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
+                  repeats: int = 2) -> BenchLine:
+    """Wall time of a JSBSim campaign on 1 and 2 workers (child processes, from start to end),
+    alternated ``repeats`` times; the best of each (a noisy neighbour slows both, not one)."""
     camp = _write_jsbsim_campaign(folder, scenarios, runs, duration_s)
-    one = _campaign_child(camp, folder / "scaling_w1", 1, folder)
-    two = _campaign_child(camp, folder / "scaling_w2", 2, folder)
+    ones, twos = [], []
+    for i in range(max(1, repeats)):
+        ones.append(_campaign_child(camp, folder / f"scaling_w1_{i}", 1, folder))
+        twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder))
+    one = min(ones, key=lambda d: d["wall_process"])
+    two = min(twos, key=lambda d: d["wall_process"])
     return BenchLine(
         "JSBSim campaign speed-up, 2 vs 1 workers", one["wall_process"] / two["wall_process"],
         "x", 1.7, ">=",
-        {"runs": runs, "duration_s": duration_s,
+        {"runs": runs, "duration_s": duration_s, "repeats": repeats,
          "wall_1_worker_s": one["wall_process"], "wall_2_workers_s": two["wall_process"],
+         "all_wall_1_worker_s": [d["wall_process"] for d in ones],
+         "all_wall_2_workers_s": [d["wall_process"] for d in twos],
          "campaign_wall_1_worker_s": one["wall"], "campaign_wall_2_workers_s": two["wall"],
          "cpu_1_worker_s": one["cpu_s"], "cpu_2_workers_s": two["cpu_s"],
          "cores_used_2_workers": two["cpu_s"] / two["wall_process"], "blas_threads": 1,
@@ -570,7 +578,8 @@ def format_table(lines: Sequence[BenchLine]) -> str:
 def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[str] | None = None,
                    jsbsim_duration_s: float = 60.0, repeats: int = 3,
                    linear_runs: int = 1000, linear_steps: int = 1000, baseline_runs: int = 10,
-                   scaling_runs: int = 48, scaling_duration_s: float = 120.0,
+                   scaling_runs: int = 96, scaling_duration_s: float = 120.0,
+                   scaling_repeats: int = 2,
                    memory_runs: int = 10_000, memory_chunk_size: int = 1000,
                    output: str | Path | None = None, stream: TextIO | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -586,7 +595,7 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
         Length of the closed-loop flight [s] and how often loop and bare FDM are alternated.
     linear_runs, linear_steps, baseline_runs
         Size of the vectorised batch and of the baseline's subset.
-    scaling_runs, scaling_duration_s
+    scaling_runs, scaling_duration_s, scaling_repeats
         JSBSim campaign of the scaling benchmark (each run flies its fault-free twin too when it
         has a fault; these are fault-free).
     memory_runs, memory_chunk_size
@@ -620,8 +629,9 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
             lines.extend(bench_linear(scenarios, linear_runs, linear_steps, baseline_runs))
         if "scaling" in only:
             say(f"campaign scaling: {scaling_runs} JSBSim runs of {scaling_duration_s:g} s on 1 "
-                "and 2 workers")
-            lines.append(bench_scaling(scenarios, scaling_runs, scaling_duration_s, folder))
+                f"and 2 workers, x {scaling_repeats}")
+            lines.append(bench_scaling(scenarios, scaling_runs, scaling_duration_s, folder,
+                                       scaling_repeats))
         if "memory" in only:
             say(f"memory: linear campaign of {memory_runs} runs in a child process")
             lines.append(bench_memory(scenarios, memory_runs, memory_chunk_size, folder))

@@ -814,8 +814,26 @@ def _fly_linear(runs: Sequence[PlannedRun]) -> list[dict]:
     return run_linear_batch([r.scenario for r in runs], _design(runs[0]), twins=True)
 
 
-def fly_task(task: Task) -> list[dict]:
+def task_design(task: Task) -> tuple[str, str, Any] | None:
+    """The design ``task`` flies, made here so a worker process need not: ``(cache, key,
+    design)`` for :func:`fly_task`, or None if it cannot be made (the worker then tries and
+    records the failure as the runs' rows)."""
+    run = task.runs[0]
+    try:
+        if task.kind == "jsbsim":
+            from .runner import cached_design, design_key
+
+            return "runner", design_key(run.scenario), cached_design(run.scenario)
+        return "campaign", run.batch_key, _design(run)
+    except Exception:  # noqa: BLE001 - the worker records it
+        return None
+
+
+def fly_task(task: Task, design: tuple[str, str, Any] | None = None) -> list[dict]:
     """Fly one task and return one row per run, in the task's order.
+
+    ``design``: the task's design as :func:`task_design` gives it (made by the parent process),
+    or None to make it here.
 
     Never raises for a run's failure: a run that raises is a row with status ``"error"`` and the
     exception as reason. If the design of a linear chunk fails, every run of it is such a row; if
@@ -824,6 +842,16 @@ def fly_task(task: Task) -> list[dict]:
     """
     # Divergence is detected and recorded by the loops; numpy's overflow warnings on the way
     # there would only flood the terminal.
+    if design is not None:
+        cache, key, value = design
+        if cache == "runner":
+            from .runner import remember_design
+
+            remember_design(key, value)
+        elif key not in _DESIGNS:
+            _DESIGNS[key] = value
+            while len(_DESIGNS) > _DESIGN_CACHE_SIZE:
+                _DESIGNS.popitem(last=False)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
         if task.kind == "jsbsim":
@@ -1125,9 +1153,14 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int) -> 
     pending = list(tasks)
     restarts = 0
     while pending:
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx)
-        futures = {pool.submit(fly_task, t): t for t in pending}
+        n_workers = min(workers, len(pending))
+        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+        # Start the workers first (they import while this process designs), then hand each
+        # task its design, made once here per design (memoised) rather than once per worker.
+        warm = [pool.submit(_warm_up) for _ in range(n_workers)]
+        futures = {pool.submit(fly_task, t, task_design(t)): t for t in pending}
         try:
+            wait(warm)
             broken = False
             not_done = set(futures)
             while not_done:
@@ -1151,6 +1184,15 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int) -> 
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown(wait=True)
+
+
+def _warm_up() -> None:
+    """A new worker's first job, while the parent makes the designs: import what flying needs
+    and load the compiled JSBSim loop kernel."""
+    from .runner import run_scenario  # noqa: F401
+    from .sim import jsbsim_loop, kernel  # noqa: F401
+
+    kernel.warm_up()
 
 
 def _execute_dask(tasks: Sequence[Task], on_rows: OnRows, address: str, key_prefix: str) -> None:

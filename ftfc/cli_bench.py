@@ -54,10 +54,13 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
                    help="iterations per linear run (default %(default)s, the paper's)")
     g.add_argument("--baseline-runs", type=positive_int, default=10, metavar="N",
                    help="runs flown by the per-run baseline loop, scaled (default %(default)s)")
-    g.add_argument("--scaling-runs", type=positive_int, default=48, metavar="N",
+    g.add_argument("--scaling-runs", type=positive_int, default=96, metavar="N",
                    help="JSBSim runs of the 1-vs-2-worker campaign (default %(default)s)")
     g.add_argument("--scaling-duration", type=positive_float, default=120.0, metavar="S",
                    help="length of each of those runs [s of flight] (default %(default)s)")
+    g.add_argument("--scaling-repeats", type=positive_int, default=2, metavar="N",
+                   help="alternations of the 1- and 2-worker campaigns; best of each "
+                        "(default %(default)s)")
     g.add_argument("--memory-runs", type=positive_int, default=10_000, metavar="N",
                    help="runs of the linear memory campaign (default %(default)s)")
     g.add_argument("--memory-chunk-size", type=positive_int, default=1000, metavar="N",
@@ -79,6 +82,7 @@ def bench_command(args: argparse.Namespace) -> int:
         scenarios=args.scenarios, only=args.only, jsbsim_duration_s=args.jsbsim_duration,
         repeats=args.repeats, linear_runs=args.linear_runs, linear_steps=args.linear_steps,
         baseline_runs=args.baseline_runs, scaling_runs=args.scaling_runs,
+        scaling_repeats=args.scaling_repeats,
         scaling_duration_s=args.scaling_duration, memory_runs=args.memory_runs,
         memory_chunk_size=args.memory_chunk_size, output=args.output, stream=sys.stdout,
         progress=say)

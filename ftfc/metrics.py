@@ -40,7 +40,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import scipy.stats
 
 from .errors import CampaignError, FtfcError, ScenarioError
 
@@ -403,6 +402,8 @@ def garwood_interval(events: int, exposure: float, confidence: float = 0.95) -> 
     if exposure == 0:
         return math.nan, math.nan
     a = 1.0 - c
+    import scipy.stats  # here: the per-run metrics of a campaign worker do not need it
+
     lower = 0.0 if k == 0 else float(scipy.stats.chi2.ppf(a / 2, 2 * k)) / (2 * exposure)
     upper = float(scipy.stats.chi2.ppf(1 - a / 2, 2 * k + 2)) / (2 * exposure)
     return lower, upper
@@ -423,6 +424,8 @@ def clopper_pearson_interval(
     if n == 0:
         return math.nan, math.nan
     a = 1.0 - c
+    import scipy.stats
+
     lower = 0.0 if k == 0 else float(scipy.stats.beta.ppf(a / 2, k, n - k + 1))
     upper = 1.0 if k == n else float(scipy.stats.beta.ppf(1 - a / 2, k + 1, n - k))
     return lower, upper

@@ -192,13 +192,9 @@ def thresholds(scenario: Scenario) -> dict[str, float]:
 _DESIGN_CACHE: dict[str, tuple[ClosedLoopDesign, dict]] = {}
 
 
-def cached_design(scenario: Scenario) -> tuple[ClosedLoopDesign, dict]:
-    """:func:`build_design`, memoised per process on what the design depends on.
-
-    The key is the scenario without its faults and seed plus the bytes of its thresholds file,
-    so runs of a campaign that differ only in fault and seed share one design (a JSBSim design
-    costs a trim, a linearisation and two bank designs).
-    """
+def design_key(scenario: Scenario) -> str:
+    """What a scenario's design depends on, as a hash: the scenario without its faults and seed
+    plus the bytes of its thresholds file (runs that differ only in fault and seed share it)."""
     import hashlib
     import json
 
@@ -208,12 +204,24 @@ def cached_design(scenario: Scenario) -> tuple[ClosedLoopDesign, dict]:
     path = scenario.thresholds_path()
     if path is not None and path.exists():
         h.update(path.read_bytes())
-    key = h.hexdigest()
+    return h.hexdigest()
+
+
+def cached_design(scenario: Scenario) -> tuple[ClosedLoopDesign, dict]:
+    """:func:`build_design`, memoised per process on :func:`design_key` (a JSBSim design costs
+    a trim, a linearisation and two bank designs)."""
+    key = design_key(scenario)
     if key not in _DESIGN_CACHE:
-        if len(_DESIGN_CACHE) >= 16:
-            _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
-        _DESIGN_CACHE[key] = build_design(scenario)
+        remember_design(key, build_design(scenario))
     return _DESIGN_CACHE[key]
+
+
+def remember_design(key: str, design: tuple[ClosedLoopDesign, dict]) -> None:
+    """Put a design made elsewhere (e.g. by a campaign's parent process) in this process's
+    cache (at most 16 kept, oldest out first)."""
+    if key not in _DESIGN_CACHE and len(_DESIGN_CACHE) >= 16:
+        _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
+    _DESIGN_CACHE[key] = design
 
 
 def build_design(scenario: Scenario, model: LinearModel | None = None,

@@ -534,10 +534,13 @@ def reference_profile(scenario: Scenario) -> np.ndarray | None:
         out += _shape(t, r["kind"], r["start_s"], r["width_s"], r["amplitude_deg"] * DEG)
     tau = scenario.raw["controller"]["reference_tau_s"]
     if tau > 0:
-        from scipy.signal import lfilter
-
-        alpha = 1.0 - math.exp(-scenario.dt_s / tau)  # y_i = y_(i-1) + alpha (v_i - y_(i-1))
-        out = lfilter([alpha], [1.0, alpha - 1.0], out)
+        alpha = 1.0 - math.exp(-scenario.dt_s / tau)
+        vals = out.tolist()  # Python floats: a plain loop over them is quick enough
+        acc = 0.0
+        for i, v in enumerate(vals):
+            acc += alpha * (v - acc)
+            vals[i] = acc
+        out = np.array(vals)
     return out[:, None]
 
 

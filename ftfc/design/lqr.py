@@ -12,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import control
 import numpy as np
 
 from ..errors import DesignError
@@ -121,6 +120,8 @@ def lqr_design(model: LinearModel, Q: np.ndarray | Sequence[float], R: np.ndarra
     Q = np.diag(Q) if np.ndim(Q) == 1 else np.asarray(Q, dtype=float)
     R = np.diag(R) if np.ndim(R) == 1 else np.asarray(R, dtype=float)
     try:
+        import control  # imported here: a run that only flies a design never needs it
+
         K, _, _ = control.lqr(model.A, model.B, Q, R)
     except Exception as exc:  # python-control raises several types for unsolvable Riccati eqs
         raise DesignError(f"LQR design failed ({exc}); check that (A, B) is stabilisable and "

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from ..errors import DesignError
 
@@ -218,6 +217,8 @@ def place_observer_gain(A: np.ndarray, C: np.ndarray, poles: np.ndarray, dt: flo
             # YT's "convergence not reached" only concerns the robustness optimisation; the
             # accuracy of the placed poles is checked below.
             warnings.simplefilter("ignore", UserWarning)
+            import scipy.signal  # here: flying a design does not need it
+
             res = scipy.signal.place_poles(A.T, C.T, poles, method="YT", maxiter=100)
     except ValueError as exc:
         raise DesignError(f"pole placement failed: {exc}") from None

@@ -516,3 +516,10 @@ class _Replica:
         self.ideal, self.rate_limited = bool(a.ideal), bool(a.rate_limited)
         self.ca, self.cb, self.max_step = a.ca, a.cb, a.max_step
         self.limit, self.has_lag = a.limit, a.has_lag.astype(float)
+
+
+def warm_up() -> None:
+    """Load the compiled :func:`advance` now (from numba's on-disk cache, or compile it on the
+    first use after an install), e.g. in a new worker process before its first run."""
+    ipar = np.zeros(N_IPAR_HEAD + len(FIELDS) + 1 + len(INT_FIELDS) + 1, dtype=np.int64)
+    advance(np.zeros(64), ipar)  # n_steps = 0 and k = 0: returns at once
