@@ -208,11 +208,20 @@ def design_key(scenario: Scenario) -> str:
 
 
 def cached_design(scenario: Scenario) -> tuple[ClosedLoopDesign, dict]:
-    """:func:`build_design`, memoised per process on :func:`design_key` (a JSBSim design costs
-    a trim, a linearisation and two bank designs)."""
+    """:func:`build_design`, memoised on :func:`design_key`: per process, and for a design on
+    the linearised B747 on disk as well (:mod:`ftfc.design.cache`: such a design costs a trim,
+    a linearisation, two bank designs and the import of the design tools)."""
+    from .design import cache
+
     key = design_key(scenario)
     if key not in _DESIGN_CACHE:
-        remember_design(key, build_design(scenario))
+        on_disk = scenario.section("model")["source"] == "jsbsim"  # a JSBSim design
+        made = cache.load(key) if on_disk else None
+        if made is None:
+            made = build_design(scenario)
+            if on_disk:
+                cache.store(key, made)
+        remember_design(key, made)
     return _DESIGN_CACHE[key]
 
 
