@@ -588,7 +588,7 @@ def format_table(lines: Sequence[BenchLine]) -> str:
 
 
 def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[str] | None = None,
-                   jsbsim_duration_s: float = 60.0, repeats: int = 3,
+                   jsbsim_duration_s: float = 60.0, repeats: int = 5,
                    linear_runs: int = 1000, linear_steps: int = 1000, baseline_runs: int = 10,
                    scaling_runs: int = 96, scaling_duration_s: float = 120.0,
                    scaling_repeats: int = 2,

@@ -45,7 +45,7 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
     g = p.add_argument_group("sizes")
     g.add_argument("--jsbsim-duration", type=positive_float, default=60.0, metavar="S",
                    help="closed-loop flight per repeat [s of flight] (default %(default)s)")
-    g.add_argument("--repeats", type=positive_int, default=3, metavar="N",
+    g.add_argument("--repeats", type=positive_int, default=5, metavar="N",
                    help="alternations of closed loop and bare fdm.run(); best of each "
                         "(default %(default)s)")
     g.add_argument("--linear-runs", type=positive_int, default=1000, metavar="N",

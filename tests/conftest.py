@@ -1,6 +1,7 @@
-"""Test-session settings: the on-disk design cache (ftfc.design.cache) goes to a temporary
-folder of this session, not the user's ~/.cache, so the suite neither reads designs made by
-other code nor leaves files behind. Set here, at import, so campaign worker processes inherit it.
+"""Test-session settings: the on-disk caches (aircraft compositions, ftfc.design.cache) go to
+a temporary folder of this session, not the user's ~/.cache, so the suite neither reads designs
+made by other code nor leaves files behind. Set here, at import, so campaign worker processes
+inherit it.
 """
 
 import os

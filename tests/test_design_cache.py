@@ -25,7 +25,8 @@ def test_store_load_roundtrip_and_key_check(tmp_path, monkeypatch):
 
 
 def test_cache_off(tmp_path, monkeypatch):
-    monkeypatch.setenv("FTFC_CACHE_DIR", "off")
+    monkeypatch.setenv("FTFC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("FTFC_DESIGN_CACHE", "off")
     assert cache.cache_dir() is None
     cache.store("c" * 64, 1)
     assert cache.load("c" * 64) is None

@@ -9,9 +9,10 @@ scenario without its faults and seed, and the thresholds file's bytes) and by
 versions of Python, numpy, scipy, control and jsbsim. Any change to the code or the
 libraries therefore misses the cache, and a stale design cannot be flown.
 
-``FTFC_CACHE_DIR`` chooses the folder (default ``$XDG_CACHE_HOME/ftfc`` or ``~/.cache/ftfc``);
-``FTFC_CACHE_DIR=off`` (or empty) turns the cache off. A file that cannot be read is ignored
-and made again; writes are atomic (a temporary file renamed), so concurrent workers are safe.
+``FTFC_CACHE_DIR`` chooses the folder, as for the aircraft compositions (designs go to its
+``designs/``; default ``~/.cache/ftfc/designs``); ``FTFC_DESIGN_CACHE=off`` turns it off. A
+file that cannot be read is ignored and made again; writes are atomic (a temporary file
+renamed), so concurrent workers are safe.
 """
 
 from __future__ import annotations
@@ -31,11 +32,12 @@ _PACKAGE = Path(__file__).resolve().parents[1]
 
 
 def cache_dir() -> Path | None:
-    """The designs folder, or None when the cache is off (``FTFC_CACHE_DIR=off``)."""
+    """The designs folder (next to the aircraft compositions of :mod:`ftfc.aircraft`), or None
+    when the design cache is off (``FTFC_DESIGN_CACHE=off``)."""
+    if os.environ.get("FTFC_DESIGN_CACHE", "").strip().lower() in ("off", "0", "no", "false"):
+        return None
     env = os.environ.get("FTFC_CACHE_DIR")
-    if env is not None:
-        if env.strip().lower() in ("", "off", "0", "no", "false"):
-            return None
+    if env:
         return Path(env).expanduser() / "designs"
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "ftfc" / "designs"

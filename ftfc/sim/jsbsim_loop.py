@@ -4,15 +4,14 @@ The design (LQR, both UIO banks, thresholds) is made on the B747 linearised at t
 flight condition (:func:`ftfc.runner.build_design`); here it flies the nonlinear composed
 aircraft (:class:`ftfc.sim.jsbsim_plant.JsbsimPlant`) with real actuator dynamics, seeded
 turbulence and seeded sensor noise. Controller and banks run on deviations from the trim point
-every ``rate_divisor`` JSBSim steps (120 Hz by default), with the linear core's run-time maths
-stepped for one run in Python floats (:class:`ftfc.sim.runtime.SingleRunFdi`: the same products,
-bit for bit, and the same :class:`~ftfc.accommodation.Supervisor`), so decisions and
-accommodation are the linear core's: the supervisor's gains drive the real actuator allocation
-properties, its sensor selection the Python-side sensors.
-
-Per control step the loop reads four states and the segment positions through JSBSim property
-nodes, does a few small array products and writes two commands; nothing allocates pandas
-objects or looks up property names.
+every ``rate_divisor`` JSBSim steps (120 Hz by default). Per control sample the loop reads the
+lateral state, the flight condition and the segment positions through bound JSBSim property
+nodes into one buffer, makes one call of the compiled kernel (:func:`ftfc.sim.kernel.advance`:
+sensors, sensor fault, LQR, allocation, healthy actuator replica, both banks, evaluation,
+record), steps the supervisor (:class:`~ftfc.accommodation.Supervisor`, shared with the linear
+core) only on the samples where a residual fires or a decision is under way, writes two
+commands and steps JSBSim. The supervisor's gains drive the real actuator allocation
+properties, its sensor selection the kernel's sensors.
 """
 
 from __future__ import annotations

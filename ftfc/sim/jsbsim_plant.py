@@ -119,28 +119,41 @@ class LongitudinalHold:
         self.elevator_rad = 0.0
         self.throttle = self.thr_ref
         self._de(0.0)
+        self.step = self._stepper()
 
-    def step(self) -> None:
-        """One update of elevator and throttle from the current state."""
+    def _stepper(self):
+        """:meth:`step` as a closure over local constants (it runs at every JSBSim step, and
+        attribute look-ups were a third of its cost)."""
         k, dt = self.gains, self.dt
-        e_h = self.h_ref - self._h()
-        lim = k.theta_cmd_limit
-        raw = k.k_h * e_h + k.k_hi * self.int_h - k.k_hdot * self._hdot()
-        dth = lim if raw > lim else -lim if raw < -lim else raw
-        if dth == raw:
-            self.int_h += e_h * dt
-        de = k.k_theta * (self._theta() - self.theta_ref - dth) + k.k_q * self._q()
-        self.elevator_rad = de
-        self._de(de)
-        e_v = self.v_ref - self._vc()
-        thr = self.thr_ref + k.k_v * e_v + k.k_vi * self.int_v
-        if 0.0 < thr < 1.0:
-            self.int_v += e_v * dt
-        else:
-            thr = 1.0 if thr >= 1.0 else 0.0
-        self.throttle = thr
-        for s in self._thr:
-            s(thr)
+        k_h, k_hi, k_hdot, lim = k.k_h, k.k_hi, k.k_hdot, k.theta_cmd_limit
+        k_theta, k_q, k_v, k_vi = k.k_theta, k.k_q, k.k_v, k.k_vi
+        h_ref, v_ref, theta_ref, thr_ref = self.h_ref, self.v_ref, self.theta_ref, self.thr_ref
+        get_h, get_hdot, get_vc, get_theta, get_q = (self._h, self._hdot, self._vc, self._theta,
+                                                     self._q)
+        set_de, set_thr = self._de, self._thr
+        hold = self
+
+        def step() -> None:
+            """One update of elevator and throttle from the current state."""
+            e_h = h_ref - get_h()
+            raw = k_h * e_h + k_hi * hold.int_h - k_hdot * get_hdot()
+            dth = lim if raw > lim else -lim if raw < -lim else raw
+            if dth == raw:
+                hold.int_h += e_h * dt
+            de = k_theta * (get_theta() - theta_ref - dth) + k_q * get_q()
+            hold.elevator_rad = de
+            set_de(de)
+            e_v = v_ref - get_vc()
+            thr = thr_ref + k_v * e_v + k_vi * hold.int_v
+            if 0.0 < thr < 1.0:
+                hold.int_v += e_v * dt
+            else:
+                thr = 1.0 if thr >= 1.0 else 0.0
+            hold.throttle = thr
+            for s in set_thr:
+                s(thr)
+
+        return step
 
 
 class JsbsimPlant:
@@ -355,8 +368,8 @@ class JsbsimPlant:
             self.failure_reason = f"JSBSim run() failed at t = {self._t():.3f} s"
             return False
         self.steps += 1
-        vt = self._vt()
-        if not (vt == vt and self._phi() == self._phi() and abs(vt) < 1e5):  # NaN / blow-up
+        vt, phi = self._vt(), self._phi()
+        if not (vt == vt and phi == phi and abs(vt) < 1e5):  # NaN / blow-up
             self.failure_reason = f"non-finite state at t = {self._t():.3f} s"
             return False
         if self._agl() < 100.0:

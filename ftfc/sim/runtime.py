@@ -5,6 +5,11 @@ selects which one is used; :class:`FdiRuntime` runs the controller, the stacked 
 the evaluation and the supervisor for a batch of runs. A plant (linear or JSBSim) only has to
 produce true outputs and apply segment commands. Per step the work is a handful of small matrix
 products on preallocated arrays; nothing here allocates pandas objects or looks up names.
+
+The JSBSim loop flies one run at a time, where numpy's per-call cost would dominate: it steps
+the same maths as one compiled kernel (:mod:`ftfc.sim.kernel`), with this module's
+:class:`FdiRuntime` providing its matrices and supervisor (``tests/test_runtime_paths.py``
+keeps the two equal).
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from ..design.closed_loop import ClosedLoopDesign
 from ..evaluation import ResidualEvaluator, ResidualFilter
 from ..faults import SensorFaults
 
-__all__ = ["Sensors", "FdiRuntime", "SingleRunFdi"]
+__all__ = ["Sensors", "FdiRuntime"]
 
 
 class Sensors:
@@ -170,153 +175,3 @@ class FdiRuntime:
         zn += zt
         self._zn, self.z = self.z, zn
         return self.norms
-
-
-class SingleRunFdi:
-    """:class:`FdiRuntime` for ONE run, stepped with Python floats: the JSBSim loop's fast path.
-
-    The same maths in the same order as :class:`FdiRuntime` with ``n_runs = 1``: every product
-    is the same numpy product on a 1-D vector (which gives the same bits as on a one-row
-    matrix), every elementwise step a Python float operation (IEEE-identical to numpy's). What
-    changes is the cost: no (1, n) temporaries, no masks over one run, and the supervisor
-    (:class:`ftfc.accommodation.Supervisor`, shared with the batch path) is stepped only when a
-    residual fires or a decision is under way; at any other sample its step would change
-    nothing.
-
-    Per sample: :meth:`control`, then :meth:`monitor` (residuals, evaluation, decisions, observer
-    update) with the healthy replica's channel inputs, then, once the plant has moved,
-    :meth:`actuator_monitor` with the measured segment positions.
-    """
-
-    def __init__(self, design: ClosedLoopDesign) -> None:
-        rt = FdiRuntime(design, 1)
-        self.runtime = rt
-        self.supervisor = sup = rt.supervisor
-        self.evaluator = ev = rt.evaluator
-        self.KT, self.GT, self.u0 = rt.KT, rt.GT, np.asarray(rt.u0, dtype=float)
-        self.MyT, self.CzT, self.AdT = rt.MyT, rt.CzT, rt.AdT
-        self.BuT, self.ByT, self.groups = rt.BuT, rt.ByT, rt.groups
-        self.R0T = rt.R0T if rt.R0 is not None else None
-        self._g_row = self.GT[0].tolist() if self.GT.shape[0] == 1 else None
-        p = self.MyT.shape[0]
-        self.y = np.zeros(p)
-        self.uk = np.zeros(self.BuT.shape[0])
-        self.z = np.zeros(rt.z.shape[1])
-        self.alpha = float(rt.filter.alpha)
-        self.filtering = rt.filter.alpha != 1.0
-        self.f_state = np.zeros(rt.r.shape[1])
-        self.f_started = False
-        self.threshold = tuple(float(t) for t in ev.threshold)
-        self.persistence = ev.persistence
-        self.count = [0] * len(self.threshold)
-        self.mon_alpha = float(sup.mon_alpha)
-        self.mismatch = [0.0] * sup.mismatch.shape[1]
-        self.pending = False
-        self.idle = True
-        self.fired_any = False
-        self.isolated = False
-        self.detected = False
-        self.decided = False
-        self._fired = np.zeros((1, len(self.threshold)), dtype=bool)
-        self._norms = np.zeros((1, len(self.threshold)))
-        self.gains = sup.gains[0].tolist()
-        self.switched = sup.sensor_switched[0].tolist()
-
-    def control(self, y: list[float], ref: np.ndarray | None, excitation: np.ndarray | None
-                ) -> list[float]:
-        """Channel commands ``u = u0 + G r - K y (+ excitation)`` (m floats) from the used
-        readings."""
-        yv = self.y
-        yv[:] = y
-        u = self.u0 - yv @ self.KT
-        if ref is not None and self.GT.size:
-            if self._g_row is not None:  # one tracked variable: G r is a single product
-                r0 = float(ref[0])
-                out = [ui + r0 * gi for ui, gi in zip(u.tolist(), self._g_row)]
-                if excitation is not None:
-                    out = [ui + ei for ui, ei in zip(out, excitation.tolist())]
-                return out
-            u += ref @ self.GT
-        if excitation is not None:
-            u += excitation
-        return u.tolist()
-
-    def monitor(self, k: int, u_known: list[float]) -> list[float]:
-        """Residual norms of sample ``k`` (from the readings given to :meth:`control`),
-        evaluation, decisions, observer update. Returns the norms."""
-        yv = self.y
-        if self.pending and self.R0T is not None:
-            self.z = yv @ self.R0T  # observer restart after a reconfiguration (FdiRuntime)
-        r = yv @ self.MyT
-        r -= self.z @ self.CzT
-        if self.filtering:  # ResidualFilter.step, restarted at r after a reconfiguration
-            if not self.f_started:
-                self.f_state = r
-                self.f_started = True
-            else:
-                if self.pending:
-                    self.f_state = r.copy()
-                tmp = r - self.f_state
-                tmp *= self.alpha
-                self.f_state += tmp
-            r = self.f_state
-        norms_v = np.sqrt((r * r) @ self.groups)
-        norms = norms_v.tolist()
-        # evaluation (ResidualEvaluator.step): threshold and persistence
-        fired_any = False
-        if self.persistence == 1:
-            for n, t in zip(norms, self.threshold):
-                if n >= t:
-                    fired_any = True
-                    break
-        else:
-            c = self.count
-            for j, (n, t) in enumerate(zip(norms, self.threshold)):
-                if n >= t:
-                    c[j] += 1
-                    if c[j] >= self.persistence:
-                        fired_any = True
-                else:
-                    c[j] = 0
-        self.fired_any = fired_any
-        self.pending = False
-        self.isolated = False
-        self.detected = False
-        self.decided = fired_any or not self.idle
-        if self.decided:
-            self._decide(k, norms)
-        uk = self.uk
-        uk[:] = u_known
-        z = self.z @ self.AdT
-        z += uk @ self.BuT
-        z += yv @ self.ByT
-        self.z = z
-        return norms
-
-    def _decide(self, k: int, norms: list[float]) -> None:
-        """The supervisor's step (numpy, shared with the batch path) and what follows from it."""
-        sup, ev = self.supervisor, self.evaluator
-        fired = self._fired
-        for j, (n, t) in enumerate(zip(norms, self.threshold)):
-            fired[0, j] = (n >= t) if self.persistence == 1 else self.count[j] >= self.persistence
-        self._norms[0] = norms
-        sup.mismatch[0] = self.mismatch
-        ev.fired = fired
-        self.isolated = bool(sup.step(k, fired, self._norms).size)
-        self.detected = bool(sup.detected[0])
-        if sup.reconfigured_rows.size:
-            self.pending = True
-            self.count = [0] * len(self.count)
-            self.gains = sup.gains[0].tolist()
-            self.switched = sup.sensor_switched[0].tolist()
-        # idle: a sample on which nothing fires would leave every supervisor state as it is
-        self.idle = bool(sup.window_end[0] < 0 and sup.cand_count[0] == 0
-                         and sup.blank_until[0] <= k + 1 and sup.label[0] == -1
-                         and not sup.detected[0])
-
-    def actuator_monitor(self, expected: list[float], measured: list[float]) -> None:
-        """Smoothed |measured - expected| of every actuator (:meth:`Supervisor.monitor`)."""
-        a = self.mon_alpha
-        mm = self.mismatch
-        for i, (e, m) in enumerate(zip(expected, measured)):
-            mm[i] += a * (abs(m - e) - mm[i])
