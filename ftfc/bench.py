@@ -521,6 +521,39 @@ def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path,
     return info
 
 
+def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str],
+                         steps: int = 300_000) -> dict[str, Any]:
+    """What the machine itself gives: bare ``fdm.run()`` of the composed B747 in one process,
+    then in two processes at once (started together); the throughput ratio is the ceiling of
+    any 2-worker JSBSim speed-up here (shared caches, clock and memory)."""
+    base = Path(scenarios) / "b747_nominal.toml"
+    code = ("import sys, time; from ftfc.scenarios import load_scenario; "
+            "from ftfc.runner import cached_design; from ftfc.sim import jsbsim_loop; "
+            f"sc = load_scenario({str(base)!r}); d, _ = cached_design(sc); "
+            "run = jsbsim_loop._plant(sc, d).fdm.run; "
+            "time.sleep(max(0.0, float(sys.argv[1]) - time.time())); t = time.perf_counter(); "
+            f"[run() for _ in range({int(steps)})]; print(time.perf_counter() - t)")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", **env_extra)
+
+    def together(n: int) -> list[float]:
+        start = time.time() + 4.0  # after every child has loaded and trimmed
+        procs = [subprocess.Popen([sys.executable, "-c", code, str(start)], cwd=folder, env=env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for _ in range(n)]
+        out = []
+        for pr in procs:
+            o, e = pr.communicate()
+            if pr.returncode != 0:
+                raise BenchError(f"bare JSBSim child failed: {e.strip()[-400:]}")
+            out.append(float(o.strip().splitlines()[-1]))
+        return out
+
+    one = together(1)[0]
+    two = together(2)
+    return {"bare_jsbsim_steps": steps, "bare_1_process_s": one, "bare_2_processes_s": two,
+            "bare_jsbsim_2_process_speedup": 2.0 * one / max(two)}
+
+
 def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
                   repeats: int = 2) -> BenchLine:
     """Wall time of a JSBSim campaign on 1 and 2 workers (child processes, from start to end),
@@ -539,6 +572,7 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
         twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder, cache))
     one = min(ones, key=lambda d: d["wall_process"])
     two = min(twos, key=lambda d: d["wall_process"])
+    ceiling = _bare_jsbsim_scaling(scenarios, folder, cache)
     return BenchLine(
         "JSBSim campaign speed-up, 2 vs 1 workers", one["wall_process"] / two["wall_process"],
         "x", 1.7, ">=",
@@ -553,7 +587,7 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
          "cores_used_2_workers": two["cpu_s"] / two["wall_process"], "blas_threads": 1,
          "load_average_at_start": [one["load_average_1min_at_start"],
                                    two["load_average_1min_at_start"]],
-         "cores": machine_info()["cores"]})
+         "cores": machine_info()["cores"], **ceiling})
 
 
 def bench_memory(scenarios: Path, runs: int, chunk_size: int, folder: Path) -> BenchLine:
