@@ -125,3 +125,16 @@ def test_jsbsim_sensor_faults_match_the_fault_table(kind, magnitude_deg):
     else:
         held = ts["beta_rad"].values[k0]
         np.testing.assert_array_equal(ts["y_primary_beta_rad"].values[k0:], held)
+
+
+def test_controller_and_banks_at_a_rate_divisor():
+    """rate_divisor = 2: the design at 60 Hz, JSBSim stepped twice per sample (the hold still at
+    every JSBSim step); the beta bias is still found."""
+    sc = load_scenario(SC / "b747_beta_bias.toml").with_overrides(
+        {"simulation.rate_divisor": 2, "simulation.dt_s": 1 / 60, "simulation.duration_s": 40.0})
+    r = run_scenario(sc, twin=False)
+    s = r.summary
+    assert s["dt_s"] == pytest.approx(1 / 60)
+    assert len(r.timeseries) == 2400
+    assert s["isolated"] == "beta" and s["diverged_reason"] is None
+    assert 30.0 < s["isolated_time_s"] < 31.5
