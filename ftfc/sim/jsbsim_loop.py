@@ -127,7 +127,7 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
     n_read = len(getters)  # io[IO_BETA:IO_SEG + S]: beta, p, r, phi, h, kcas, mach, ail, rud, segs
     cmd = IO_SEG + layout.n_segments
     set_ail, set_rud = plant.command_setters()
-    step = plant.step
+    step = plant.stepper()
     io[IO_BETA:IO_BETA + n_read] = [g() for g in getters]
     code = advance(*args)
     k = 0

@@ -259,7 +259,7 @@ class JsbsimPlant:
                      if self._use_hold else None)
         self._hold_step = self.hold.step if self.hold is not None else None
         self.failure_reason = ""
-        self.steps = 0
+        self._step = self._make_step()
         return self.trim_point
 
     # -- commands and faults -----------------------------------------------------------------
@@ -359,23 +359,36 @@ class JsbsimPlant:
             False when JSBSim fails, a state is not finite or the aircraft is below 100 ft above
             ground; :attr:`failure_reason` says which, and further calls return False.
         """
-        if self.failure_reason:
-            return False
-        hs = self._hold_step
-        if hs is not None:
-            hs()
-        if not self._run():
-            self.failure_reason = f"JSBSim run() failed at t = {self._t():.3f} s"
-            return False
-        self.steps += 1
-        vt, phi = self._vt(), self._phi()
-        if not (vt == vt and phi == phi and abs(vt) < 1e5):  # NaN / blow-up
-            self.failure_reason = f"non-finite state at t = {self._t():.3f} s"
-            return False
-        if self._agl() < 100.0:
-            self.failure_reason = f"below 100 ft above ground at t = {self._t():.3f} s"
-            return False
-        return True
+        return self._step()
+
+    def stepper(self):
+        """:meth:`step` as a plain function (bound to the current FDM; take it again after a
+        :meth:`reset`), for loops that call it at every JSBSim step."""
+        return self._step
+
+    def _make_step(self):
+        hold, run, get_vt, get_phi, get_agl, get_t = (self._hold_step, self._run, self._vt,
+                                                      self._phi, self._agl, self._t)
+        plant = self
+
+        def step() -> bool:
+            if plant.failure_reason:
+                return False
+            if hold is not None:
+                hold()
+            if not run():
+                plant.failure_reason = f"JSBSim run() failed at t = {get_t():.3f} s"
+                return False
+            vt, phi = get_vt(), get_phi()
+            if not (vt == vt and phi == phi and abs(vt) < 1e5):  # NaN / blow-up
+                plant.failure_reason = f"non-finite state at t = {get_t():.3f} s"
+                return False
+            if get_agl() < 100.0:
+                plant.failure_reason = f"below 100 ft above ground at t = {get_t():.3f} s"
+                return False
+            return True
+
+        return step
 
     # -- reads -------------------------------------------------------------------------------
     def lateral_state(self, out: np.ndarray) -> np.ndarray:
