@@ -30,7 +30,11 @@ from .actuators import SegmentLayout
 from .design.signature import SignatureTable
 from .evaluation import ResidualEvaluator
 
-__all__ = ["AccommodationSettings", "Supervisor", "redistribute"]
+__all__ = ["AccommodationSettings", "Supervisor", "redistribute", "SINGLE_CANDIDATE_MIN_COSINE"]
+
+#: Directional rule with both monitors on: the cosine that suffices for the only candidate the
+#: monitors leave (against 0.9 for a winner among several).
+SINGLE_CANDIDATE_MIN_COSINE = 0.5
 
 
 @dataclass(frozen=True)
@@ -51,12 +55,20 @@ class AccommodationSettings:
         contribution to the effective deflection]. Used to name the failed actuator of an
         isolated channel and, with the ``"directional"`` rule, to decide between a sensor and
         an actuator fault whose residual directions the banks cannot tell apart.
+    sensor_monitor_threshold : tuple of float, optional
+        Per sensor, the smoothed ``|primary - redundant|`` above which the pair disagrees
+        [output units] (same time constant as the actuator monitor). With the
+        ``"directional"`` rule a sensor is then a candidate only while its pair disagrees, as
+        an actuator channel is only while its position monitor flags it: the hardware
+        redundancy the paper assumes for switching, used as evidence for isolation. None (the
+        default): the comparison is not used.
     """
 
     enabled: bool = True
     settle_s: float = 0.5
     monitor_tau_s: float = 0.2
     monitor_threshold_rad: float = 0.0035
+    sensor_monitor_threshold: tuple[float, ...] | None = None
 
 
 def redistribute(gains: np.ndarray, layout: SegmentLayout, segment: int) -> None:
@@ -124,6 +136,12 @@ class Supervisor:
         self.failed_segment = np.full(n_runs, -1)
         self.n_reconfigurations = np.zeros(n_runs, dtype=np.int64)
         self.mismatch = np.zeros((n_runs, layout.n_segments))
+        self.sensor_mismatch = np.zeros((n_runs, self.n_sensors))
+        thr = settings.sensor_monitor_threshold
+        self.sensor_threshold = None if thr is None else np.asarray(thr, dtype=float)
+        if self.sensor_threshold is not None and self.sensor_threshold.shape != (self.n_sensors,):
+            raise ValueError(f"sensor_monitor_threshold has {self.sensor_threshold.size} "
+                             f"values for {self.n_sensors} sensors")
         tau = settings.monitor_tau_s
         self.mon_alpha = 1.0 - np.exp(-dt / tau) if tau > 0 else 1.0
         self.settle_steps = int(round(settings.settle_s / dt))
@@ -161,11 +179,15 @@ class Supervisor:
     def _decide_direction(self, rows: np.ndarray) -> np.ndarray:
         """Directional isolation of ``rows`` at the end of their window, with the monitor.
 
-        The actuator position monitor is evidence both ways. An actuator channel is a candidate
-        only while its monitor flags one of its actuators (an actuator fault the residuals can
-        see moves the actuator away from what a healthy one does with the same command; one
-        that does not, cannot show in the residuals either). A clear winner (cosine >= 0.9,
-        ahead of the next by 0.02) is isolated. When a flagged actuator channel and a sensor
+        The actuator position monitor is evidence both ways (and so is the sensor comparison,
+        when on: a sensor is a candidate only while its primary and redundant readings
+        disagree). An actuator channel is a candidate only while its monitor flags one of its
+        actuators (an actuator fault the residuals can see moves the actuator away from what a
+        healthy one does with the same command; one that does not, cannot show in the
+        residuals either). A clear winner (cosine >= 0.9,
+        ahead of the next by 0.02) is isolated. With the sensor comparison on, a candidate
+        left alone by both monitors is isolated from a cosine of
+        :data:`SINGLE_CANDIDATE_MIN_COSINE` on. When a flagged actuator channel and a sensor
         are within 0.02 of each other, the flagged channel is taken (a sensor fault leaves the
         actuators healthy); any other tie isolates nothing.
         """
@@ -178,9 +200,19 @@ class Supervisor:
         for c in range(n_ch):
             flagged[:, c] = bad[:, self.layout.channel_of == c].any(axis=1)
             cos[~flagged[:, c], self.n_sensors + c] = -np.inf
+        if self.sensor_threshold is not None:  # a sensor only while its pair disagrees
+            agree = self.sensor_mismatch[rows] <= self.sensor_threshold
+            cos[:, :self.n_sensors][agree] = -np.inf
         out = pick_direction(cos)
         for i in np.nonzero(out < 0)[0]:
             best = np.max(cos[i])
+            if self.sensor_threshold is not None:
+                # Both monitors vetted every hypothesis: when they leave exactly one, its
+                # direction need only broadly agree with the residuals'.
+                left = np.flatnonzero(np.isfinite(cos[i]))
+                if left.size == 1 and best >= SINGLE_CANDIDATE_MIN_COSINE:
+                    out[i] = left[0]
+                    continue
             if not best >= 0.9:
                 continue
             cand = np.nonzero(cos[i] >= best - 0.02)[0]
@@ -188,6 +220,13 @@ class Supervisor:
             if len(acts) == 1:
                 out[i] = acts[0]
         return out
+
+    def monitor_sensors(self, primary: np.ndarray, redundant: np.ndarray) -> None:
+        """Update the smoothed ``|primary - redundant|`` of every sensor pair (n_runs, p)."""
+        d = np.abs(primary - redundant)
+        d -= self.sensor_mismatch
+        d *= self.mon_alpha
+        self.sensor_mismatch += d
 
     def monitor(self, expected: np.ndarray, measured: np.ndarray) -> None:
         """Update the smoothed |measured - expected| of every actuator (n_runs, S)."""

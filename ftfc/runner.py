@@ -233,6 +233,19 @@ def remember_design(key: str, design: tuple[ClosedLoopDesign, dict]) -> None:
     _DESIGN_CACHE[key] = design
 
 
+def _sensor_monitor_threshold(scenario: Scenario, model: LinearModel) -> tuple[float, ...] | None:
+    """``[accommodation] sensor_monitor_sigma`` x each sensor's noise standard deviation [output
+    units], or None when the comparison is off (sigma 0)."""
+    sigma = scenario.section("accommodation")["sensor_monitor_sigma"]
+    if sigma < 0:
+        raise ScenarioError(f"{scenario.path}: accommodation.sensor_monitor_sigma must be >= 0")
+    if sigma == 0:
+        return None
+    std = noise_std(scenario, model.output_names)
+    std = np.zeros(model.n_outputs) if std is None else std
+    return tuple(float(sigma * v) for v in std)
+
+
 def build_design(scenario: Scenario, model: LinearModel | None = None,
                  threshold_values: dict[str, float] | None = None) -> tuple[ClosedLoopDesign, dict]:
     """Design the scenario's closed loop (controller, both banks, signature, settings)."""
@@ -250,7 +263,8 @@ def build_design(scenario: Scenario, model: LinearModel | None = None,
              "isolation_rule": ev["isolation_rule"],
              "isolation_window_s": ev["isolation_window_s"]},
             AccommodationSettings(acc["enabled"], acc["settle_s"], acc["monitor_tau_s"],
-                                  acc["monitor_threshold_deg"] * DEG),
+                                  acc["monitor_threshold_deg"] * DEG,
+                                  _sensor_monitor_threshold(scenario, model)),
         )
     except ScenarioError as exc:
         raise ScenarioError(f"{scenario.path}: {exc}") from None

@@ -64,7 +64,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     },
     "accommodation": {
         "enabled": (bool, True), "settle_s": (float, 0.5), "monitor_tau_s": (float, 0.2),
-        "monitor_threshold_deg": (float, 0.2),
+        "monitor_threshold_deg": (float, 0.2), "sensor_monitor_sigma": (float, 0.0),
     },
     "actuators": {
         "per_channel": (int, 2), "lag_s": (list, None), "rate_limit_deg_s": (list, None),

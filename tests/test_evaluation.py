@@ -149,3 +149,43 @@ def test_directional_rule_needs_the_monitor_to_confirm_an_actuator(sig):
         for k in range(4):
             sup.step(k, fired, norms)
         assert sup.isolated_fault[0] == expected
+
+
+def test_directional_rule_with_the_sensor_comparison(sig):
+    # Norms along the aileron's direction, actuators healthy: without the sensor comparison the
+    # roll-rate sensor is taken (see above); with it, only while the p pair disagrees, and if no
+    # pair disagrees nothing is isolated.
+    lay = SegmentLayout.uniform(("aileron", "rudder"), 2)
+    f = sig.faults.index("actuator:aileron")
+    p_idx = sig.faults.index("sensor:p")
+    norms = (3.0 * sig.step_peak[f] / np.max(sig.step_peak[f]))[None, :]
+    fired = norms >= 1.0
+    for p_disagrees, expected in ((False, -1), (True, p_idx)):
+        ev = ResidualEvaluator(_settings(sig, isolation_rule="directional", isolation_window_s=0.02),
+                               sig, 0.01)
+        acc = AccommodationSettings(monitor_tau_s=0.0, sensor_monitor_threshold=(0.01,) * 4)
+        sup = Supervisor(sig, ev, lay, acc, 0.01)
+        primary = np.array([[0.0, 0.05 if p_disagrees else 0.005, 0.0, 0.0]])
+        sup.monitor_sensors(primary, np.zeros((1, 4)))
+        for k in range(4):
+            sup.step(k, fired, norms)
+        assert sup.isolated_fault[0] == expected
+        assert sup.sensor_switched[0].tolist() == [False, p_disagrees, False, False]
+
+
+def test_sensor_comparison_threshold_follows_the_noise():
+    from pathlib import Path
+
+    from ftfc.runner import _sensor_monitor_threshold, build_model
+    from ftfc.scenarios import DEG, load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    sc = load_scenario(root / "scenarios/paper_sensor_fault.toml")
+    assert _sensor_monitor_threshold(sc, build_model(sc)) is None  # off in the paper's cases
+    sc = sc.with_overrides({"accommodation.sensor_monitor_sigma": 4.0,
+                            "sensors.noise_std_deg": {"beta": 0.1, "p": 0.03}})
+    thr = _sensor_monitor_threshold(sc, build_model(sc))
+    np.testing.assert_allclose(thr, [0.4 * DEG, 0.12 * DEG, 0.0, 0.0])
+    with pytest.raises(ScenarioError, match="sensor_monitor_sigma"):
+        _sensor_monitor_threshold(sc.with_overrides({"accommodation.sensor_monitor_sigma": -1.0}),
+                                  build_model(sc))

@@ -22,7 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize("overrides", [
     {},  # the paper's settings: no filter, persistence 1, bankwise rule
     {"evaluation.filter_tau_s": 0.05, "evaluation.persistence": 3,
-     "evaluation.isolation_window_s": 0.2, "evaluation.isolation_rule": "directional"},
+     "evaluation.isolation_window_s": 0.2, "evaluation.isolation_rule": "directional",
+     "accommodation.sensor_monitor_sigma": 4.0},
 ])
 def test_kernel_equals_batch_path(overrides):
     sc = load_scenario(ROOT / "scenarios/paper_sensor_fault.toml").with_overrides(overrides)
@@ -41,6 +42,7 @@ def test_kernel_equals_batch_path(overrides):
         y = 0.98 * y + 0.02 * np.array([0.1, -0.05, 0.02, 0.3]) + 0.002 * rng.standard_normal(4)
         meas = y + (np.array([bias, 0, 0, 0]) if k >= onset else 0.0)
         used = np.where(batch.supervisor.sensor_switched[0], y, meas)
+        batch.supervisor.monitor_sensors(meas[None, :], y[None, :])  # (the kernel always does)
         u_b = batch.control(used[None, :], None)
         n_b = batch.monitor(k, used[None, :], u_b)
         # the kernel reads the true state and makes the same readings itself; healthy
@@ -69,6 +71,7 @@ def test_kernel_equals_batch_path(overrides):
     assert sb.accommodation_step[0] == ss.accommodation_step[0]
     assert sb.sensor_switched[0].tolist() == ss.sensor_switched[0].tolist()
     assert sb.first_detection_step[0] == ss.first_detection_step[0]
+    np.testing.assert_allclose(ss.sensor_mismatch, sb.sensor_mismatch, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(run.state("peak_after"), peak, rtol=1e-10, atol=1e-14)
 
 

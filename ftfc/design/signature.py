@@ -33,7 +33,8 @@ def pick_direction(cos: np.ndarray, min_cosine: float = 0.9, margin: float = 0.0
     rows = np.arange(cos.shape[0])
     c1 = cos[rows, order[:, 0]]
     c2 = cos[rows, order[:, 1]] if cos.shape[1] > 1 else np.full(len(rows), -np.inf)
-    return np.where((c1 >= min_cosine) & ((c1 - c2) >= margin), order[:, 0], -1)
+    with np.errstate(invalid="ignore"):  # -inf - -inf: no candidate at all, c1 fails anyway
+        return np.where((c1 >= min_cosine) & ((c1 - c2) >= margin), order[:, 0], -1)
 
 # A Markov parameter counts as zero below this fraction of the scale of the product of norms it
 # is made of: exact zeros come out at 1e-16 relative, real couplings of flight models above 1e-8.

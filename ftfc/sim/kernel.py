@@ -56,13 +56,14 @@ N_IPAR_HEAD = 22
 #: fields of ``buf``, in order: the exchange buffer, the mutable state, the constants, the
 #: per-sample inputs (n_steps rows) and the record (n_steps rows)
 FIELDS = ("io",
-          "z", "zt", "fz", "lag_in", "lag_out", "rate_out", "mism", "gains", "switched",
+          "z", "zt", "fz", "lag_in", "lag_out", "rate_out", "mism", "smism", "gains", "switched",
           "count", "fired", "peak_before", "peak_after", "x_abs", "expected", "y", "misc",
           "W", "K", "G", "R0", "u0", "thr", "trim", "ca", "cb", "max_step", "lim", "has_lag",
           "scal",
           "inp", "rec")
 (F_IO,
- F_Z, F_ZT, F_FZ, F_LAGIN, F_LAGOUT, F_RATEOUT, F_MISM, F_GAINS, F_SWITCHED, F_COUNT, F_FIRED,
+ F_Z, F_ZT, F_FZ, F_LAGIN, F_LAGOUT, F_RATEOUT, F_MISM, F_SMISM, F_GAINS, F_SWITCHED, F_COUNT,
+ F_FIRED,
  F_PEAKB, F_PEAKA, F_XABS, F_EXPECTED, F_Y, F_MISC,
  F_W, F_K, F_G, F_R0, F_U0, F_THR, F_TRIM, F_CA, F_CB, F_MAXSTEP, F_LIM, F_HASLAG, F_SCAL,
  F_INP, F_REC) = range(len(FIELDS))
@@ -172,6 +173,11 @@ def advance(buf, ipar):
             row[j] = misc[M_HELD]
         else:  # noise
             row[j] = v + mag * xin[c_in_fn]
+    # sensor-pair comparison: smoothed |primary - redundant| (Supervisor.monitor_sensors)
+    smism = buf[ipar[O_F + F_SMISM]:ipar[O_F + F_SMISM + 1]]
+    a_mon = scal[S_MON]
+    for i in range(p):
+        smism[i] += a_mon * (abs(row[c_yp + i] - row[c_yr + i]) - smism[i])
     switched = buf[ipar[O_F + F_SWITCHED]:ipar[O_F + F_SWITCHED + 1]]
     y = buf[ipar[O_F + F_Y]:ipar[O_F + F_Y + 1]]
     for i in range(p):
@@ -394,9 +400,9 @@ class KernelRun:
             "ca": rep.ca, "cb": rep.cb, "max_step": rep.max_step, "lim": rep.limit,
             "has_lag": rep.has_lag, "scal": scal}
         sizes = {"io": IO_SEG + S + m, "z": nz, "zt": nz, "fz": nr, "lag_in": S, "lag_out": S,
-                 "rate_out": S, "mism": S, "gains": S, "switched": p, "count": no, "fired": no,
-                 "peak_before": no, "peak_after": no, "x_abs": 4, "expected": S, "y": p,
-                 "misc": N_MISC, "inp": N * ci, "rec": N * cr}
+                 "rate_out": S, "mism": S, "smism": p, "gains": S, "switched": p, "count": no,
+                 "fired": no, "peak_before": no, "peak_after": no, "x_abs": 4, "expected": S,
+                 "y": p, "misc": N_MISC, "inp": N * ci, "rec": N * cr}
         sizes.update({name: np.size(v) for name, v in const.items()})
         off = np.cumsum([0] + [sizes[name] for name in FIELDS]).tolist()
         #: the kernel's one float array: every field of :data:`FIELDS`, flat (zeros at start)
@@ -482,6 +488,7 @@ class KernelRun:
         fired = (v["fired"] != 0.0)[None, :]
         norms = self.rec[k, self._c_norm():self._c_norm() + self.dims["no"]][None, :]
         sup.mismatch[0] = v["mism"]
+        sup.sensor_mismatch[0] = v["smism"]
         ev.fired = fired
         self.isolated = bool(sup.step(k, fired, norms).size)
         self.detected = bool(sup.detected[0])

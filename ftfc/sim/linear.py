@@ -198,6 +198,7 @@ def simulate_linear(
     sq, sq_sum = np.zeros((R, p)), np.zeros(R)
     x_next, x_tmp = np.zeros((R, n)), np.zeros((R, n))
     x_abs = np.zeros(R)
+    compare_sensors = sup.sensor_threshold is not None  # the sensor-pair comparison is used
     series: dict[str, np.ndarray] = {}
     if record:
         series = {
@@ -213,6 +214,8 @@ def simulate_linear(
     for k in range(N):
         np.matmul(x, CT, out=y_true)  # y = x C^T
         sensors.measure(k, y_true, sup.sensor_switched, y_p, y_r, y_u)
+        if compare_sensors:
+            sup.monitor_sensors(y_p, y_r)
         rk = None if ref is None else ref[k:k + 1]
         u = rt.control(y_u, rk, None if excitation is None else excitation[k])
         seg_cmd = rt.segment_commands(u)
