@@ -524,22 +524,29 @@ def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path,
 def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str],
                          steps: int = 300_000) -> dict[str, Any]:
     """What the machine itself gives: bare ``fdm.run()`` of the composed B747 in one process,
-    then in two processes at once (started together); the throughput ratio is the ceiling of
-    any 2-worker JSBSim speed-up here (shared caches, clock and memory)."""
+    then in two processes at once (released together once both have loaded and trimmed); the
+    throughput ratio is the ceiling of any 2-worker JSBSim speed-up here (shared caches, clock
+    and memory)."""
     base = Path(scenarios) / "b747_nominal.toml"
     code = ("import sys, time; from ftfc.scenarios import load_scenario; "
             "from ftfc.runner import cached_design; from ftfc.sim import jsbsim_loop; "
             f"sc = load_scenario({str(base)!r}); d, _ = cached_design(sc); "
             "run = jsbsim_loop._plant(sc, d).fdm.run; "
-            "time.sleep(max(0.0, float(sys.argv[1]) - time.time())); t = time.perf_counter(); "
+            "print('ready', flush=True); sys.stdin.readline(); t = time.perf_counter(); "
             f"[run() for _ in range({int(steps)})]; print(time.perf_counter() - t)")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", **env_extra)
 
     def together(n: int) -> list[float]:
-        start = time.time() + 4.0  # after every child has loaded and trimmed
-        procs = [subprocess.Popen([sys.executable, "-c", code, str(start)], cwd=folder, env=env,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                 for _ in range(n)]
+        procs = [subprocess.Popen([sys.executable, "-c", code], cwd=folder, env=env,
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for _ in range(n)]
+        for pr in procs:  # wait until every child is ready, then release them at once
+            if pr.stdout.readline().strip() != "ready":
+                pr.wait()
+                raise BenchError(f"bare JSBSim child failed: {pr.stderr.read().strip()[-400:]}")
+        for pr in procs:
+            pr.stdin.write("go\n")
+            pr.stdin.flush()
         out = []
         for pr in procs:
             o, e = pr.communicate()
@@ -555,7 +562,7 @@ def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str
 
 
 def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
-                  repeats: int = 2) -> BenchLine:
+                  repeats: int = 2, ceiling_steps: int = 300_000) -> BenchLine:
     """Wall time of a JSBSim campaign on 1 and 2 workers (child processes, from start to end),
     alternated ``repeats`` times; the best of each (a noisy neighbour slows both, not one)."""
     camp = _write_jsbsim_campaign(folder, scenarios, runs, duration_s)
@@ -572,7 +579,7 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
         twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder, cache))
     one = min(ones, key=lambda d: d["wall_process"])
     two = min(twos, key=lambda d: d["wall_process"])
-    ceiling = _bare_jsbsim_scaling(scenarios, folder, cache)
+    ceiling = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps)
     return BenchLine(
         "JSBSim campaign speed-up, 2 vs 1 workers", one["wall_process"] / two["wall_process"],
         "x", 1.7, ">=",
@@ -625,7 +632,7 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
                    jsbsim_duration_s: float = 60.0, repeats: int = 5,
                    linear_runs: int = 1000, linear_steps: int = 1000, baseline_runs: int = 10,
                    scaling_runs: int = 96, scaling_duration_s: float = 120.0,
-                   scaling_repeats: int = 2,
+                   scaling_repeats: int = 2, ceiling_steps: int = 300_000,
                    memory_runs: int = 10_000, memory_chunk_size: int = 1000,
                    output: str | Path | None = None, stream: TextIO | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -644,6 +651,8 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
     scaling_runs, scaling_duration_s, scaling_repeats
         JSBSim campaign of the scaling benchmark (each run flies its fault-free twin too when it
         has a fault; these are fault-free).
+    ceiling_steps
+        Bare ``fdm.run()`` steps per process of the machine's own 1-vs-2-process ceiling.
     memory_runs, memory_chunk_size
         Linear campaign of the memory benchmark.
     output : path, optional
@@ -677,7 +686,7 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
             say(f"campaign scaling: {scaling_runs} JSBSim runs of {scaling_duration_s:g} s on 1 "
                 f"and 2 workers, x {scaling_repeats}")
             lines.append(bench_scaling(scenarios, scaling_runs, scaling_duration_s, folder,
-                                       scaling_repeats))
+                                       scaling_repeats, ceiling_steps))
         if "memory" in only:
             say(f"memory: linear campaign of {memory_runs} runs in a child process")
             lines.append(bench_memory(scenarios, memory_runs, memory_chunk_size, folder))

@@ -61,6 +61,9 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
     g.add_argument("--scaling-repeats", type=positive_int, default=2, metavar="N",
                    help="alternations of the 1- and 2-worker campaigns; best of each "
                         "(default %(default)s)")
+    g.add_argument("--ceiling-steps", type=positive_int, default=300_000, metavar="N",
+                   help="bare fdm.run() steps per process of the machine's 1-vs-2-process "
+                        "ceiling (default %(default)s)")
     g.add_argument("--memory-runs", type=positive_int, default=10_000, metavar="N",
                    help="runs of the linear memory campaign (default %(default)s)")
     g.add_argument("--memory-chunk-size", type=positive_int, default=1000, metavar="N",
@@ -82,7 +85,7 @@ def bench_command(args: argparse.Namespace) -> int:
         scenarios=args.scenarios, only=args.only, jsbsim_duration_s=args.jsbsim_duration,
         repeats=args.repeats, linear_runs=args.linear_runs, linear_steps=args.linear_steps,
         baseline_runs=args.baseline_runs, scaling_runs=args.scaling_runs,
-        scaling_repeats=args.scaling_repeats,
+        scaling_repeats=args.scaling_repeats, ceiling_steps=args.ceiling_steps,
         scaling_duration_s=args.scaling_duration, memory_runs=args.memory_runs,
         memory_chunk_size=args.memory_chunk_size, output=args.output, stream=sys.stdout,
         progress=say)

@@ -55,9 +55,12 @@ def test_in_process_benchmarks_on_tiny_sizes_write_valid_json(tmp_path):
 
 def test_campaign_benchmarks_in_child_processes(tmp_path):
     result = run_benchmarks(scenarios=SC, only=["scaling", "memory"], scaling_runs=2,
-                            scaling_duration_s=0.5, memory_runs=24, memory_chunk_size=8,
-                            output=tmp_path / "b.json")
+                            scaling_duration_s=0.5, scaling_repeats=1, ceiling_steps=2000,
+                            memory_runs=24, memory_chunk_size=8, output=tmp_path / "b.json")
     _check_results(result, {"JSBSim campaign speed-up, 2 vs 1 workers", "peak RSS, linear campaign"})
+    scal = next(r for r in result["results"] if r["name"].startswith("JSBSim campaign"))
+    assert scal["details"]["bare_jsbsim_steps"] == 2000
+    assert scal["details"]["bare_jsbsim_2_process_speedup"] > 0
     mem = next(r for r in result["results"] if r["name"] == "peak RSS, linear campaign")
     assert mem["details"]["runs"] >= 24 and mem["unit"] == "MiB"
 
