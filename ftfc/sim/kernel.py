@@ -14,18 +14,21 @@ gains and sensor selection back (:class:`KernelRun`).
 
 These are the operations of the batch runtime (:class:`ftfc.sim.runtime.FdiRuntime`,
 :class:`ftfc.sim.runtime.Sensors`, :class:`ftfc.actuators.ActuatorDynamics`) in the same order
-for one run, written as loops so that numba compiles them to machine code: about 1 us per
-sample against about 30 us for the same work as small numpy products driven from Python, next
-to JSBSim's own 7 us step. Products are summed in index order, so results agree with numpy's
-to rounding (``tests/test_runtime_paths.py`` keeps the two paths' numbers within 1e-12 and
-their decisions equal).
+for one run, written as loops so that numba compiles them to machine code: about 0.85 us per
+sample (0.3 us of it numba's call) against about 30 us for the same work as small numpy
+products driven from Python, next to JSBSim's own 7 us step. Sums run in index order (with
+reassociation allowed, so that LLVM may vectorise), so results agree with numpy's to rounding:
+``tests/test_runtime_paths.py`` keeps the two paths' numbers within 1e-10 relative and their
+decisions equal.
 
-Data travel in a few flat arrays built once per run by :class:`KernelRun` (numba's call cost
-grows with the number of array arguments): ``par`` (constant floats: matrices, thresholds,
-replica coefficients, limits), ``ipar`` (constant integers and the offsets of the fields of
-``par`` and ``st``), ``st`` (the mutable state), ``inp`` (per-sample exogenous inputs: scaled
-sensor noise, reference, excitation, sensor-fault noise), ``io`` (what the caller read from
-JSBSim and the commands it gets back) and ``rec`` (one record row per sample).
+All data travel in two flat arrays built once per run by :class:`KernelRun`, because numba's
+call cost grows with every argument (7 arrays cost 0.95 us a call, 2 cost 0.37 us): ``buf``
+holds the fields of :data:`FIELDS` (the exchange buffer ``io`` with what the caller read from
+JSBSim and the commands it gets back, the mutable state, the constant matrices and
+coefficients, the per-sample inputs ``inp``: scaled sensor noise, reference, excitation,
+sensor-fault noise, and the record ``rec``, one row per sample); ``ipar`` holds the sample
+counter, the dimensions and switches, the offsets of those fields and the integer fields
+(channel of each segment, observer of each residual row, tracked outputs).
 """
 
 from __future__ import annotations
