@@ -616,7 +616,7 @@ def format_table(lines: Sequence[BenchLine]) -> str:
     rows = [("measurement", "value", "target", "met")]
     for ln in lines:
         v = f"{ln.value:,.3f}" if abs(ln.value) < 100 else f"{ln.value:,.0f}"
-        t = f"{ln.direction} {ln.target:,.3g}"
+        t = f"{ln.direction} {ln.target:,.4g}"
         rows.append((ln.name, f"{v} {ln.unit}", f"{t} {ln.unit}", "yes" if ln.met else "NO"))
     w = [max(len(r[i]) for r in rows) for i in range(4)]
     out = []
