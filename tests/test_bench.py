@@ -90,7 +90,7 @@ def test_cli_bench_prints_the_table(tmp_path, capsys):
     assert main(["bench", "--only", "linear", "--linear-runs", "6", "--linear-steps", "60",
                  "--baseline-runs", "2", "--quiet", "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "linear batch throughput" in text and "2e+03 runs/s" in text and "machine:" in text
+    assert "linear batch throughput" in text and ">= 2,000 runs/s" in text and "machine:" in text
     assert json.loads(out.read_text())["results"][0]["unit"] == "runs/s"
     with pytest.raises(SystemExit):
         main(["bench", "--help"])
