@@ -814,11 +814,17 @@ def _fly_linear(runs: Sequence[PlannedRun]) -> list[dict]:
     return run_linear_batch([r.scenario for r in runs], _design(runs[0]), twins=True)
 
 
+_FAILED_DESIGNS: set[tuple[str, str]] = set()
+
+
 def task_design(task: Task) -> tuple[str, str, Any] | None:
     """The design ``task`` flies, made here so a worker process need not: ``(cache, key,
     design)`` for :func:`fly_task`, or None if it cannot be made (the worker then tries and
     records the failure as the runs' rows)."""
     run = task.runs[0]
+    failed = (task.kind, run.batch_key)
+    if failed in _FAILED_DESIGNS:  # tried once already: do not trim a bad condition per task
+        return None
     try:
         if task.kind == "jsbsim":
             from .runner import cached_design, design_key
@@ -826,6 +832,7 @@ def task_design(task: Task) -> tuple[str, str, Any] | None:
             return "runner", design_key(run.scenario), cached_design(run.scenario)
         return "campaign", run.batch_key, _design(run)
     except Exception:  # noqa: BLE001 - the worker records it
+        _FAILED_DESIGNS.add(failed)
         return None
 
 
