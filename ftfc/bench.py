@@ -12,10 +12,13 @@ table (measured value, target, met or not) and returns it as a JSON-ready dict
 2. **linear campaign throughput** -- runs per second of ``n_runs`` paper-model runs of
    ``n_steps`` iterations with random faults, flown as one vectorised batch
    (:func:`ftfc.sim.linear.simulate_linear`), against :func:`baseline_run`, a straightforward
-   per-run, per-step loop doing the same maths, timed on a subset and scaled. Targets >= 2,000
-   runs/s and >= 50x the baseline. The baseline's decisions are checked against the batch's.
-3. **campaign scaling** -- wall time of a small JSBSim campaign (``ftfc campaign``, in a child
-   process) on 1 and on 2 workers. Target speed-up >= 1.7.
+   per-run, per-step loop doing the same maths, timed on a subset and scaled (alternated up to
+   three times, best of each). Targets >= 2,000 runs/s and >= 50x the baseline. The baseline's
+   decisions are checked against the batch's.
+3. **campaign scaling** -- wall time of a JSBSim campaign (``ftfc campaign``, in a child
+   process) on 1 and on 2 workers, alternated, best of each, the design made once untimed
+   (design cache); with the machine's own ceiling beside it (bare ``fdm.run()`` in one and in
+   two concurrent processes). Target speed-up >= 1.7.
 4. **memory** -- peak resident memory of a child process flying a 10,000-run linear campaign
    (rows streamed to ``runs.jsonl``). Target < 1 GB.
 
@@ -374,7 +377,8 @@ _DECISIONS = ("first_detection_step", "isolation_step", "isolated_fault", "accom
 
 
 def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
-                 scenario: str = "paper_sensor_fault") -> tuple[BenchLine, BenchLine]:
+                 scenario: str = "paper_sensor_fault", repeats: int = 3
+                 ) -> tuple[BenchLine, BenchLine]:
     """Vectorised runs per second, and their ratio to the per-run baseline."""
     from .runner import build_design
     from .scenarios import excitation_profile, noise_std, reference_profile
@@ -391,15 +395,20 @@ def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
     if ref is not None or exc is not None:
         raise BenchError(f"{sc.path}: the linear benchmark flies a scenario without reference or "
                          "excitation profile (the paper's)")
+    # baseline on an evenly spread subset, scaled to runs/s; batch and baseline alternated
+    # ``repeats`` times, best of each (a noisy neighbour slows both rather than one)
+    sub = sorted(set(np.linspace(0, n_runs - 1, max(1, min(baseline_runs, n_runs))).astype(int)))
+    t_batch = c_batch = t_base = math.inf
     with np.errstate(all="ignore"):
-        t0, c0 = time.perf_counter(), time.process_time()
-        batch = simulate_linear(design, specs, n_steps, record=False, **kw)
-        t_batch, c_batch = time.perf_counter() - t0, time.process_time() - c0
-        # baseline on an evenly spread subset, scaled to runs/s
-        sub = sorted(set(np.linspace(0, n_runs - 1, max(1, min(baseline_runs, n_runs))).astype(int)))
-        t0 = time.perf_counter()
-        base = [baseline_run(design, specs[i], n_steps, **kw) for i in sub]
-        t_base = time.perf_counter() - t0
+        for _ in range(max(1, repeats)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            batch = simulate_linear(design, specs, n_steps, record=False, **kw)
+            t, c = time.perf_counter() - t0, time.process_time() - c0
+            if t < t_batch:
+                t_batch, c_batch = t, c
+            t0 = time.perf_counter()
+            base = [baseline_run(design, specs[i], n_steps, **kw) for i in sub]
+            t_base = min(t_base, time.perf_counter() - t0)
     agree = sum(all(int(getattr(batch, key)[i]) == b[key] for key in _DECISIONS)
                 for i, b in zip(sub, base))
     rate = n_runs / t_batch
@@ -414,7 +423,7 @@ def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
               "diverged_runs": int(np.sum(batch.diverged)),
               "baseline_runs": len(sub), "baseline_time_s": t_base,
               "baseline_runs_per_s": base_rate,
-              "baseline_decisions_agree": f"{agree}/{len(sub)}"}
+              "baseline_decisions_agree": f"{agree}/{len(sub)}", "repeats": repeats}
     return (BenchLine("linear batch throughput", rate, "runs/s", 2000.0, ">=", common),
             BenchLine("linear batch / per-run baseline", rate / base_rate, "x", 50.0, ">=",
                       common))
@@ -681,7 +690,8 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
         if "linear" in only:
             say(f"linear batch: {linear_runs} runs x {linear_steps} iterations, baseline on "
                 f"{baseline_runs} runs")
-            lines.extend(bench_linear(scenarios, linear_runs, linear_steps, baseline_runs))
+            lines.extend(bench_linear(scenarios, linear_runs, linear_steps, baseline_runs,
+                                      repeats=min(repeats, 3)))
         if "scaling" in only:
             say(f"campaign scaling: {scaling_runs} JSBSim runs of {scaling_duration_s:g} s on 1 "
                 f"and 2 workers, x {scaling_repeats}")
