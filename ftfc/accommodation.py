@@ -263,6 +263,17 @@ class Supervisor:
             new_det = det[self.first_detection_step[det] < 0]
             self.first_detection_step[new_det] = k
         self.reconfigured_rows = self._none
+        if (self.window_steps and all_active and self.window_end.min() >= 0
+                and k < self.window_end.min()):
+            # Every run inside an open window that does not end now (the common case of a
+            # single JSBSim run deciding): only the window's union and maxima grow. The same
+            # as the general branch below, without its bookkeeping.
+            self.union |= fired
+            if norms is not None:
+                np.maximum(self.wmax, norms / self.threshold, out=self.wmax)
+            self.label = (np.full(len(self.window_end), -1) if self.rule == "directional"
+                          else self._match(self.union))
+            return self._none
         if self.window_steps:
             # Decision window: open at a detection, collect every residual that fires, decide
             # at its end on the union; a window that ends without a match closes unisolated.
