@@ -531,7 +531,7 @@ def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path,
 
 
 def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str],
-                         steps: int = 300_000) -> dict[str, Any]:
+                         steps: int = 300_000, repeats: int = 2) -> dict[str, Any]:
     """What the machine itself gives: bare ``fdm.run()`` of the composed B747 in one process,
     then in two processes at once (released together once both have loaded and trimmed); the
     throughput ratio is the ceiling of any 2-worker JSBSim speed-up here (shared caches, clock
@@ -564,10 +564,13 @@ def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str
             out.append(float(o.strip().splitlines()[-1]))
         return out
 
-    one = together(1)[0]
-    two = together(2)
-    return {"bare_jsbsim_steps": steps, "bare_1_process_s": one, "bare_2_processes_s": two,
-            "bare_jsbsim_2_process_speedup": 2.0 * one / max(two)}
+    ones, twos = [], []
+    for _ in range(max(1, repeats)):  # alternated, best of each
+        ones.append(together(1)[0])
+        twos.append(max(together(2)))
+    one, two = min(ones), min(twos)
+    return {"bare_jsbsim_steps": steps, "bare_1_process_s": ones,
+            "bare_2_processes_slower_s": twos, "bare_jsbsim_2_process_speedup": 2.0 * one / two}
 
 
 def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
@@ -588,7 +591,7 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
         twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder, cache))
     one = min(ones, key=lambda d: d["wall_process"])
     two = min(twos, key=lambda d: d["wall_process"])
-    ceiling = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps)
+    ceiling = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps, repeats)
     return BenchLine(
         "JSBSim campaign speed-up, 2 vs 1 workers", one["wall_process"] / two["wall_process"],
         "x", 1.7, ">=",
