@@ -66,3 +66,16 @@ def test_fingerprint_follows_the_code(tmp_path, monkeypatch):
         assert cache.fingerprint() != first
     finally:
         cache.fingerprint.cache_clear()
+
+
+def test_the_cache_keeps_a_bounded_number_of_designs(tmp_path, monkeypatch):
+    monkeypatch.setenv("FTFC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(cache, "MAX_FILES", 3)
+    import os
+
+    for i in range(5):
+        cache.store(str(i) * 64, i)
+        for f in (tmp_path / "designs").glob(f"{i}*.pkl"):  # distinct, increasing mtimes
+            os.utime(f, (1000.0 + i, 1000.0 + i))
+    assert len(list((tmp_path / "designs").glob("*.pkl"))) == 3
+    assert cache.load("4" * 64) == 4 and cache.load("0" * 64) is None  # oldest out

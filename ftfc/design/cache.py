@@ -102,5 +102,16 @@ def store(key: str, value: Any) -> None:
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
+        _prune(path.parent)
     except OSError:
         pass
+
+
+#: designs kept at most (oldest first out; each about 35 kB): every code change makes new ones
+MAX_FILES = 256
+
+
+def _prune(folder: Path) -> None:
+    files = sorted(folder.glob("*.pkl"), key=lambda p: p.stat().st_mtime)
+    for old in files[:max(0, len(files) - MAX_FILES)]:
+        old.unlink(missing_ok=True)
