@@ -221,6 +221,16 @@ class Supervisor:
                 out[i] = acts[0]
         return out
 
+    def rest(self, k: int, run: int = 0) -> tuple[bool, int]:
+        """After :meth:`step` at sample ``k``: ``(idle, quiet_until)`` of one run. ``idle``: a
+        later sample on which nothing fires would leave every state of this run as it is;
+        ``quiet_until``: inside a settling time with such a state, the samples before it
+        change nothing whatever fires (0 if not). Lets a single-run loop skip those steps."""
+        clean = bool(self.window_end[run] < 0 and self.cand_count[run] == 0
+                     and self.label[run] == -1 and not self.detected[run])
+        blanked = self.blank_until[run] > k + 1
+        return clean and not blanked, int(self.blank_until[run]) if clean and blanked else 0
+
     def monitor_sensors(self, primary: np.ndarray, redundant: np.ndarray) -> None:
         """Update the smoothed ``|primary - redundant|`` of every sensor pair (n_runs, p)."""
         d = np.abs(primary - redundant)

@@ -782,23 +782,12 @@ def _cut_tasks(spec: CampaignSpec, runs: Sequence[PlannedRun]) -> list[Task]:
 # ---------------------------------------------------------------------------------------------
 # flying a task (runs in the worker)
 # ---------------------------------------------------------------------------------------------
-_DESIGNS: OrderedDict[str, Any] = OrderedDict()
-_DESIGN_CACHE_SIZE = 16
-
-
 def _design(run: PlannedRun) -> Any:
-    """The run's closed-loop design, built once per batch key and process."""
-    from .runner import build_design
+    """The run's closed-loop design, built once per design and process
+    (:func:`ftfc.runner.cached_design`)."""
+    from .runner import cached_design
 
-    d = _DESIGNS.get(run.batch_key)
-    if d is None:
-        d = build_design(run.scenario)[0]
-        _DESIGNS[run.batch_key] = d
-        while len(_DESIGNS) > _DESIGN_CACHE_SIZE:
-            _DESIGNS.popitem(last=False)
-    else:
-        _DESIGNS.move_to_end(run.batch_key)
-    return d
+    return cached_design(run.scenario)[0]
 
 
 def _reason(exc: BaseException) -> str:
@@ -814,29 +803,27 @@ def _fly_linear(runs: Sequence[PlannedRun]) -> list[dict]:
     return run_linear_batch([r.scenario for r in runs], _design(runs[0]), twins=True)
 
 
-_FAILED_DESIGNS: set[tuple[str, str]] = set()
+_FAILED_DESIGNS: set[str] = set()
 
 
-def task_design(task: Task) -> tuple[str, str, Any] | None:
-    """The design ``task`` flies, made here so a worker process need not: ``(cache, key,
-    design)`` for :func:`fly_task`, or None if it cannot be made (the worker then tries and
-    records the failure as the runs' rows)."""
+def task_design(task: Task) -> tuple[str, Any] | None:
+    """The design ``task`` flies, made here so a worker process need not: ``(key, design)``
+    of :func:`ftfc.runner.cached_design` for :func:`fly_task`, or None if it cannot be made
+    (the worker then tries and records the failure as the runs' rows)."""
+    from .runner import cached_design, design_key
+
     run = task.runs[0]
-    failed = (task.kind, run.batch_key)
-    if failed in _FAILED_DESIGNS:  # tried once already: do not trim a bad condition per task
+    key = design_key(run.scenario)
+    if key in _FAILED_DESIGNS:  # tried once already: do not trim a bad condition per task
         return None
     try:
-        if task.kind == "jsbsim":
-            from .runner import cached_design, design_key
-
-            return "runner", design_key(run.scenario), cached_design(run.scenario)
-        return "campaign", run.batch_key, _design(run)
+        return key, cached_design(run.scenario)
     except Exception:  # noqa: BLE001 - the worker records it
-        _FAILED_DESIGNS.add(failed)
+        _FAILED_DESIGNS.add(key)
         return None
 
 
-def fly_task(task: Task, design: tuple[str, str, Any] | None = None) -> list[dict]:
+def fly_task(task: Task, design: tuple[str, Any] | None = None) -> list[dict]:
     """Fly one task and return one row per run, in the task's order.
 
     ``design``: the task's design as :func:`task_design` gives it (made by the parent process),
@@ -850,15 +837,9 @@ def fly_task(task: Task, design: tuple[str, str, Any] | None = None) -> list[dic
     # Divergence is detected and recorded by the loops; numpy's overflow warnings on the way
     # there would only flood the terminal.
     if design is not None:
-        cache, key, value = design
-        if cache == "runner":
-            from .runner import remember_design
+        from .runner import remember_design
 
-            remember_design(key, value)
-        elif key not in _DESIGNS:
-            _DESIGNS[key] = value
-            while len(_DESIGNS) > _DESIGN_CACHE_SIZE:
-                _DESIGNS.popitem(last=False)
+        remember_design(*design)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
         if task.kind == "jsbsim":

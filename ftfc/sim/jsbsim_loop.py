@@ -105,13 +105,7 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
                     limits=(max_bank, max_loss, h0, plant.aileron_rad, plant.rudder_rad))
     sup = run.supervisor
     layout = design.layout
-    ch_slices, start = [], 0
-    for n_ in layout.per_channel:
-        ch_slices.append(slice(start, start + n_))
-        start += n_
     channels = layout.channels
-    n_res = design.observers.n_observers
-    q = len(design.controller.reference_names)
 
     decisions: list[tuple[int, bool, int]] = []  # (k, detected, label) where the supervisor ran
     config_events: list[tuple[int, list[float], list[bool]]] = [
@@ -135,8 +129,8 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
         if code == CODE_DECIDE:
             if run.decide(k):  # reconfigured: the new allocation drives the actuators from now
                 g = np.asarray(run.gains)
-                for c, sl in zip(channels, ch_slices):
-                    plant.set_allocation(c, g[sl])
+                for i, c in enumerate(channels):
+                    plant.set_allocation(c, g[layout.channel_of == i])
                 config_events.append((k, run.gains, sup.sensor_switched[0].tolist()))
             decisions.append((k, run.detected, int(sup.label[0])))
             if k >= onset:
@@ -176,9 +170,9 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
             break
         if k >= N:
             break
-    series, extra, track = _series(run.rec, list(run.columns().values()), N, last, n_res,
-                                   layout.n_segments, q, decisions, config_events,
-                                   ref is not None)
+    d = run.dims
+    series, extra, track = _series(run.rec, list(run.columns().values()), N, last, d["no"],
+                                   d["S"], d["q"], decisions, config_events, ref is not None)
     peak_before, peak_after = run.state("peak_before"), run.state("peak_after")
     batch = BatchResult(
         dt=dt, n_steps=N,

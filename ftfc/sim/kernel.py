@@ -80,9 +80,9 @@ O_INT = O_F + len(FIELDS) + 1  # offsets of INT_FIELDS in ipar
 S_DT, S_ALPHA, S_MON, S_SMAG, S_BANK, S_LOSS, S_H0, S_AIL0, S_RUD0 = range(9)
 N_SCAL = 9
 # "misc": pending restart, filter started, supervisor idle, held stuck value, running tracking
-# sum, decided, quiet until (the supervisor changes nothing on the samples before it)
-M_PENDING, M_FSTART, M_IDLE, M_HELD, M_RUNSUM, M_DECIDED, M_QUIET = range(7)
-N_MISC = 7
+# sum, quiet until (the supervisor changes nothing on the samples before it)
+M_PENDING, M_FSTART, M_IDLE, M_HELD, M_RUNSUM, M_QUIET = range(6)
+N_MISC = 6
 # io: the JSBSim step's success, then what the caller read after it (the state of sample k
 # included), the S segment positions, then the m channel commands of sample k [rad]
 IO_OK, IO_BETA, IO_P, IO_R, IO_PHI, IO_H, IO_KCAS, IO_MACH, IO_AIL, IO_RUD = range(10)
@@ -331,7 +331,6 @@ def advance(buf, ipar):
             acc += row[j] * row[j]
     misc[M_RUNSUM] += acc * dt
     decided = (fired_any or misc[M_IDLE] == 0.0) and k >= misc[M_QUIET]
-    misc[M_DECIDED] = 1.0 if decided else 0.0
     return CODE_DECIDE if decided else CODE_OK
 
 
@@ -368,10 +367,10 @@ class KernelRun:
     def __init__(self, design, n_steps: int, trim, noise=None, reference=None, excitation=None,
                  sensor_fault=None, onset: int | None = None,
                  limits=(np.inf, np.inf, 0.0, 0.0, 0.0)) -> None:
+        from ..actuators import ActuatorDynamics
         from .runtime import FdiRuntime
 
         rt = FdiRuntime(design, 1)
-        self.runtime = rt
         self.supervisor = sup = rt.supervisor
         self.evaluator = ev = rt.evaluator
         obs = design.observers
@@ -387,7 +386,7 @@ class KernelRun:
         W = np.zeros((nr + nz, p + nz + m))
         W[:nr, :p], W[:nr, p:p + nz] = obs.My, -obs.Cz
         W[nr:, :p], W[nr:, p:p + nz], W[nr:, p + nz:] = obs.By, obs.Ad, obs.Bu
-        rep = _Replica(layout, design.dt)
+        rep = ActuatorDynamics(layout, design.dt, 1)  # the healthy replica's coefficients
         max_bank, max_loss, h0, ail0, rud0 = limits
         f_mag = 0.0 if sensor_fault is None else float(sensor_fault[2])
         scal = np.zeros(N_SCAL)
@@ -401,7 +400,7 @@ class KernelRun:
             "u0": np.broadcast_to(np.asarray(c.u0, dtype=float), (m,)),
             "thr": ev.threshold, "trim": np.asarray(trim, dtype=float),
             "ca": rep.ca, "cb": rep.cb, "max_step": rep.max_step, "lim": rep.limit,
-            "has_lag": rep.has_lag, "scal": scal}
+            "has_lag": rep.has_lag.astype(float), "scal": scal}
         sizes = {"io": IO_SEG + S + m, "z": nz, "zt": nz, "fz": nr, "lag_in": S, "lag_out": S,
                  "rate_out": S, "mism": S, "smism": p, "gains": S, "switched": p, "count": no,
                  "fired": no, "peak_before": no, "peak_after": no, "x_abs": 4, "expected": S,
@@ -450,7 +449,6 @@ class KernelRun:
         #: the arguments of :func:`advance`
         self.args = (self.buf, self.ipar)
         self.detected = self.isolated = False
-        self.reconfigured = False
 
     def columns(self) -> dict[str, int]:
         """Record columns in order, with their widths."""
@@ -495,37 +493,21 @@ class KernelRun:
         ev.fired = fired
         self.isolated = bool(sup.step(k, fired, norms).size)
         self.detected = bool(sup.detected[0])
-        self.reconfigured = bool(sup.reconfigured_rows.size)
+        reconfigured = bool(sup.reconfigured_rows.size)
         misc = v["misc"]
-        if self.reconfigured:
+        if reconfigured:
             misc[M_PENDING] = 1.0
             v["count"][:] = 0.0
             v["gains"][:] = sup.gains[0]
             v["switched"][:] = sup.sensor_switched[0]
-        # idle: a sample on which nothing fires would leave every supervisor state as it is;
-        # quiet: in a settling time (blanked samples) with that state, no sample changes it
-        clean = bool(sup.window_end[0] < 0 and sup.cand_count[0] == 0 and sup.label[0] == -1
-                     and not sup.detected[0])
-        blanked = sup.blank_until[0] > k + 1
-        misc[M_IDLE] = 1.0 if clean and not blanked else 0.0
-        misc[M_QUIET] = float(sup.blank_until[0]) if clean and blanked else 0.0
-        return self.reconfigured
+        idle, quiet_until = sup.rest(k)  # which later samples the supervisor may skip
+        misc[M_IDLE] = 1.0 if idle else 0.0
+        misc[M_QUIET] = float(quiet_until)
+        return reconfigured
 
     def _c_norm(self) -> int:
         d = self.dims
         return 4 * d["p"] + 2 * d["m"]
-
-
-class _Replica:
-    """The healthy actuator replica's coefficients (:class:`ftfc.actuators.ActuatorDynamics`)."""
-
-    def __init__(self, layout, dt: float) -> None:
-        from ..actuators import ActuatorDynamics
-
-        a = ActuatorDynamics(layout, dt, 1)
-        self.ideal, self.rate_limited = bool(a.ideal), bool(a.rate_limited)
-        self.ca, self.cb, self.max_step = a.ca, a.cb, a.max_step
-        self.limit, self.has_lag = a.limit, a.has_lag.astype(float)
 
 
 def warm_up() -> None:
