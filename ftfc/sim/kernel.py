@@ -462,11 +462,6 @@ class KernelRun:
         """A view of one field of the kernel's buffer (see :data:`FIELDS`)."""
         return self._view[name]
 
-    @property
-    def k(self) -> int:
-        """The sample the next :meth:`advance` computes."""
-        return int(self.ipar[I_K])
-
     def advance(self) -> int:
         """:func:`advance` on this run: finishes the last sample, computes the next."""
         return advance(self.buf, self.ipar)
