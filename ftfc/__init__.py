@@ -20,19 +20,19 @@ __version__ = "0.1.0"
 # The public names, imported on first use (PEP 562): `import ftfc` stays light, so a campaign
 # worker that only flies a design does not import the design tools (scipy.signal, control).
 _EXPORTS = {
-    "actuator_bank": "design.banks", "sensor_bank": "design.banks",
-    "stack_observers": "design.banks",
-    "ClosedLoopDesign": "design.closed_loop", "design_closed_loop": "design.closed_loop",
-    "export_design": "design.closed_loop",
-    "StateFeedback": "design.lqr", "lqr_design": "design.lqr", "state_feedback": "design.lqr",
-    "SignatureTable": "design.signature", "fault_signature": "design.signature",
-    "UIOInfo": "design.uio", "UnknownInputObserver": "design.uio", "design_uio": "design.uio",
-    "FaultSpec": "faults", "LinearModel": "models", "paper_model": "models",
-    "RunResult": "runner", "build_design": "runner", "run_linear_batch": "runner",
-    "run_scenario": "runner", "Scenario": "scenarios", "load_scenario": "scenarios",
-    "RunSpec": "sim.linear", "simulate_linear": "sim.linear",
+    "actuator_bank": "fdi.banks", "sensor_bank": "fdi.banks",
+    "stack_observers": "fdi.banks",
+    "ClosedLoopDesign": "ftc.closed_loop", "design_closed_loop": "ftc.closed_loop",
+    "export_design": "ftc.closed_loop",
+    "StateFeedback": "ftc.lqr", "lqr_design": "ftc.lqr", "state_feedback": "ftc.lqr",
+    "SignatureTable": "fdi.signature", "fault_signature": "fdi.signature",
+    "UIOInfo": "fdi.uio", "UnknownInputObserver": "fdi.uio", "design_uio": "fdi.uio",
+    "FaultSpec": "core.faults", "LinearModel": "core.models", "paper_model": "core.models",
+    "RunResult": "experiment.runner", "build_design": "experiment.runner", "run_linear_batch": "experiment.runner",
+    "run_scenario": "experiment.runner", "Scenario": "experiment.scenarios", "load_scenario": "experiment.scenarios",
+    "RunSpec": "loop.linear", "simulate_linear": "loop.linear",
 }
-_EXPORTS.update({name: "errors" for name in (
+_EXPORTS.update({name: "core.errors" for name in (
     "AircraftError", "CampaignError", "DesignError", "FtfcError", "LinearisationError",
     "ModelError", "ReportError", "ScenarioError", "SimulationError", "TrimError")})
 

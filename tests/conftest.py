@@ -1,4 +1,4 @@
-"""Test-session settings: the on-disk caches (aircraft compositions, ftfc.design.cache) go to
+"""Test-session settings: the on-disk caches (aircraft compositions, ftfc.experiment.cache) go to
 a temporary folder of this session, not the user's ~/.cache, so the suite neither reads designs
 made by other code nor leaves files behind. Set here, at import, so campaign worker processes
 inherit it.

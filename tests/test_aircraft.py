@@ -14,10 +14,10 @@ import re
 import numpy as np
 import pytest
 
-from ftfc import jsbsim_adapter as jsb
-from ftfc.aircraft import CHANNELS, compose_aircraft, load_stock, manifest_path
-from ftfc.errors import AircraftError
-from ftfc.trim import FlightCondition, trim
+from ftfc.plant.jsbsim import adapter as jsb
+from ftfc.plant.jsbsim.aircraft import CHANNELS, compose_aircraft, load_stock, manifest_path
+from ftfc.core.errors import AircraftError
+from ftfc.plant.jsbsim.trim import FlightCondition, trim
 
 COND = FlightCondition(20000, 300)
 

@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from ftfc.actuators import SegmentLayout
-from ftfc.design.banks import actuator_bank, sensor_bank, stack_observers
-from ftfc.design.closed_loop import design_closed_loop
-from ftfc.design.lqr import state_feedback
-from ftfc.design.signature import fault_signature
-from ftfc.errors import DesignError
-from ftfc.faults import FaultSpec
-from ftfc.models import PAPER_K_LQR, PAPER_U, LinearModel, paper_model, zoh
-from ftfc.sim.linear import RunSpec, simulate_linear
+from ftfc.core.actuators import SegmentLayout
+from ftfc.fdi.banks import actuator_bank, sensor_bank, stack_observers
+from ftfc.ftc.closed_loop import design_closed_loop
+from ftfc.ftc.lqr import state_feedback
+from ftfc.fdi.signature import fault_signature
+from ftfc.core.errors import DesignError
+from ftfc.core.faults import FaultSpec
+from ftfc.core.models import PAPER_K_LQR, PAPER_U, LinearModel, paper_model, zoh
+from ftfc.loop.linear import RunSpec, simulate_linear
 
 
 def test_sensor_bank_observer_j_ignores_output_j():

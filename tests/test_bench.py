@@ -1,4 +1,4 @@
-"""Smoke tests of ftfc.bench and `ftfc bench` on tiny sizes.
+"""Smoke tests of ftfc.bench.benchmarks and `ftfc bench` on tiny sizes.
 
 Benchmarks are not tests (issue #6): nothing here asserts a time or whether a speed target is
 met. The tests check that every benchmark runs, that the table and the JSON file say what was
@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftfc.bench import BenchError, baseline_run, random_fault_specs, run_benchmarks
-from ftfc.cli import main
-from ftfc.runner import build_design
-from ftfc.scenarios import load_scenario
-from ftfc.sim.linear import simulate_linear
+from ftfc.bench.benchmarks import BenchError, baseline_run, random_fault_specs, run_benchmarks
+from ftfc.cli.main import main
+from ftfc.experiment.runner import build_design
+from ftfc.experiment.scenarios import load_scenario
+from ftfc.loop.linear import simulate_linear
 
 ROOT = Path(__file__).resolve().parents[1]
 SC = ROOT / "scenarios"

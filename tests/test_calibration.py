@@ -1,4 +1,4 @@
-"""Tests of ftfc.calibration: the max-peak rule on hand-made peaks, the Gumbel false-alarm-rate
+"""Tests of ftfc.analysis.calibration: the max-peak rule on hand-made peaks, the Gumbel false-alarm-rate
 rule on peaks drawn from a known Gumbel distribution (fixed seed), error paths and the JSON file.
 """
 
@@ -14,7 +14,7 @@ import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ftfc.calibration import (
+from ftfc.analysis.calibration import (
     DEFAULT_MARGIN,
     MIN_RUNS_GUMBEL,
     THRESHOLDS_FORMAT,
@@ -22,7 +22,7 @@ from ftfc.calibration import (
     thresholds_for_false_alarm_rate,
     thresholds_from_peaks,
 )
-from ftfc.errors import CampaignError, ScenarioError
+from ftfc.core.errors import CampaignError, ScenarioError
 
 RESIDUALS = ["sensor:p", "actuator:rudder"]
 

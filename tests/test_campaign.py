@@ -1,4 +1,4 @@
-"""Tests of ftfc.campaign and the `ftfc campaign` / `ftfc calibrate` commands.
+"""Tests of ftfc.experiment.campaign and the `ftfc campaign` / `ftfc calibrate` commands.
 
 Tiny campaigns on the paper's linear model (a chunk of runs costs a fraction of a second) check
 the defining properties of the campaign machinery: the expansion is a function of the file
@@ -23,8 +23,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from ftfc.calibration import Thresholds
-from ftfc.campaign import (
+from ftfc.analysis.calibration import Thresholds
+from ftfc.experiment.campaign import (
     RUN_COLUMNS,
     ProgressBar,
     load_campaign,
@@ -32,9 +32,9 @@ from ftfc.campaign import (
     read_rows,
     run_campaign,
 )
-from ftfc.cli import main
-from ftfc.errors import CampaignError, ScenarioError
-from ftfc.metrics import REQUIRED_COLUMNS
+from ftfc.cli.main import main
+from ftfc.core.errors import CampaignError, ScenarioError
+from ftfc.analysis.metrics import REQUIRED_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"
@@ -403,7 +403,7 @@ def test_calibrate_writes_thresholds_above_every_peak(tmp_path, capsys):
     for name, d in th.details.items():
         assert th.values[name] == pytest.approx(1.5 * d["max_peak"], rel=1e-15)
     assert "-> " in capsys.readouterr().out
-    from ftfc.campaign import calibrate
+    from ftfc.experiment.campaign import calibrate
 
     th2, path, table = calibrate(sc, 30, false_alarm_per_hour=0.01, output=tmp_path / "g.json",
                                  workers=1, progress=False)
@@ -418,7 +418,7 @@ def test_calibrate_writes_thresholds_above_every_peak(tmp_path, capsys):
 
 
 def test_calibrate_errors(tmp_path):
-    from ftfc.campaign import calibrate
+    from ftfc.experiment.campaign import calibrate
 
     with pytest.raises(ScenarioError, match="thresholds_file"):
         calibrate(PAPER, 3, workers=1, progress=False)  # no file named, no -o

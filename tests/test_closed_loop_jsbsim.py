@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftfc.runner import run_scenario
-from ftfc.scenarios import load_scenario
+from ftfc.experiment.runner import run_scenario
+from ftfc.experiment.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SC = ROOT / "scenarios"
@@ -106,8 +106,8 @@ def test_linear_twin_is_one_key_apart():
 
 @pytest.mark.parametrize("kind, magnitude_deg", [("bias", 2.0), ("drift", 1.0), ("stuck", 0.0)])
 def test_jsbsim_sensor_faults_match_the_fault_table(kind, magnitude_deg):
-    # The JSBSim loop applies sensor faults in its compiled kernel (ftfc.sim.kernel); without
-    # noise the primary reading minus the true value must be exactly the ftfc.faults definition.
+    # The JSBSim loop applies sensor faults in its compiled kernel (ftfc.loop.kernel); without
+    # noise the primary reading minus the true value must be exactly the ftfc.core.faults definition.
     sc = load_scenario(SC / "b747_beta_bias.toml").with_overrides({
         "simulation.duration_s": 32.0, "sensors.noise_std_deg": None,
         "faults.0.kind": kind, "faults.0.magnitude_deg": magnitude_deg,

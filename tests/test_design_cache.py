@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ftfc.design import cache
-from ftfc.scenarios import load_scenario
+from ftfc.experiment import cache
+from ftfc.experiment.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,7 +34,7 @@ def test_cache_off(tmp_path, monkeypatch):
 
 
 def test_b747_design_from_the_cache_equals_a_fresh_one(tmp_path, monkeypatch):
-    from ftfc import runner
+    from ftfc.experiment import runner
 
     monkeypatch.setenv("FTFC_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(runner, "_DESIGN_CACHE", {})

@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from ftfc.accommodation import AccommodationSettings, Supervisor, redistribute
-from ftfc.actuators import SegmentLayout
-from ftfc.design.banks import actuator_bank, sensor_bank
-from ftfc.design.signature import fault_signature
-from ftfc.errors import ScenarioError
-from ftfc.evaluation import EvaluationSettings, ResidualEvaluator, ResidualFilter
-from ftfc.models import paper_model
+from ftfc.core.settings import AccommodationSettings, EvaluationSettings
+from ftfc.ftc.accommodation import Supervisor, redistribute
+from ftfc.core.actuators import SegmentLayout
+from ftfc.fdi.banks import actuator_bank, sensor_bank
+from ftfc.fdi.signature import fault_signature
+from ftfc.core.errors import ScenarioError
+from ftfc.fdi.evaluation import ResidualEvaluator, ResidualFilter
+from ftfc.core.models import paper_model
 
 
 @pytest.fixture(scope="module")
@@ -176,8 +177,8 @@ def test_directional_rule_with_the_sensor_comparison(sig):
 def test_sensor_comparison_threshold_follows_the_noise():
     from pathlib import Path
 
-    from ftfc.runner import _sensor_monitor_threshold, build_model
-    from ftfc.scenarios import DEG, load_scenario
+    from ftfc.experiment.runner import _sensor_monitor_threshold, build_model
+    from ftfc.experiment.scenarios import DEG, load_scenario
 
     root = Path(__file__).resolve().parents[1]
     sc = load_scenario(root / "scenarios/paper_sensor_fault.toml")

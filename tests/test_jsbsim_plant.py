@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 
-from ftfc.aircraft import compose_aircraft
-from ftfc.errors import SimulationError
-from ftfc.sim.jsbsim_plant import HoldGains, JsbsimPlant, Turbulence
-from ftfc.trim import FlightCondition
+from ftfc.plant.jsbsim.aircraft import compose_aircraft
+from ftfc.core.errors import SimulationError
+from ftfc.plant.jsbsim.plant import HoldGains, JsbsimPlant, Turbulence
+from ftfc.plant.jsbsim.trim import FlightCondition
 
 COND = FlightCondition(20000, 300)
 

@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftfc import jsbsim_adapter as jsb
-from ftfc.aircraft import compose_aircraft
-from ftfc.linearise import linearise_lateral, linearise_longitudinal
-from ftfc.models import LinearModel
-from ftfc.trim import FlightCondition, trim
+from ftfc.plant.jsbsim import adapter as jsb
+from ftfc.plant.jsbsim.aircraft import compose_aircraft
+from ftfc.plant.jsbsim.linearise import linearise_lateral, linearise_longitudinal
+from ftfc.core.models import LinearModel
+from ftfc.plant.jsbsim.trim import FlightCondition, trim
 
 COND = FlightCondition(20000, 300)
 # JSBSIM_NOTES.md, 20,000 ft / 300 KCAS, gear up, yaw damper ON
@@ -114,12 +114,12 @@ def test_longitudinal_model(cache):
 
 def test_cli_linearize_writes_a_model_file(tmp_path, monkeypatch, capsys):
     """``ftfc linearize`` handler: writes A, B, names, units, trim and the FGLinearization
-    deviation; a wrong suffix is a LinearisationError (an FtfcError: exit 2 in ftfc.cli)."""
+    deviation; a wrong suffix is a LinearisationError (an FtfcError: exit 2 in ftfc.cli.main)."""
     import argparse
 
-    from ftfc.cli_jsbsim import register_linearize
-    from ftfc.errors import LinearisationError
-    from ftfc.models import load_arrays
+    from ftfc.cli.jsbsim import register_linearize
+    from ftfc.core.errors import LinearisationError
+    from ftfc.core.models import load_arrays
 
     monkeypatch.setenv("FTFC_CACHE_DIR", str(tmp_path))
     parser = argparse.ArgumentParser(prog="ftfc")

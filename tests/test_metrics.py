@@ -1,4 +1,4 @@
-"""Tests of ftfc.metrics: per-run metrics on hand-made decision series, aggregates on a hand-made
+"""Tests of ftfc.analysis.metrics: per-run metrics on hand-made decision series, aggregates on a hand-made
 per-run table with known counts, and the exact intervals against their closed forms.
 
 Tolerances: times built as k * dt carry round-off of a few ulp of the time (~1e-15 s at t ~ 1 s),
@@ -19,8 +19,8 @@ import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ftfc.errors import CampaignError, FtfcError, ScenarioError
-from ftfc.metrics import (
+from ftfc.core.errors import CampaignError, FtfcError, ScenarioError
+from ftfc.analysis.metrics import (
     AGGREGATES_FORMAT,
     REQUIRED_COLUMNS,
     RunMetrics,

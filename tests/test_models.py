@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ftfc.errors import ModelError
-from ftfc.models import PAPER_A, PAPER_B, LinearModel, paper_model, zoh
+from ftfc.core.errors import ModelError
+from ftfc.core.models import PAPER_A, PAPER_B, LinearModel, paper_model, zoh
 
 
 def test_zoh_scalar_closed_form():

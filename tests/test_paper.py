@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import scipy.io
 
-from ftfc.metrics import summarise_decisions
-from ftfc.results import read_run, write_run
-from ftfc.runner import run_scenario
-from ftfc.scenarios import load_scenario
+from ftfc.analysis.metrics import summarise_decisions
+from ftfc.experiment.results import read_run, write_run
+from ftfc.experiment.runner import run_scenario
+from ftfc.experiment.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -97,7 +97,7 @@ def test_summary_and_files(sensor_case, tmp_path):
 
 
 def test_step_metrics_agree_with_time_series_metrics(sensor_case, actuator_case):
-    # The runner derives metrics from decision steps; ftfc.metrics from whole time series. Fed
+    # The runner derives metrics from decision steps; ftfc.analysis.metrics from whole time series. Fed
     # the isolation events as a label series, both must give the same numbers.
     for case in (sensor_case, actuator_case):
         s, ts = case.summary, case.timeseries

@@ -1,4 +1,4 @@
-"""Tests of ftfc.report and the `ftfc report` / `ftfc compare` commands.
+"""Tests of ftfc.report.report and the `ftfc report` / `ftfc compare` commands.
 
 The reports only read stored results, so the tests first store some: a tiny linear-mode campaign
 on the paper's model (two airspeeds, fault-free runs, two sensor-bias magnitudes, a float, a
@@ -22,10 +22,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ftfc.campaign import run_campaign
-from ftfc.cli import main
-from ftfc.errors import ReportError
-from ftfc.report import (
+from ftfc.experiment.campaign import run_campaign
+from ftfc.cli.main import main
+from ftfc.core.errors import ReportError
+from ftfc.report.report import (
     FIGURES_DIR,
     HTML_NAME,
     JSON_NAME,
@@ -38,8 +38,8 @@ from ftfc.report import (
     residual_floor,
     signal_mismatch,
 )
-from ftfc.results import read_run
-from ftfc.scenarios import load_scenario
+from ftfc.experiment.results import read_run
+from ftfc.experiment.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"

@@ -1,4 +1,4 @@
-"""The compiled single-run kernel (ftfc.sim.kernel, used by the JSBSim loop) against the batch
+"""The compiled single-run kernel (ftfc.loop.kernel, used by the JSBSim loop) against the batch
 runtime (FdiRuntime and Sensors, used by linear mode): same inputs, the same numbers to rounding
 and the same decisions.
 
@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftfc.runner import build_design
-from ftfc.scenarios import load_scenario
-from ftfc.sim.kernel import CODE_DECIDE, CODE_OK, IO_BETA, IO_SEG, KernelRun
-from ftfc.sim.runtime import FdiRuntime
+from ftfc.experiment.runner import build_design
+from ftfc.experiment.scenarios import load_scenario
+from ftfc.loop.kernel import CODE_DECIDE, CODE_OK, IO_BETA, IO_SEG, KernelRun
+from ftfc.loop.runtime import FdiRuntime
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,7 +77,7 @@ def test_kernel_equals_batch_path(overrides):
 
 def test_kernel_replica_equals_actuator_dynamics():
     """The kernel's healthy replica is ActuatorDynamics (lag, rate limit, clip) sample by sample."""
-    from ftfc.actuators import ActuatorDynamics
+    from ftfc.core.actuators import ActuatorDynamics
 
     sc = load_scenario(ROOT / "scenarios/b747_nominal.toml")
     design, _ = build_design(sc)

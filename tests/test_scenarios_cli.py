@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from ftfc.errors import ScenarioError
-from ftfc.scenarios import load_scenario, reference_profile
+from ftfc.core.errors import ScenarioError
+from ftfc.experiment.scenarios import load_scenario, reference_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = (ROOT / "scenarios/paper_sensor_fault.toml").read_text()

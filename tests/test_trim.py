@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from ftfc import jsbsim_adapter as jsb
-from ftfc.aircraft import compose_aircraft
-from ftfc.errors import FtfcError, TrimError
-from ftfc.trim import FlightCondition, TrimPoint, trim
+from ftfc.plant.jsbsim import adapter as jsb
+from ftfc.plant.jsbsim.aircraft import compose_aircraft
+from ftfc.core.errors import FtfcError, TrimError
+from ftfc.plant.jsbsim.trim import FlightCondition, TrimPoint, trim
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_cli_trim_prints_degrees_with_units(tmp_path, monkeypatch, capsys):
     """``ftfc trim`` handler: prints the trimmed state, angles in degrees, units labelled."""
     import argparse
 
-    from ftfc.cli_jsbsim import register_trim
+    from ftfc.cli.jsbsim import register_trim
 
     monkeypatch.setenv("FTFC_CACHE_DIR", str(tmp_path))
     parser = argparse.ArgumentParser(prog="ftfc")

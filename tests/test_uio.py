@@ -11,9 +11,9 @@ import scipy.integrate
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ftfc.design.uio import design_uio
-from ftfc.errors import DesignError
-from ftfc.models import PAPER_A, PAPER_B
+from ftfc.fdi.uio import design_uio
+from ftfc.core.errors import DesignError
+from ftfc.core.models import PAPER_A, PAPER_B
 
 # Tolerances: the design is a handful of O(1..100) matrix products and one pole placement; the
 # identities hold to round-off, 1e-8 relative to the matrix sizes leaves ample room.
@@ -171,7 +171,7 @@ def test_dependent_columns_of_E_use_its_column_space():
 
 
 def test_discrete_time_design_is_schur():
-    from ftfc.models import zoh
+    from ftfc.core.models import zoh
 
     Ad, Bd = zoh(PAPER_A, PAPER_B, 0.01)
     obs, info = design_uio(Ad, np.eye(4), Bd[:, [0]], [np.exp(-0.1)] * 4, dt=0.01)

@@ -1,0 +1,922 @@
+"""Metrics of fault detection, isolation and accommodation, per run and over a campaign.
+
+A run's per-step decisions (the *detected* flag after persistence and the *isolated* label, see
+eq. (22) and (27) of the paper for the logic that produces them) become its metrics in exactly one
+place, :func:`summarise_decisions`. The campaign stores one row per run (the run's seed,
+configuration and status, plus the fields of :class:`RunMetrics`); the aggregate functions below
+only read that table:
+
+- :func:`confusion_matrix`: true component x isolated component, counts;
+- :func:`detection_delay_percentiles`: detection delay [s] percentiles;
+- :func:`false_alarm_rate`: false alarms per flight hour, exact Poisson (Garwood) interval;
+- :func:`missed_detection_rate`: the detectability curve, exact binomial (Clopper-Pearson) interval;
+- :func:`isolation_accuracy`: correct isolations, exact binomial interval;
+- :func:`by_flight_condition`: the main rates per (altitude, calibrated airspeed);
+- :func:`failed_runs`: the runs that did not finish with status ``"ok"``.
+
+Only runs with status ``"ok"`` enter the rates: a diverged or crashed run has no meaningful
+decisions after it failed, and counting it either way would bias the rates. Failed runs are listed
+by :func:`failed_runs` instead. :func:`aggregate` bundles all tables (split by ``mode``, since the
+linear and JSBSim runs use different plants and thresholds) and :func:`write_aggregates` stores
+them as CSV and as one JSON file.
+
+Times are in s, rates per flight hour [1/h], altitudes in ft, speeds in kt (KCAS).
+
+References
+----------
+.. [1] F. Garwood, "Fiducial limits for the Poisson distribution", Biometrika 28, 1936.
+.. [2] C. J. Clopper, E. S. Pearson, "The use of confidence or fiducial limits illustrated in the
+   case of the binomial", Biometrika 26, 1934.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ftfc.core.errors import CampaignError, FtfcError, ScenarioError
+
+__all__ = [
+    "RunMetrics",
+    "summarise_decisions",
+    "tracking_ratio",
+    "REQUIRED_COLUMNS",
+    "FAULT_KINDS",
+    "RUN_STATUSES",
+    "NO_COMPONENT",
+    "garwood_interval",
+    "clopper_pearson_interval",
+    "confusion_matrix",
+    "detection_delay_percentiles",
+    "false_alarm_rate",
+    "missed_detection_rate",
+    "isolation_accuracy",
+    "by_flight_condition",
+    "failed_runs",
+    "aggregate",
+    "write_aggregates",
+    "AGGREGATES_FORMAT",
+]
+
+#: Label of "no component": the true component of a fault-free run, and the isolated component of
+#: a run that never isolated (in the tables; :class:`RunMetrics` uses ``""`` for the latter).
+NO_COMPONENT = "none"
+
+#: Fault kinds a run can carry; ``"none"`` is a fault-free run.
+FAULT_KINDS = ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover")
+
+#: Final states of a run; only ``"ok"`` runs enter the rates.
+RUN_STATUSES = ("ok", "diverged", "error")
+
+#: Format tag of the JSON written by :func:`write_aggregates`.
+AGGREGATES_FORMAT = "ftfc-aggregates/1"
+
+# Sample times built as k*dt may miss the onset time by round-off; a sample within this much of
+# the onset counts as being at the onset. Far below any simulation step (>= 1e-4 s).
+_TIME_TOL_S = 1e-9
+
+
+# --------------------------------------------------------------------------------------------
+# Per run
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Detection, isolation and accommodation metrics of one run.
+
+    Times are simulation times [s] and NaN when the event did not happen; delays [s] are measured
+    from the fault onset and are NaN for fault-free runs.
+
+    Attributes
+    ----------
+    first_detection_time_s : float
+        First step with the detected flag set, at any time [s].
+    detected : bool
+        The fault was detected: the detected flag is set at some step at or after the onset.
+        Always False for a fault-free run (a detection there is a false alarm).
+    detected_time_s : float
+        First step at or after the onset with the detected flag set [s].
+    detection_delay_s : float
+        ``detected_time_s - onset`` [s], never negative.
+    isolated_component : str
+        First non-empty isolated label at or after the onset (in a fault-free run, at any time);
+        ``""`` if none. The first decision counts because accommodation acts on it.
+    isolated_time_s : float
+        Step of that first label [s].
+    isolation_delay_s : float
+        ``isolated_time_s - onset`` [s].
+    isolation_correct : bool
+        ``isolated_component`` equals the true component; in a fault-free run, True when nothing
+        was ever isolated.
+    false_alarm : bool
+        A detection before the onset, or any detection in a fault-free run.
+    false_alarm_time_s : float
+        First such detection [s].
+    missed_detection : bool
+        A faulty run with no detection at or after the onset.
+    accommodated_time_s : float
+        Time accommodation happened [s], as reported by the run.
+    """
+
+    first_detection_time_s: float
+    detected: bool
+    detected_time_s: float
+    detection_delay_s: float
+    isolated_component: str
+    isolated_time_s: float
+    isolation_delay_s: float
+    isolation_correct: bool
+    false_alarm: bool
+    false_alarm_time_s: float
+    missed_detection: bool
+    accommodated_time_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Fields as a plain dict (field name -> value), ready for a row of the per-run table."""
+        return asdict(self)
+
+
+def _time_vector(t_s: Any, what: str) -> np.ndarray:
+    t = np.asarray(t_s, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise FtfcError(
+            f"{what}: t_s must be a non-empty 1-D array of times [s], got shape {t.shape}; "
+            "pass one time per step"
+        )
+    if not np.all(np.isfinite(t)):
+        raise FtfcError(f"{what}: t_s has non-finite entries; pass finite times [s]")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        k = int(np.argmin(np.diff(t) > 0))
+        raise FtfcError(
+            f"{what}: t_s must increase strictly, but t_s[{k + 1}] = {t[k + 1]} <= "
+            f"t_s[{k}] = {t[k]}; pass the steps in time order without repeats"
+        )
+    return t
+
+
+def _same_length(name: str, arr: np.ndarray, n: int, what: str) -> None:
+    if arr.ndim != 1 or arr.shape[0] != n:
+        raise FtfcError(
+            f"{what}: {name} must be 1-D with one entry per step ({n}), got shape {arr.shape}"
+        )
+
+
+def _optional_time(name: str, value: float | None, what: str) -> float:
+    """None or NaN -> NaN; anything else must be a finite number."""
+    if value is None:
+        return math.nan
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise FtfcError(f"{what}: {name} must be a time [s] or None, got {value!r}") from None
+    if math.isinf(v):
+        raise FtfcError(f"{what}: {name} is infinite; pass a finite time [s] or None")
+    return v
+
+
+def summarise_decisions(
+    t_s: Any,
+    detected: Any,
+    isolated: Any,
+    onset_time_s: float | None,
+    true_component: str,
+    accommodated_time_s: float | None = None,
+) -> RunMetrics:
+    """Turn one run's per-step decisions into its :class:`RunMetrics`.
+
+    Parameters
+    ----------
+    t_s : array_like of float, shape (n,)
+        Step times [s], strictly increasing.
+    detected : array_like of bool, shape (n,)
+        Detected flag per step (some residual over its threshold, after persistence).
+    isolated : array_like of str, shape (n,)
+        Isolated component per step, ``""`` when the isolation logic names none.
+    onset_time_s : float or None
+        Fault onset [s]; None (or NaN) for a fault-free run. It may lie outside ``t_s``: then the
+        whole run is before (or after) the onset.
+    true_component : str
+        Component the fault hits (``"p"``, ``"rudder"``, ...), or ``"none"`` for a fault-free run.
+    accommodated_time_s : float or None, optional
+        Time accommodation happened [s], None (or NaN) if it did not.
+
+    Returns
+    -------
+    RunMetrics
+
+    Raises
+    ------
+    FtfcError
+        Arrays of the wrong shape, dtype or length, non-increasing times, or an onset that
+        disagrees with ``true_component`` (a fault-free run has no onset, a faulty run has one).
+
+    Notes
+    -----
+    A sample counts as "at the onset" when it is within 1e-9 s of it, so that times built as
+    ``k * dt`` do not miss the onset by round-off. A detection latched from a false alarm before
+    the onset and still set at the onset counts as a detection at the onset (delay 0); such runs
+    also carry ``false_alarm=True``, so they can be told apart in the table.
+    """
+    what = "summarise_decisions"
+    t = _time_vector(t_s, what)
+    n = t.size
+    det = np.asarray(detected)
+    if det.dtype != bool:
+        raise FtfcError(
+            f"{what}: detected must be a boolean array, got dtype {det.dtype}; "
+            "pass the detected flag per step as bool"
+        )
+    _same_length("detected", det, n, what)
+    iso = np.asarray(isolated, dtype=object)
+    _same_length("isolated", iso, n, what)
+    bad = [k for k, v in enumerate(iso) if not isinstance(v, str)]
+    if bad:
+        raise FtfcError(
+            f"{what}: isolated must hold strings ('' for none), but entry {bad[0]} is "
+            f"{iso[bad[0]]!r}"
+        )
+    if not isinstance(true_component, str) or not true_component:
+        raise FtfcError(
+            f"{what}: true_component must be a component name or 'none', got {true_component!r}"
+        )
+    onset = _optional_time("onset_time_s", onset_time_s, what)
+    fault_free = math.isnan(onset)
+    if fault_free != (true_component == NO_COMPONENT):
+        raise FtfcError(
+            f"{what}: true_component={true_component!r} with onset_time_s={onset_time_s!r}; "
+            "a fault-free run has true_component 'none' and no onset, a faulty run has both"
+        )
+    accommodated = _optional_time("accommodated_time_s", accommodated_time_s, what)
+
+    nan = math.nan
+    det_idx = np.flatnonzero(det)
+    first_detection = float(t[det_idx[0]]) if det_idx.size else nan
+    named = np.array([bool(v) for v in iso], dtype=bool)
+
+    if fault_free:
+        iso_idx = np.flatnonzero(named)
+        isolated_component = str(iso[iso_idx[0]]) if iso_idx.size else ""
+        return RunMetrics(
+            first_detection_time_s=first_detection,
+            detected=False,
+            detected_time_s=nan,
+            detection_delay_s=nan,
+            isolated_component=isolated_component,
+            isolated_time_s=float(t[iso_idx[0]]) if iso_idx.size else nan,
+            isolation_delay_s=nan,
+            isolation_correct=isolated_component == "",
+            false_alarm=bool(det_idx.size),
+            false_alarm_time_s=first_detection,
+            missed_detection=False,
+            accommodated_time_s=accommodated,
+        )
+
+    after = t >= onset - _TIME_TOL_S
+    post_det = np.flatnonzero(det & after)
+    pre_det = np.flatnonzero(det & ~after)
+    post_iso = np.flatnonzero(named & after)
+    detected_time = float(t[post_det[0]]) if post_det.size else nan
+    isolated_time = float(t[post_iso[0]]) if post_iso.size else nan
+    isolated_component = str(iso[post_iso[0]]) if post_iso.size else ""
+    return RunMetrics(
+        first_detection_time_s=first_detection,
+        detected=bool(post_det.size),
+        detected_time_s=detected_time,
+        # max(0, .) only absorbs the round-off tolerance above
+        detection_delay_s=max(0.0, detected_time - onset) if post_det.size else nan,
+        isolated_component=isolated_component,
+        isolated_time_s=isolated_time,
+        isolation_delay_s=max(0.0, isolated_time - onset) if post_iso.size else nan,
+        isolation_correct=isolated_component == true_component,
+        false_alarm=bool(pre_det.size),
+        false_alarm_time_s=float(t[pre_det[0]]) if pre_det.size else nan,
+        missed_detection=not post_det.size,
+        accommodated_time_s=accommodated,
+    )
+
+
+def tracking_ratio(t_s: Any, error: Any, error_reference: Any, t_from_s: float | None) -> float:
+    """Accommodation quality: RMS tracking error after ``t_from_s`` relative to a reference run.
+
+    ``RMS(error[t >= t_from_s]) / RMS(error_reference[t >= t_from_s])``, where ``error`` is the
+    faulty run's bank-angle tracking error and ``error_reference`` the same seed's fault-free run
+    on the same time grid. 1 means "as good as without the fault".
+
+    Parameters
+    ----------
+    t_s : array_like of float, shape (n,)
+        Step times [s], strictly increasing, shared by both runs.
+    error, error_reference : array_like of float, shape (n,)
+        Tracking errors [rad] (any unit, the same for both).
+    t_from_s : float or None
+        Start of the window [s], typically the accommodation time.
+
+    Returns
+    -------
+    float
+        The ratio [-]. Degenerate cases, chosen so the value can sit in the per-run table:
+
+        - NaN if ``t_from_s`` is None or NaN (never accommodated) or the window holds no sample
+          (accommodation at or after the end of the run): there is nothing to judge;
+        - 1.0 if both RMS values are exactly zero (both track perfectly);
+        - ``inf`` if only the reference RMS is zero.
+
+    Raises
+    ------
+    FtfcError
+        Shapes or lengths disagree, times do not increase, or the errors are not finite.
+    """
+    what = "tracking_ratio"
+    t = _time_vector(t_s, what)
+    e = np.asarray(error, dtype=float)
+    e_ref = np.asarray(error_reference, dtype=float)
+    _same_length("error", e, t.size, what)
+    _same_length("error_reference", e_ref, t.size, what)
+    if not (np.all(np.isfinite(e)) and np.all(np.isfinite(e_ref))):
+        raise FtfcError(
+            f"{what}: error and error_reference must be finite; a diverged run has no tracking "
+            "ratio, mark it failed instead"
+        )
+    t_from = _optional_time("t_from_s", t_from_s, what)
+    if math.isnan(t_from):
+        return math.nan
+    window = t >= t_from - _TIME_TOL_S
+    if not window.any():
+        return math.nan
+    rms = float(np.sqrt(np.mean(e[window] ** 2)))
+    rms_ref = float(np.sqrt(np.mean(e_ref[window] ** 2)))
+    if rms_ref == 0.0:
+        return 1.0 if rms == 0.0 else math.inf
+    return rms / rms_ref
+
+
+# --------------------------------------------------------------------------------------------
+# Exact intervals
+# --------------------------------------------------------------------------------------------
+
+
+def _check_confidence(confidence: float) -> float:
+    c = float(confidence)
+    if not 0.0 < c < 1.0:
+        raise ScenarioError(
+            f"confidence level {confidence!r} is outside (0, 1); use e.g. 0.95 for a 95 % interval"
+        )
+    return c
+
+
+def garwood_interval(events: int, exposure: float, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact two-sided confidence interval of a Poisson rate (Garwood [1]_).
+
+    ``lower = chi2.ppf(a/2, 2k) / (2T)`` (0 for k = 0) and ``upper = chi2.ppf(1 - a/2, 2k + 2) /
+    (2T)`` with ``a = 1 - confidence``, k events and exposure T. For k = 0 the upper bound is
+    ``-ln(a/2) / T``, finite.
+
+    Parameters
+    ----------
+    events : int
+        Number of events, >= 0.
+    exposure : float
+        Exposure (e.g. flight hours [h]); the rate is per unit of it. NaN bounds if 0.
+    confidence : float, optional
+        Two-sided confidence level, default 0.95.
+
+    Returns
+    -------
+    (float, float)
+        Lower and upper bound of the rate [1/unit of exposure].
+    """
+    c = _check_confidence(confidence)
+    k = int(events)
+    if k < 0 or not exposure >= 0:
+        raise FtfcError(
+            f"garwood_interval: events={events}, exposure={exposure}; both must be >= 0"
+        )
+    if exposure == 0:
+        return math.nan, math.nan
+    a = 1.0 - c
+    import scipy.stats  # here: the per-run metrics of a campaign worker do not need it
+
+    lower = 0.0 if k == 0 else float(scipy.stats.chi2.ppf(a / 2, 2 * k)) / (2 * exposure)
+    upper = float(scipy.stats.chi2.ppf(1 - a / 2, 2 * k + 2)) / (2 * exposure)
+    return lower, upper
+
+
+def clopper_pearson_interval(
+    successes: int, trials: int, confidence: float = 0.95
+) -> tuple[float, float]:
+    """Exact two-sided confidence interval of a binomial proportion (Clopper-Pearson [2]_).
+
+    ``lower = beta.ppf(a/2, k, n - k + 1)`` (0 for k = 0), ``upper = beta.ppf(1 - a/2, k + 1,
+    n - k)`` (1 for k = n), ``a = 1 - confidence``. NaN bounds for n = 0.
+    """
+    c = _check_confidence(confidence)
+    k, n = int(successes), int(trials)
+    if not 0 <= k <= n:
+        raise FtfcError(f"clopper_pearson_interval: need 0 <= successes <= trials, got {k}, {n}")
+    if n == 0:
+        return math.nan, math.nan
+    a = 1.0 - c
+    import scipy.stats
+
+    lower = 0.0 if k == 0 else float(scipy.stats.beta.ppf(a / 2, k, n - k + 1))
+    upper = 1.0 if k == n else float(scipy.stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    return lower, upper
+
+
+# --------------------------------------------------------------------------------------------
+# Per-run table
+# --------------------------------------------------------------------------------------------
+
+#: Columns the per-run table must have (the run's identity and configuration, then RunMetrics).
+REQUIRED_COLUMNS = (
+    "run_id",
+    "seed",
+    "mode",
+    "altitude_ft",
+    "kcas",
+    "fault_class",
+    "fault_kind",
+    "fault_component",
+    "fault_magnitude",
+    "onset_time_s",
+    "duration_s",
+    "status",
+    *RunMetrics.__dataclass_fields__,
+)
+
+_BOOL_COLUMNS = ("detected", "isolation_correct", "false_alarm", "missed_detection")
+
+
+def _as_bool(series: pd.Series, name: str) -> pd.Series:
+    mapping = {True: True, False: False, "True": True, "False": False, "true": True,
+               "false": False, 1: True, 0: False}
+    try:
+        out = series.map(lambda v: mapping[v.item() if hasattr(v, "item") else v])
+    except (KeyError, TypeError) as exc:
+        raise CampaignError(
+            f"per-run table: column {name!r} must be boolean, found {exc.args[0]!r}; "
+            "store the RunMetrics fields as produced by summarise_decisions"
+        ) from None
+    return out.astype(bool)
+
+
+def _prepare(df: pd.DataFrame) -> pd.DataFrame:
+    """Check the per-run table and normalise its types; returns a copy with a ``true_component``
+    column and a ``fault_free`` column."""
+    if not isinstance(df, pd.DataFrame):
+        raise CampaignError(f"per-run table must be a pandas DataFrame, got {type(df).__name__}")
+    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    if missing:
+        raise CampaignError(
+            f"per-run table lacks columns {missing}; store one row per run with the run's "
+            "configuration and RunMetrics.as_dict()"
+        )
+    out = df.copy()
+    bad_status = sorted(set(out["status"].astype(str)) - set(RUN_STATUSES))
+    if bad_status:
+        raise CampaignError(
+            f"per-run table: unknown status {bad_status}; use one of {list(RUN_STATUSES)}"
+        )
+    out["status"] = out["status"].astype(str)
+    bad_kind = sorted(set(out["fault_kind"].astype(str)) - set(FAULT_KINDS))
+    if bad_kind:
+        raise CampaignError(
+            f"per-run table: unknown fault_kind {bad_kind}; use one of {list(FAULT_KINDS)}"
+        )
+    for c in ("onset_time_s", "duration_s", *(f for f in RunMetrics.__dataclass_fields__
+                                              if f.endswith("_s"))):
+        out[c] = pd.to_numeric(out[c], errors="coerce").astype(float)
+    # CSV round trips turn "" into NaN
+    out["isolated_component"] = out["isolated_component"].fillna("").astype(str)
+    out["fault_component"] = out["fault_component"].fillna(NO_COMPONENT).astype(str)
+    for c in _BOOL_COLUMNS:
+        out[c] = _as_bool(out[c], c)
+    out["fault_free"] = out["fault_kind"].astype(str) == "none"
+    ok = out["status"] == "ok"
+    no_onset = out["onset_time_s"].isna()
+    inconsistent = ok & (out["fault_free"] != no_onset)
+    if inconsistent.any():
+        rid = out.loc[inconsistent, "run_id"].iloc[0]
+        raise CampaignError(
+            f"per-run table: run {rid!r} has fault_kind and onset_time_s that disagree; a "
+            "fault-free run has fault_kind 'none' and onset NaN, a faulty run has an onset"
+        )
+    bad_duration = ok & ~(out["duration_s"] >= 0)
+    if bad_duration.any():
+        rid, value = out.loc[bad_duration, ["run_id", "duration_s"]].iloc[0]
+        raise CampaignError(
+            f"per-run table: run {rid!r} has duration_s {value}; store the flown time [s], >= 0"
+        )
+    out["true_component"] = np.where(out["fault_free"], NO_COMPONENT, out["fault_component"])
+    return out
+
+
+def _ok(df: pd.DataFrame) -> pd.DataFrame:
+    return df[df["status"] == "ok"]
+
+
+def _by(by: Sequence[str] | str | None) -> list[str]:
+    if by is None:
+        return []
+    if isinstance(by, str):
+        return [by]
+    return list(by)
+
+
+def _groups(df: pd.DataFrame, by: list[str]) -> Iterator[tuple[dict[str, Any], pd.DataFrame]]:
+    """Yield (group labels, rows). With no ``by`` there is one group, even for an empty table."""
+    if not by:
+        yield {}, df
+        return
+    missing = [c for c in by if c not in df.columns]
+    if missing:
+        raise CampaignError(
+            f"cannot group by {missing}: not columns of the per-run table; "
+            f"use some of {list(df.columns)}"
+        )
+    for key, rows in df.groupby(by, dropna=False, sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        yield dict(zip(by, key)), rows
+
+
+def _table(rows: list[dict[str, Any]], columns: list[str]) -> pd.DataFrame:
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _exposure_h(rows: pd.DataFrame) -> pd.Series:
+    """Fault-free time at risk of a false alarm per run [h]; see :func:`false_alarm_rate`."""
+    window_s = np.where(
+        rows["fault_free"],
+        rows["duration_s"],
+        np.minimum(rows["onset_time_s"].clip(lower=0.0), rows["duration_s"]),
+    )
+    fa_time = rows["false_alarm_time_s"].to_numpy(dtype=float)
+    stop = rows["false_alarm"].to_numpy() & np.isfinite(fa_time)
+    at_risk_s = np.where(stop, np.minimum(np.clip(fa_time, 0.0, None), window_s), window_s)
+    return pd.Series(at_risk_s / 3600.0, index=rows.index)
+
+
+def confusion_matrix(df: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
+    """Counts of true component x isolated component, ok runs only.
+
+    The true component is ``"none"`` for fault-free runs; the isolated component is ``"none"``
+    for runs that never isolated (and, for faulty runs, is the first isolation at or after the
+    onset, see :class:`RunMetrics`). Runs with status other than ``"ok"`` are not counted; see
+    :func:`failed_runs`. Every (true, isolated) pair over the labels seen is listed, zeros
+    included, so the table pivots to a square matrix.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Per-run table with :data:`REQUIRED_COLUMNS`.
+    by : sequence of str, optional
+        Columns to split by (e.g. ``("mode",)``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``[*by, "true_component", "isolated_component", "runs"]``.
+    """
+    by_ = _by(by)
+    ok = _ok(_prepare(df))
+    iso = ok["isolated_component"].where(ok["isolated_component"] != "", NO_COMPONENT)
+    ok = ok.assign(isolated_label=iso)
+    labels = sorted(set(ok["true_component"]) | set(ok["isolated_label"]) | {NO_COMPONENT},
+                    key=lambda s: (s != NO_COMPONENT, s))
+    rows = []
+    for key, g in _groups(ok, by_):
+        counts = g.groupby(["true_component", "isolated_label"]).size()
+        for true in labels:
+            for named in labels:
+                rows.append({**key, "true_component": true, "isolated_component": named,
+                             "runs": int(counts.get((true, named), 0))})
+    return _table(rows, [*by_, "true_component", "isolated_component", "runs"])
+
+
+def detection_delay_percentiles(
+    df: pd.DataFrame,
+    by: Sequence[str] | None = ("fault_kind",),
+    q: Sequence[float] = (50, 90, 95, 99),
+) -> pd.DataFrame:
+    """Percentiles of the detection delay [s] of detected faults, ok faulty runs only.
+
+    The percentiles are over the detected runs (numpy's default linear interpolation between
+    order statistics); missed detections are not in them but are counted, so the reader sees
+    what the percentiles are conditional on. With few detected runs the high percentiles are
+    close to the largest delay and say little; look at ``detected_runs``.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Per-run table.
+    by : sequence of str, optional
+        Columns to split by, default ``("fault_kind",)``.
+    q : sequence of float, optional
+        Percentiles in [0, 100], default (50, 90, 95, 99).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``[*by, "runs", "detected_runs", "detection_delay_p50_s", ...]`` (one column
+        ``detection_delay_p<q>_s`` per percentile; NaN with no detected run).
+    """
+    by_ = _by(by)
+    qs = [float(v) for v in q]
+    if not qs or any(not 0.0 <= v <= 100.0 for v in qs):
+        raise ScenarioError(
+            f"percentiles q={list(q)} must be in [0, 100]; use e.g. (50, 90, 95, 99)"
+        )
+    names = [f"detection_delay_p{v:g}_s" for v in qs]
+    ok = _ok(_prepare(df))
+    faulty = ok[~ok["fault_free"]]
+    rows = []
+    for key, g in _groups(faulty, by_):
+        delays = g.loc[g["detected"], "detection_delay_s"].dropna().to_numpy(dtype=float)
+        pct = np.percentile(delays, qs) if delays.size else [math.nan] * len(qs)
+        rows.append({**key, "runs": len(g), "detected_runs": int(delays.size),
+                     **{n: float(v) for n, v in zip(names, pct)}})
+    return _table(rows, [*by_, "runs", "detected_runs", *names])
+
+
+def false_alarm_rate(
+    df: pd.DataFrame, by: Sequence[str] | None = None, confidence: float = 0.95
+) -> pd.DataFrame:
+    """False alarms per flight hour, with an exact Poisson (Garwood) confidence interval.
+
+    Events are the ok runs with a false alarm: at most one is counted per run, because after
+    the first the run is reconfigured and is no longer the nominal system. Exposure is the
+    fault-free flight time at risk: the whole duration of a fault-free run and the pre-onset
+    time of a faulty run (runs start at t = 0), in both cases stopped at the run's first false
+    alarm, since no second one can be counted after it. Stopping there makes ``events /
+    exposure`` the maximum-likelihood rate of a constant-rate process observed until its first
+    event; counting the time after it would bias the rate low when alarms are frequent.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Per-run table.
+    by : sequence of str, optional
+        Columns to split by; None for one overall row.
+    confidence : float, optional
+        Two-sided confidence level of the interval, default 0.95.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``[*by, "runs", "false_alarm_runs", "exposure_h", "false_alarm_rate_per_h",
+        "false_alarm_rate_lower_per_h", "false_alarm_rate_upper_per_h", "confidence"]``. With
+        zero events the lower bound is 0 and the upper bound ``-ln((1 - confidence)/2) /
+        exposure_h``, finite; with zero exposure, rate and bounds are NaN.
+    """
+    c = _check_confidence(confidence)
+    by_ = _by(by)
+    ok = _ok(_prepare(df))
+    ok = ok.assign(exposure_h=_exposure_h(ok))
+    rows = []
+    for key, g in _groups(ok, by_):
+        k = int(g["false_alarm"].sum())
+        t_h = float(g["exposure_h"].sum())
+        lo, hi = garwood_interval(k, t_h, c)
+        rows.append({**key, "runs": len(g), "false_alarm_runs": k, "exposure_h": t_h,
+                     "false_alarm_rate_per_h": k / t_h if t_h > 0 else math.nan,
+                     "false_alarm_rate_lower_per_h": lo, "false_alarm_rate_upper_per_h": hi,
+                     "confidence": c})
+    return _table(rows, [*by_, "runs", "false_alarm_runs", "exposure_h", "false_alarm_rate_per_h",
+                         "false_alarm_rate_lower_per_h", "false_alarm_rate_upper_per_h",
+                         "confidence"])
+
+
+def _binomial_rows(
+    groups: Iterator[tuple[dict[str, Any], pd.DataFrame]], column: str, name: str, c: float
+) -> list[dict[str, Any]]:
+    rows = []
+    for key, g in groups:
+        n = len(g)
+        k = int(g[column].sum())
+        lo, hi = clopper_pearson_interval(k, n, c)
+        rows.append({**key, "runs": n, f"{name}_runs": k,
+                     name + "_rate": k / n if n else math.nan,
+                     name + "_rate_lower": lo, name + "_rate_upper": hi, "confidence": c})
+    return rows
+
+
+def missed_detection_rate(
+    df: pd.DataFrame,
+    by: Sequence[str] | None = ("fault_kind", "fault_magnitude"),
+    confidence: float = 0.95,
+) -> pd.DataFrame:
+    """Fraction of faults never detected, with an exact Clopper-Pearson interval.
+
+    Over ok faulty runs; split by kind and magnitude it is the detectability curve (the missed
+    detection rate falls as the magnitude grows). A run is a Bernoulli trial: missed or not.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``[*by, "runs", "missed_detection_runs", "missed_detection_rate",
+        "missed_detection_rate_lower", "missed_detection_rate_upper", "confidence"]``.
+    """
+    c = _check_confidence(confidence)
+    by_ = _by(by)
+    ok = _ok(_prepare(df))
+    faulty = ok[~ok["fault_free"]]
+    name = "missed_detection"
+    return _table(
+        _binomial_rows(_groups(faulty, by_), "missed_detection", name, c),
+        [*by_, "runs", f"{name}_runs", f"{name}_rate", f"{name}_rate_lower",
+         f"{name}_rate_upper", "confidence"],
+    )
+
+
+def isolation_accuracy(
+    df: pd.DataFrame,
+    by: Sequence[str] | None = ("fault_class", "fault_component"),
+    confidence: float = 0.95,
+) -> pd.DataFrame:
+    """Fraction of faults isolated to the right component, with a Clopper-Pearson interval.
+
+    Over ok faulty runs; a run that never isolated counts as not correct (fault-free runs are in
+    :func:`confusion_matrix` and :func:`false_alarm_rate` instead). Also gives how many runs
+    isolated anything and the median isolation delay [s] of the correct ones.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``[*by, "runs", "isolated_runs", "isolation_correct_runs",
+        "isolation_correct_rate", "isolation_correct_rate_lower",
+        "isolation_correct_rate_upper", "confidence", "isolation_delay_median_s"]``.
+    """
+    c = _check_confidence(confidence)
+    by_ = _by(by)
+    ok = _ok(_prepare(df))
+    faulty = ok[~ok["fault_free"]]
+    name = "isolation_correct"
+    groups = list(_groups(faulty, by_))
+    rows = _binomial_rows(iter(groups), "isolation_correct", name, c)
+    for row, (_, g) in zip(rows, groups):
+        row["isolated_runs"] = int((g["isolated_component"] != "").sum())
+        d = g.loc[g["isolation_correct"], "isolation_delay_s"].dropna()
+        row["isolation_delay_median_s"] = float(d.median()) if len(d) else math.nan
+    return _table(rows, [*by_, "runs", "isolated_runs", f"{name}_runs", f"{name}_rate",
+                         f"{name}_rate_lower", f"{name}_rate_upper", "confidence",
+                         "isolation_delay_median_s"])
+
+
+def by_flight_condition(
+    df: pd.DataFrame,
+    by: Sequence[str] | None = ("altitude_ft", "kcas"),
+    confidence: float = 0.95,
+) -> pd.DataFrame:
+    """The main rates per flight condition (altitude [ft], calibrated airspeed [kt]).
+
+    Point estimates and exact intervals as in :func:`false_alarm_rate`,
+    :func:`missed_detection_rate` and :func:`isolation_accuracy`, plus the median detection
+    delay [s]; ok runs only.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``[*by, "runs", "faulty_runs", "false_alarm_runs", "exposure_h",
+        "false_alarm_rate_per_h", "false_alarm_rate_upper_per_h", "missed_detection_rate",
+        "missed_detection_rate_upper", "isolation_correct_rate",
+        "isolation_correct_rate_lower", "detection_delay_median_s", "confidence"]``.
+    """
+    c = _check_confidence(confidence)
+    by_ = _by(by)
+    ok = _ok(_prepare(df))
+    ok = ok.assign(exposure_h=_exposure_h(ok))
+    rows = []
+    for key, g in _groups(ok, by_):
+        faulty = g[~g["fault_free"]]
+        n_f = len(faulty)
+        k_fa = int(g["false_alarm"].sum())
+        t_h = float(g["exposure_h"].sum())
+        k_md = int(faulty["missed_detection"].sum())
+        k_ic = int(faulty["isolation_correct"].sum())
+        delays = faulty.loc[faulty["detected"], "detection_delay_s"].dropna()
+        rows.append({
+            **key, "runs": len(g), "faulty_runs": n_f, "false_alarm_runs": k_fa,
+            "exposure_h": t_h,
+            "false_alarm_rate_per_h": k_fa / t_h if t_h > 0 else math.nan,
+            "false_alarm_rate_upper_per_h": garwood_interval(k_fa, t_h, c)[1],
+            "missed_detection_rate": k_md / n_f if n_f else math.nan,
+            "missed_detection_rate_upper": clopper_pearson_interval(k_md, n_f, c)[1],
+            "isolation_correct_rate": k_ic / n_f if n_f else math.nan,
+            "isolation_correct_rate_lower": clopper_pearson_interval(k_ic, n_f, c)[0],
+            "detection_delay_median_s": float(delays.median()) if len(delays) else math.nan,
+            "confidence": c,
+        })
+    return _table(rows, [*by_, "runs", "faulty_runs", "false_alarm_runs", "exposure_h",
+                         "false_alarm_rate_per_h", "false_alarm_rate_upper_per_h",
+                         "missed_detection_rate", "missed_detection_rate_upper",
+                         "isolation_correct_rate", "isolation_correct_rate_lower",
+                         "detection_delay_median_s", "confidence"])
+
+
+def failed_runs(df: pd.DataFrame) -> pd.DataFrame:
+    """Runs whose status is not ``"ok"``; they are left out of every rate.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``["run_id", "seed", "mode", "fault_kind", "fault_component", "status"]``, plus
+        ``"reason"`` when the per-run table has that column.
+    """
+    prepared = _prepare(df)
+    columns = ["run_id", "seed", "mode", "fault_kind", "fault_component", "status"]
+    if "reason" in prepared.columns:
+        columns.append("reason")
+    return prepared.loc[prepared["status"] != "ok", columns].reset_index(drop=True)
+
+
+def aggregate(df: pd.DataFrame, confidence: float = 0.95) -> dict[str, pd.DataFrame]:
+    """All aggregate tables of a campaign, each split by ``mode`` first.
+
+    The linear and JSBSim runs have different plants and thresholds, so their rates are never
+    pooled.
+
+    Returns
+    -------
+    dict of str to pandas.DataFrame
+        Keys ``"confusion_matrix"``, ``"detection_delay_percentiles"`` (by mode, fault_kind),
+        ``"false_alarm_rate"`` (by mode), ``"missed_detection_rate"`` (by mode, fault_kind,
+        fault_magnitude), ``"isolation_accuracy"`` (by mode, fault_class, fault_component),
+        ``"by_flight_condition"`` (by mode, altitude_ft, kcas) and ``"failed_runs"``.
+    """
+    m = ("mode",)
+    return {
+        "confusion_matrix": confusion_matrix(df, by=m),
+        "detection_delay_percentiles": detection_delay_percentiles(
+            df, by=m + ("fault_class", "fault_kind")),
+        "false_alarm_rate": false_alarm_rate(df, by=m, confidence=confidence),
+        "missed_detection_rate": missed_detection_rate(
+            df, by=m + ("fault_class", "fault_kind", "fault_magnitude"), confidence=confidence),
+        "isolation_accuracy": isolation_accuracy(
+            df, by=m + ("fault_class", "fault_component"), confidence=confidence),
+        "by_flight_condition": by_flight_condition(
+            df, by=m + ("altitude_ft", "kcas"), confidence=confidence),
+        "failed_runs": failed_runs(df),
+    }
+
+
+def _plain(value: Any) -> Any:
+    """A JSON-ready scalar: numpy scalars to Python, NaN and infinities to None."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if value is pd.NA or value is pd.NaT:
+        return None
+    return value
+
+
+def write_aggregates(aggregates: Mapping[str, pd.DataFrame], folder: str | Path) -> dict[str, Path]:
+    """Write each table as ``<name>.csv`` and all of them as ``aggregates.json`` in ``folder``.
+
+    The JSON is ``{"format": "ftfc-aggregates/1", "tables": {name: [row, ...]}}`` with one
+    object per row; numbers are plain JSON numbers and NaN is ``null`` (strict JSON, no NaN).
+
+    Parameters
+    ----------
+    aggregates : mapping of str to pandas.DataFrame
+        As returned by :func:`aggregate`.
+    folder : str or Path
+        Output folder, created if needed.
+
+    Returns
+    -------
+    dict of str to Path
+        The file written per table name, and ``"json"`` for the bundle.
+    """
+    out = Path(folder)
+    for name, table in aggregates.items():
+        if not isinstance(name, str) or not name or Path(name).name != name or name == "json":
+            raise CampaignError(
+                f"aggregate name {name!r} cannot be a file name; use a plain name like "
+                "'false_alarm_rate'"
+            )
+        if not isinstance(table, pd.DataFrame):
+            raise CampaignError(f"aggregate {name!r} is a {type(table).__name__}, not a DataFrame")
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Path] = {}
+    bundle: dict[str, Any] = {"format": AGGREGATES_FORMAT, "tables": {}}
+    for name, table in aggregates.items():
+        path = out / f"{name}.csv"
+        table.to_csv(path, index=False)
+        written[name] = path
+        bundle["tables"][name] = [
+            {str(k): _plain(v) for k, v in row.items()}
+            for row in table.to_dict(orient="records")
+        ]
+    json_path = out / "aggregates.json"
+    json_path.write_text(json.dumps(bundle, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    written["json"] = json_path
+    return written

@@ -1,0 +1,728 @@
+"""Benchmarks of issue #6: the speeds that matter, as ratios measured within one process run.
+
+Benchmarks are not tests: nothing here asserts a time. :func:`run_benchmarks` measures, prints a
+table (measured value, target, met or not) and returns it as a JSON-ready dict
+(``ftfc bench -o bench.json``). The four measurements:
+
+1. **nonlinear loop ratio** -- closed-loop JSBSim steps per second (B747, 120 Hz, LQR, both
+   banks, evaluation, accommodation, sensor models, longitudinal hold:
+   :func:`ftfc.loop.jsbsim.fly_jsbsim`) over bare ``fdm.run()`` steps per second of the same
+   composed, trimmed aircraft at the same dt, alternated in this process (best of ``repeats``
+   each, so a noisy neighbour slows both rather than one). Target >= 0.5.
+2. **linear campaign throughput** -- runs per second of ``n_runs`` paper-model runs of
+   ``n_steps`` iterations with random faults, flown as one vectorised batch
+   (:func:`ftfc.loop.linear.simulate_linear`), against :func:`baseline_run`, a straightforward
+   per-run, per-step loop doing the same maths, timed on a subset and scaled (alternated up to
+   three times, best of each). Targets >= 2,000 runs/s and >= 50x the baseline. The baseline's
+   decisions are checked against the batch's.
+3. **campaign scaling** -- wall time of a JSBSim campaign (``ftfc campaign``, in a child
+   process) on 1 and on 2 workers, alternated, best of each, the design made once untimed
+   (design cache); with the machine's own ceiling beside it (bare ``fdm.run()`` in one and in
+   two concurrent processes). Target speed-up >= 1.7.
+4. **memory** -- peak resident memory of a child process flying a 10,000-run linear campaign
+   (rows streamed to ``runs.jsonl``). Target < 1 GB.
+
+Sizes are parameters, so the test suite runs the whole thing on tiny ones.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from ftfc.core.errors import FtfcError
+
+__all__ = ["BenchError", "BenchLine", "run_benchmarks", "baseline_run", "random_fault_specs",
+           "format_table", "machine_info", "DEFAULT_SCENARIOS"]
+
+#: The shipped scenarios folder (next to the package in a source checkout).
+DEFAULT_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+class BenchError(FtfcError):
+    """A benchmark cannot run as asked (missing scenario, failing child process, ...)."""
+
+
+@dataclass
+class BenchLine:
+    """One line of the table: what was measured, against which target."""
+
+    name: str
+    value: float
+    unit: str
+    target: float
+    direction: str  # ">=" or "<"
+    details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def met(self) -> bool:
+        """Whether the measured value reaches the target."""
+        if not math.isfinite(self.value):
+            return False
+        return self.value >= self.target if self.direction == ">=" else self.value < self.target
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready view (``met`` included)."""
+        return {"name": self.name, "value": self.value, "unit": self.unit, "target": self.target,
+                "direction": self.direction, "met": self.met, "details": self.details}
+
+
+def machine_info() -> dict[str, Any]:
+    """Where the figures come from: CPU model, cores, Python, numpy, jsbsim versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        import jsbsim
+
+        jv = jsbsim.__version__
+    except Exception:  # noqa: BLE001 - informational only
+        jv = None
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count()
+    return {"cpu": cpu, "cores": cores, "python": platform.python_version(),
+            "numpy": np.__version__, "jsbsim": jv, "platform": platform.platform()}
+
+
+# ---------------------------------------------------------------------------------------------
+# 1. nonlinear loop ratio
+# ---------------------------------------------------------------------------------------------
+def _load(scenarios: Path, name: str, overrides: dict[str, Any] | None = None):
+    from ftfc.experiment.scenarios import load_scenario
+
+    path = Path(scenarios) / f"{name}.toml"
+    if not path.exists():
+        raise BenchError(f"scenario {path} not found; give the scenarios folder with --scenarios")
+    sc = load_scenario(path)
+    return sc.with_overrides(overrides) if overrides else sc
+
+
+def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
+                    scenario: str = "b747_aileron_stuck") -> BenchLine:
+    """Closed-loop over bare JSBSim steps per second (see the module docstring)."""
+    from ftfc.experiment.runner import build_design
+    from ftfc.loop import jsbsim as jsbsim_loop
+
+    over: dict[str, Any] = {"simulation.duration_s": float(duration_s)}
+    sc = _load(scenarios, scenario)
+    if sc.faults and sc.faults[0].onset_s >= duration_s:
+        over["faults.0.onset_s"] = 0.5 * duration_s
+    sc = sc.with_overrides(over)
+    design, _ = build_design(sc)
+    fault = sc.faults[0] if sc.faults else None
+    n = sc.n_steps
+    div = int(sc.section("simulation")["rate_divisor"])
+    loop_rates, bare_rates = [], []
+    steps_flown = n
+    reason = None
+    # One short untimed flight first: it loads the compiled kernel (numba's on-disk cache, or
+    # a compilation on the first run after an install), a once-per-process cost like imports.
+    t0 = time.perf_counter()
+    short = sc.with_overrides({"simulation.duration_s": 1.0, "faults": []})
+    jsbsim_loop.fly_jsbsim(short, design, None, plant=jsbsim_loop._plant(short, design))
+    warm_up_s = time.perf_counter() - t0
+    for _ in range(max(1, repeats)):
+        plant = jsbsim_loop._plant(sc, design)
+        run = plant.fdm.run
+        t0 = time.perf_counter()
+        for _ in range(n * div):
+            run()
+        bare_rates.append(n * div / (time.perf_counter() - t0))
+        plant = jsbsim_loop._plant(sc, design)
+        t0 = time.perf_counter()
+        _, extra, reason = jsbsim_loop.fly_jsbsim(sc, design, fault, plant=plant)
+        dt_loop = time.perf_counter() - t0
+        steps_flown = int(extra["steps_flown"])
+        loop_rates.append(steps_flown * div / dt_loop)
+    bare, loop = max(bare_rates), max(loop_rates)
+    return BenchLine(
+        "nonlinear loop / bare fdm.run()", loop / bare, "ratio", 0.5, ">=",
+        {"scenario": sc.name, "fault": None if fault is None else fault.name,
+         "duration_s": duration_s, "jsbsim_steps": steps_flown * div,
+         "closed_loop_steps_per_s": loop, "bare_steps_per_s": bare,
+         "closed_loop_us_per_step": 1e6 / loop, "bare_us_per_step": 1e6 / bare,
+         "repeats": repeats, "all_closed_loop_steps_per_s": loop_rates,
+         "all_bare_steps_per_s": bare_rates, "diverged_reason": reason,
+         "warm_up_s": warm_up_s})
+
+
+# ---------------------------------------------------------------------------------------------
+# 2. linear throughput and the per-run baseline
+# ---------------------------------------------------------------------------------------------
+def random_fault_specs(design, n_runs: int, duration_s: float, seed: int = 6,
+                       fault_free_share: float = 0.2) -> list:
+    """Seeded runs with random faults: every sensor and actuator kind that makes sense here.
+
+    A hard-over needs a finite actuator stop (the paper's actuators have none), so it is drawn
+    only where the layout has limits. Onsets uniform over 10-80 % of the run; biases and drifts
+    0.05-0.3 (rad, rad/s), noise 0.02-0.1 rad, losses of effectiveness keep 10-90 %.
+    """
+    from ftfc.core.faults import FaultSpec
+    from ftfc.loop.linear import RunSpec
+
+    rng = np.random.default_rng(seed)
+    m = design.model
+    s_kinds = ("bias", "drift", "stuck", "noise")
+    a_kinds = ["bias", "stuck", "float", "loe"]
+    if np.all(np.isfinite(design.layout.limit)):
+        a_kinds.append("hardover")
+    specs = []
+    for _ in range(n_runs):
+        run_seed = int(rng.integers(0, 2**31 - 3))
+        onset = float(rng.uniform(0.1, 0.8) * duration_s)
+        u = rng.random()
+        if u < fault_free_share:
+            specs.append(RunSpec(run_seed, None))
+        elif u < 0.5 + fault_free_share / 2:
+            kind = s_kinds[rng.integers(len(s_kinds))]
+            mag = float(rng.uniform(0.02, 0.1) if kind == "noise" else
+                        rng.choice([-1, 1]) * rng.uniform(0.05, 0.3))
+            specs.append(RunSpec(run_seed, FaultSpec(
+                "sensor", m.output_names[rng.integers(m.n_outputs)], kind, onset, mag)))
+        else:
+            kind = a_kinds[rng.integers(len(a_kinds))]
+            mag = float(rng.uniform(0.1, 0.9) if kind == "loe" else rng.choice([-1, 1]) *
+                        rng.uniform(0.05, 0.3))
+            ch = int(rng.integers(m.n_inputs))
+            seg = int(rng.integers(design.layout.per_channel[ch]))
+            specs.append(RunSpec(run_seed, FaultSpec("actuator", m.input_names[ch], kind, onset,
+                                                     mag, seg)))
+    return specs
+
+
+def baseline_run(design, spec, n_steps: int, *, noise_std: np.ndarray | None = None,
+                 reference: np.ndarray | None = None, excitation: np.ndarray | None = None
+                 ) -> dict[str, int]:
+    """THE BASELINE: one linear closed-loop run, a plain Python loop over its steps.
+
+    The same maths as :func:`ftfc.loop.linear.simulate_linear` (plant, seeded sensor noise,
+    sensor and actuator faults, controller, segment allocation, actuator dynamics, the stacked
+    observers, filter, norms, persistence, isolation against the signature table, sensor
+    switching and gain redistribution with observer restart and settling), written the
+    straightforward way: one run at a time, 1-D numpy vectors, no batching. It supports the
+    paper's evaluation (no decision window). Returns the run's decision steps.
+    """
+    from ftfc.core.models import zoh
+    from ftfc.loop.linear import draw_noise
+
+    ev, acc, sig = design.evaluation, design.accommodation, design.signature
+    if ev.isolation_window_s > 0:
+        raise BenchError("the per-run baseline flies the paper's evaluation (no decision window)")
+    model, dt, N = design.model, design.dt, int(n_steps)
+    Ad, Bd = zoh(model.A, model.B, dt)
+    C = model.C
+    p, n = C.shape
+    obs = design.observers
+    ctrl = design.controller
+    layout = design.layout
+    ch = layout.channel_of
+    S = layout.n_segments
+    Ssum = layout.summing_matrix()
+    thr = ev.vector(sig.residuals)
+    n_res, n_f = len(sig.residuals), len(sig.faults)
+    n_sens = sum(f.startswith("sensor:") for f in sig.faults)
+    std = np.zeros(p) if noise_std is None else np.asarray(noise_std, dtype=float)
+    noise = draw_noise([spec.seed], N, 2 * p)[:, 0, :] if np.any(std) else None
+    f = spec.fault
+    onset = N if f is None else int(round(f.onset_s / dt))
+    f_noise = None
+    if f is not None and f.target == "sensor":
+        s_j = model.index("output", f.component)
+        if f.kind == "noise":
+            f_noise = draw_noise([spec.seed + 1_000_003], N, 1)[:, 0, 0]
+    elif f is not None:
+        a_s = layout.flat_index(model.index("input", f.component), f.segment)
+    seg_lim = layout.segment_limits()
+    # Observer restart: z = R0 y (as FdiRuntime, C of full column rank).
+    R0 = None
+    if np.linalg.matrix_rank(C) == C.shape[1]:
+        Cp = np.linalg.pinv(C)
+        R0 = np.vstack([Cp - o.observer.H @ np.eye(p)[list(o.outputs), :]
+                        for o in design.sensor_bank.observers + design.actuator_bank.observers])
+    # actuator dynamics of every segment (FGActuator form, see ActuatorDynamics)
+    n_per = np.asarray(layout.per_channel, dtype=float)[ch]
+    lag = np.asarray(layout.lag_s)[ch]
+    w = np.where(lag > 0, 1.0 / np.where(lag > 0, lag, 1.0), 0.0)
+    ca = np.where(lag > 0, dt * w / (2.0 + dt * w), 0.0)
+    cb = np.where(lag > 0, (2.0 - dt * w) / (2.0 + dt * w), 0.0)
+    max_step = np.asarray(layout.rate_limit)[ch] / n_per * dt
+    lag_in, lag_out, rate_out = np.zeros(S), np.zeros(S), np.zeros(S)
+    f_alpha = 1.0 - math.exp(-dt / ev.filter_tau_s) if ev.filter_tau_s > 0 else 1.0
+    m_alpha = 1.0 - math.exp(-dt / acc.monitor_tau_s) if acc.monitor_tau_s > 0 else 1.0
+    settle = int(round(acc.settle_s / dt))
+
+    x, z = np.zeros(n), np.zeros(obs.n_states)
+    rf = np.zeros(obs.My.shape[0])
+    gains = layout.default_gains()
+    switched = np.zeros(p, dtype=bool)
+    count = np.zeros(n_res, dtype=int)
+    mismatch = np.zeros(S)
+    handled = np.zeros(n_f, dtype=bool)
+    held = 0.0
+    candidate, cand_count, blank_until, pending = -1, 0, 0, False
+    out = {"first_detection_step": -1, "isolation_step": -1, "isolated_fault": -1,
+           "accommodation_step": -1, "failed_segment": -1, "n_reconfigurations": 0,
+           "detected_after_onset_step": -1, "isolated_after_onset_step": -1}
+    for k in range(N):
+        y_true = C @ x
+        if noise is None:
+            y_p, y_r = y_true.copy(), y_true.copy()
+        else:
+            y_p = noise[k, :p] * std + y_true
+            y_r = noise[k, p:] * std + y_true
+        if f is not None and f.target == "sensor" and k >= onset:
+            if k == onset:
+                held = y_p[s_j]
+            t = (k - onset) * dt
+            y_p[s_j] = {"bias": y_p[s_j] + f.magnitude, "drift": y_p[s_j] + f.magnitude * t,
+                        "stuck": held}.get(f.kind, y_p[s_j])
+            if f.kind == "noise":
+                y_p[s_j] = y_p[s_j] + f.magnitude * f_noise[k]
+        y = np.where(switched, y_r, y_p)
+        u = ctrl.u0 - ctrl.K @ y
+        if reference is not None and ctrl.reference_gain.size:
+            u = u + ctrl.reference_gain @ reference[k]
+        if excitation is not None:
+            u = u + excitation[k]
+        seg_cmd = u[ch] * gains
+        lagged = np.where(lag > 0, ca * (seg_cmd + lag_in) + cb * lag_out, seg_cmd)
+        lag_in, lag_out = seg_cmd, lagged
+        rate_out = rate_out + np.clip(lagged - rate_out, -max_step, max_step)
+        healthy = np.clip(rate_out, -seg_lim, seg_lim)
+        seg = healthy.copy()
+        if f is not None and f.target == "actuator" and k >= onset:
+            if k == onset:
+                held = seg[a_s]
+            hard = (-1.0 if f.magnitude < 0 else 1.0) * seg_lim[a_s]
+            seg[a_s] = {"bias": seg[a_s] + f.magnitude, "stuck": held, "float": 0.0,
+                        "loe": f.magnitude * seg[a_s], "hardover": hard}[f.kind]
+        u_eff, u_known = seg @ Ssum, healthy @ Ssum
+        # the observers: restart after a reconfiguration, residuals, evaluation, decisions
+        if pending and R0 is not None:
+            z = R0 @ y
+        r = obs.My @ y - obs.Cz @ z
+        if f_alpha != 1.0:
+            rf = r.copy() if k == 0 or (pending and R0 is not None) else rf + f_alpha * (r - rf)
+            r = rf
+        norms = np.sqrt((r * r) @ obs.groups)
+        mismatch = mismatch + m_alpha * (np.abs(seg - healthy) - mismatch)
+        over = norms >= thr
+        count = np.where(over, count + 1, 0)
+        fired = count >= ev.persistence
+        active = k >= blank_until
+        pending = False
+        detected = bool(fired.any()) and active
+        if detected and out["first_detection_step"] < 0:
+            out["first_detection_step"] = k
+        if detected and k >= onset and out["detected_after_onset_step"] < 0:
+            out["detected_after_onset_step"] = k
+        idx = int(sig.match(fired, ev.isolation_rule)) if active else -1
+        cand_count = cand_count + 1 if idx == candidate and idx >= 0 else int(idx >= 0)
+        candidate = idx
+        if cand_count >= ev.isolation_persistence and not handled[idx]:
+            if out["isolated_fault"] < 0:
+                out["isolated_fault"], out["isolation_step"] = idx, k
+            if k >= onset and out["isolated_after_onset_step"] < 0:
+                out["isolated_after_onset_step"] = k
+            handled[idx] = True
+            done = False
+            if acc.enabled and idx < n_sens and not switched[idx]:
+                switched[idx] = done = True
+            elif acc.enabled and idx >= n_sens:
+                segs = np.nonzero((ch == idx - n_sens) & (gains > 0))[0]
+                if segs.size > 1:
+                    bad = int(segs[np.argmax(mismatch[segs])])
+                    gains[bad] = 0.0
+                    left = segs[segs != bad]
+                    gains[left] = 1.0 / left.size
+                    if out["failed_segment"] < 0:
+                        out["failed_segment"] = bad
+                    done = True
+            if done:
+                if out["accommodation_step"] < 0:
+                    out["accommodation_step"] = k + 1
+                out["n_reconfigurations"] += 1
+                blank_until = k + 1 + settle
+                count[:] = 0
+                pending = True
+        z = obs.Ad @ z + obs.Bu @ u_known + obs.By @ y
+        x = Ad @ x + Bd @ u_eff
+        if not (np.all(np.isfinite(x)) and np.max(np.abs(x)) <= 1e3):
+            break  # diverged: the batch freezes such a run; its decisions end here too
+    return out
+
+
+_DECISIONS = ("first_detection_step", "isolation_step", "isolated_fault", "accommodation_step",
+              "failed_segment", "n_reconfigurations", "detected_after_onset_step",
+              "isolated_after_onset_step")
+
+
+def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
+                 scenario: str = "paper_sensor_fault", repeats: int = 3
+                 ) -> tuple[BenchLine, BenchLine]:
+    """Vectorised runs per second, and their ratio to the per-run baseline."""
+    from ftfc.experiment.runner import build_design
+    from ftfc.experiment.scenarios import excitation_profile, noise_std, reference_profile
+    from ftfc.loop.linear import simulate_linear
+
+    sc = _load(scenarios, scenario).without_faults()
+    design, _ = build_design(sc)
+    m = design.model
+    duration = n_steps * design.dt
+    specs = random_fault_specs(design, n_runs, duration)
+    kw = {"noise_std": noise_std(sc, m.output_names)}
+    ref = reference_profile(sc)
+    exc = excitation_profile(sc, m.input_names)
+    if ref is not None or exc is not None:
+        raise BenchError(f"{sc.path}: the linear benchmark flies a scenario without reference or "
+                         "excitation profile (the paper's)")
+    # baseline on an evenly spread subset, scaled to runs/s; batch and baseline alternated
+    # ``repeats`` times, best of each (a noisy neighbour slows both rather than one)
+    sub = sorted(set(np.linspace(0, n_runs - 1, max(1, min(baseline_runs, n_runs))).astype(int)))
+    t_batch = c_batch = t_base = math.inf
+    with np.errstate(all="ignore"):
+        for _ in range(max(1, repeats)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            batch = simulate_linear(design, specs, n_steps, record=False, **kw)
+            t, c = time.perf_counter() - t0, time.process_time() - c0
+            if t < t_batch:
+                t_batch, c_batch = t, c
+            t0 = time.perf_counter()
+            base = [baseline_run(design, specs[i], n_steps, **kw) for i in sub]
+            t_base = min(t_base, time.perf_counter() - t0)
+    agree = sum(all(int(getattr(batch, key)[i]) == b[key] for key in _DECISIONS)
+                for i, b in zip(sub, base))
+    rate = n_runs / t_batch
+    base_rate = len(sub) / t_base
+    n_faulty = sum(s.fault is not None for s in specs)
+    common = {"scenario": sc.name, "runs": n_runs, "iterations": n_steps,
+              "faulty_runs": n_faulty, "batch_time_s": t_batch, "batch_cpu_s": c_batch,
+              "runs_per_cpu_s": n_runs / c_batch if c_batch > 0 else None,
+              "batch_us_per_step": t_batch / n_steps * 1e6,
+              "detected_runs": int(np.sum(batch.first_detection_step >= 0)),
+              "accommodated_runs": int(np.sum(batch.accommodation_step >= 0)),
+              "diverged_runs": int(np.sum(batch.diverged)),
+              "baseline_runs": len(sub), "baseline_time_s": t_base,
+              "baseline_runs_per_s": base_rate,
+              "baseline_decisions_agree": f"{agree}/{len(sub)}", "repeats": repeats}
+    return (BenchLine("linear batch throughput", rate, "runs/s", 2000.0, ">=", common),
+            BenchLine("linear batch / per-run baseline", rate / base_rate, "x", 50.0, ">=",
+                      common))
+
+
+# ---------------------------------------------------------------------------------------------
+# 3. and 4.: campaigns in child processes
+# ---------------------------------------------------------------------------------------------
+def _toml_str(p: Path) -> str:
+    return json.dumps(str(p))  # a JSON string is a valid TOML basic string
+
+
+def _write_jsbsim_campaign(folder: Path, scenarios: Path, runs: int, duration_s: float,
+                           name: str = "scaling") -> Path:
+    base = Path(scenarios) / "b747_nominal.toml"
+    if not base.exists():
+        raise BenchError(f"{base} not found; give the scenarios folder with --scenarios")
+    path = folder / f"{name}.toml"
+    path.write_text(f"""[campaign]
+name = "bench_scaling"
+description = "ftfc bench: {runs} short JSBSim runs for the 1-vs-2-worker scaling"
+base = {_toml_str(base)}
+master_seed = 6
+
+[set]
+"simulation.duration_s" = {float(duration_s)}
+mode = "jsbsim"
+
+[[faults]]
+kind = "none"
+runs = {int(runs)}
+""")
+    return path
+
+
+def _write_memory_campaign(folder: Path, scenarios: Path, runs: int, chunk_size: int) -> Path:
+    base = Path(scenarios) / "paper_sensor_fault.toml"
+    if not base.exists():
+        raise BenchError(f"{base} not found; give the scenarios folder with --scenarios")
+    cases = [("sensor", c, k) for c in ("beta", "p", "r", "phi") for k in ("bias", "drift")] + [
+        ("actuator", c, k) for c in ("aileron", "rudder") for k in ("bias", "float")]
+    per_case = max(1, int(math.ceil(runs / (len(cases) + 1))))
+    text = f"""[campaign]
+name = "bench_memory"
+description = "ftfc bench: a large linear paper-model campaign, peak memory"
+base = {_toml_str(base)}
+master_seed = 7
+runs_per_point = 1
+chunk_size = {int(chunk_size)}
+
+[monte_carlo]
+"faults.0.onset_s" = {{ uniform = [1.0, 8.0] }}
+
+[[faults]]
+kind = "none"
+runs = {per_case}
+"""
+    for target, comp, kind in cases:
+        text += f"""
+[[faults]]
+target = "{target}"
+component = "{comp}"
+kind = "{kind}"
+magnitude = 0.1
+runs = {per_case}
+"""
+    path = folder / "memory.toml"
+    path.write_text(text)
+    return path
+
+
+def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path,
+                    env_extra: dict[str, str] | None = None) -> dict[str, Any]:
+    """Fly a campaign in a child process; wall time and the child's peak RSS (Linux /proc)."""
+    code = ("import json, resource, sys, time; from ftfc.experiment.campaign import run_campaign; "
+            "t = time.perf_counter(); "
+            f"r = run_campaign({str(campaign)!r}, {str(out)!r}, workers={int(workers)}, "
+            "progress=False); "
+            "print(json.dumps({'wall': time.perf_counter() - t, 'runs': len(r.table), "
+            "'rss': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, "
+            "'rss_children': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024}))")
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    # One BLAS thread per process: an idle OpenBLAS pool spins, and two workers with a pool
+    # each oversubscribe two cores (measured: 5 of 17.6 CPU-s of a serial JSBSim campaign).
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
+               **(env_extra or {}))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True,
+                          env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise BenchError(f"campaign {campaign.name} on {workers} worker(s) failed: "
+                         f"{proc.stderr.strip()[-800:]}")
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    info["wall_process"] = wall
+    # CPU time of the child and its workers, and the load of the machine when it started: on a
+    # shared machine two workers get two cores only if nobody else is computing.
+    info["cpu_s"] = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    info["load_average_1min_at_start"] = load
+    return info
+
+
+def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str],
+                         steps: int = 300_000, repeats: int = 2) -> dict[str, Any]:
+    """What the machine itself gives: bare ``fdm.run()`` of the composed B747 in one process,
+    then in two processes at once (released together once both have loaded and trimmed); the
+    throughput ratio is the ceiling of any 2-worker JSBSim speed-up here (shared caches, clock
+    and memory)."""
+    base = Path(scenarios) / "b747_nominal.toml"
+    code = ("import sys, time; from ftfc.experiment.scenarios import load_scenario; "
+            "from ftfc.experiment.runner import cached_design; from ftfc.loop import jsbsim as jsbsim_loop; "
+            f"sc = load_scenario({str(base)!r}); d, _ = cached_design(sc); "
+            "run = jsbsim_loop._plant(sc, d).fdm.run; "
+            "print('ready', flush=True); sys.stdin.readline(); t = time.perf_counter(); "
+            f"[run() for _ in range({int(steps)})]; print(time.perf_counter() - t)")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", **env_extra)
+
+    def together(n: int) -> list[float]:
+        procs = [subprocess.Popen([sys.executable, "-c", code], cwd=folder, env=env,
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for _ in range(n)]
+        for pr in procs:  # wait until every child is ready, then release them at once
+            if pr.stdout.readline().strip() != "ready":
+                pr.wait()
+                raise BenchError(f"bare JSBSim child failed: {pr.stderr.read().strip()[-400:]}")
+        for pr in procs:
+            pr.stdin.write("go\n")
+            pr.stdin.flush()
+        out = []
+        for pr in procs:
+            o, e = pr.communicate()
+            if pr.returncode != 0:
+                raise BenchError(f"bare JSBSim child failed: {e.strip()[-400:]}")
+            out.append(float(o.strip().splitlines()[-1]))
+        return out
+
+    ones, twos = [], []
+    for _ in range(max(1, repeats)):  # alternated, best of each
+        ones.append(together(1)[0])
+        twos.append(max(together(2)))
+    one, two = min(ones), min(twos)
+    return {"bare_jsbsim_steps": steps, "bare_1_process_s": ones,
+            "bare_2_processes_slower_s": twos, "bare_jsbsim_2_process_speedup": 2.0 * one / two}
+
+
+def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
+                  repeats: int = 2, ceiling_steps: int = 300_000) -> BenchLine:
+    """Wall time of a JSBSim campaign on 1 and 2 workers (child processes, from start to end),
+    alternated ``repeats`` times; the best of each (a noisy neighbour slows both, not one)."""
+    camp = _write_jsbsim_campaign(folder, scenarios, runs, duration_s)
+    # The design (trim, linearisation, banks: about 2 s with the imports of the design tools)
+    # is serial in both cases; it is made once, untimed, by a one-run campaign into a cache
+    # folder of this benchmark, and every timed campaign loads it from there
+    # (ftfc.experiment.cache), as a user's second campaign at a flight condition does.
+    cache = {"FTFC_CACHE_DIR": str(folder / "design_cache")}
+    primer = _write_jsbsim_campaign(folder, scenarios, 1, duration_s, name="scaling_primer")
+    prime = _campaign_child(primer, folder / "scaling_primer", 1, folder, cache)
+    ones, twos = [], []
+    for i in range(max(1, repeats)):
+        ones.append(_campaign_child(camp, folder / f"scaling_w1_{i}", 1, folder, cache))
+        twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder, cache))
+    one = min(ones, key=lambda d: d["wall_process"])
+    two = min(twos, key=lambda d: d["wall_process"])
+    ceiling = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps, repeats)
+    return BenchLine(
+        "JSBSim campaign speed-up, 2 vs 1 workers", one["wall_process"] / two["wall_process"],
+        "x", 1.7, ">=",
+        {"runs": runs, "duration_s": duration_s, "repeats": repeats,
+         "design_cache": "warm (made by an untimed one-run campaign first)",
+         "primer_wall_s": prime["wall_process"],
+         "wall_1_worker_s": one["wall_process"], "wall_2_workers_s": two["wall_process"],
+         "all_wall_1_worker_s": [d["wall_process"] for d in ones],
+         "all_wall_2_workers_s": [d["wall_process"] for d in twos],
+         "campaign_wall_1_worker_s": one["wall"], "campaign_wall_2_workers_s": two["wall"],
+         "cpu_1_worker_s": one["cpu_s"], "cpu_2_workers_s": two["cpu_s"],
+         "cores_used_2_workers": two["cpu_s"] / two["wall_process"], "blas_threads": 1,
+         "load_average_at_start": [one["load_average_1min_at_start"],
+                                   two["load_average_1min_at_start"]],
+         "cores": machine_info()["cores"], **ceiling})
+
+
+def bench_memory(scenarios: Path, runs: int, chunk_size: int, folder: Path) -> BenchLine:
+    """Peak resident memory of a child process flying a large linear campaign on one worker."""
+    camp = _write_memory_campaign(folder, scenarios, runs, chunk_size)
+    info = _campaign_child(camp, folder / "memory_out", 1, folder)
+    peak = max(info["rss"], info["rss_children"])
+    return BenchLine(
+        "peak RSS, linear campaign", peak / 2**20, "MiB", 1024.0, "<",
+        {"runs": info["runs"], "chunk_size": chunk_size, "wall_s": info["wall"],
+         "campaign_runs_per_s": info["runs"] / info["wall"] if info["wall"] > 0 else None})
+
+
+# ---------------------------------------------------------------------------------------------
+# the table
+# ---------------------------------------------------------------------------------------------
+def format_table(lines: Sequence[BenchLine]) -> str:
+    """The printed table: measurement, value, target, met."""
+    rows = [("measurement", "value", "target", "met")]
+    for ln in lines:
+        v = f"{ln.value:,.3f}" if abs(ln.value) < 100 else f"{ln.value:,.0f}"
+        t = f"{ln.direction} {ln.target:,.4g}"
+        rows.append((ln.name, f"{v} {ln.unit}", f"{t} {ln.unit}", "yes" if ln.met else "NO"))
+    w = [max(len(r[i]) for r in rows) for i in range(4)]
+    out = []
+    for j, r in enumerate(rows):
+        out.append("  ".join(c.ljust(w[i]) if i in (0, 3) else c.rjust(w[i])
+                             for i, c in enumerate(r)).rstrip())
+        if j == 0:
+            out.append("  ".join("-" * x for x in w))
+    return "\n".join(out)
+
+
+def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[str] | None = None,
+                   jsbsim_duration_s: float = 60.0, repeats: int = 5,
+                   linear_runs: int = 1000, linear_steps: int = 1000, baseline_runs: int = 10,
+                   scaling_runs: int = 96, scaling_duration_s: float = 120.0,
+                   scaling_repeats: int = 2, ceiling_steps: int = 300_000,
+                   memory_runs: int = 10_000, memory_chunk_size: int = 1000,
+                   output: str | Path | None = None, stream: TextIO | None = None,
+                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the benchmarks, print the table to ``stream`` and write it as JSON to ``output``.
+
+    Parameters
+    ----------
+    scenarios : path
+        Folder of the shipped scenario files.
+    only : sequence of {"nonlinear", "linear", "scaling", "memory"}, optional
+        Which benchmarks (default all).
+    jsbsim_duration_s, repeats
+        Length of the closed-loop flight [s] and how often loop and bare FDM are alternated.
+    linear_runs, linear_steps, baseline_runs
+        Size of the vectorised batch and of the baseline's subset.
+    scaling_runs, scaling_duration_s, scaling_repeats
+        JSBSim campaign of the scaling benchmark (each run flies its fault-free twin too when it
+        has a fault; these are fault-free).
+    ceiling_steps
+        Bare ``fdm.run()`` steps per process of the machine's own 1-vs-2-process ceiling.
+    memory_runs, memory_chunk_size
+        Linear campaign of the memory benchmark.
+    output : path, optional
+        JSON file to write.
+
+    Returns
+    -------
+    dict
+        ``{"machine": ..., "results": [...], "all_met": bool}``.
+    """
+    kinds = ("nonlinear", "linear", "scaling", "memory")
+    only = tuple(only) if only else kinds
+    bad = [k for k in only if k not in kinds]
+    if bad:
+        raise BenchError(f"unknown benchmark(s) {bad}; choose from {list(kinds)}")
+    scenarios = Path(scenarios)
+    say = progress or (lambda msg: None)
+    lines: list[BenchLine] = []
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="ftfc-bench-") as tmp:
+        folder = Path(tmp)
+        if "nonlinear" in only:
+            say(f"nonlinear loop: {jsbsim_duration_s:g} s of JSBSim flight x {repeats}, "
+                "alternated with bare fdm.run()")
+            lines.append(bench_nonlinear(scenarios, jsbsim_duration_s, repeats))
+        if "linear" in only:
+            say(f"linear batch: {linear_runs} runs x {linear_steps} iterations, baseline on "
+                f"{baseline_runs} runs")
+            lines.extend(bench_linear(scenarios, linear_runs, linear_steps, baseline_runs,
+                                      repeats=min(repeats, 3)))
+        if "scaling" in only:
+            say(f"campaign scaling: {scaling_runs} JSBSim runs of {scaling_duration_s:g} s on 1 "
+                f"and 2 workers, x {scaling_repeats}")
+            lines.append(bench_scaling(scenarios, scaling_runs, scaling_duration_s, folder,
+                                       scaling_repeats, ceiling_steps))
+        if "memory" in only:
+            say(f"memory: linear campaign of {memory_runs} runs in a child process")
+            lines.append(bench_memory(scenarios, memory_runs, memory_chunk_size, folder))
+    result = {"format": "ftfc-bench/1", "machine": machine_info(),
+              "wall_time_s": time.perf_counter() - t0,
+              "results": [ln.as_dict() for ln in lines],
+              "all_met": all(ln.met for ln in lines)}
+    text = format_table(lines)
+    if stream is not None:
+        print(text, file=stream)
+    result["table"] = text
+    if output is not None:
+        out = Path(output)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2, allow_nan=False, default=_jsonable) + "\n")
+    return result
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")

@@ -1,0 +1,115 @@
+"""Settings of the run-time evaluation and accommodation: plain frozen data.
+
+They live apart from the algorithms (:mod:`ftfc.fdi.evaluation`, :mod:`ftfc.ftc.accommodation`)
+so that a design (:class:`ftfc.ftc.closed_loop.ClosedLoopDesign`) can carry them without
+importing any run-time code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftfc.core.errors import ScenarioError
+
+__all__ = ["EvaluationSettings", "AccommodationSettings"]
+
+
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """Thresholds and evaluation options.
+
+    Parameters
+    ----------
+    thresholds : mapping of residual name to float
+        Threshold of each residual norm [residual unit].
+    persistence : int
+        Consecutive samples at or above threshold before a residual fires (default 1, as the
+        paper).
+    filter_tau_s : float
+        Time constant of the first-order low-pass filter on the residual vectors [s]; 0 = off.
+    isolation_persistence : int
+        Consecutive samples the same signature must match before the fault counts as isolated.
+    isolation_rule : {"bankwise", "strict", "directional"}
+        How a pattern is matched against the signature table (:meth:`SignatureTable.match`),
+        or, ``"directional"``, the residual direction over the decision window against each
+        fault's expected one (:meth:`SignatureTable.match_direction`).
+    isolation_window_s : float
+        0 (default, the paper): isolate on the pattern of one sample (held for
+        ``isolation_persistence`` samples). > 0: the first detection opens a decision window of
+        this length; the pattern isolated against is every residual that fired at some sample
+        in the window. Residuals of one fault respond at different speeds (a bias jumps in one
+        and creeps up in another), so the union over a window shows the whole signature where a
+        single sample may show only part of it.
+    """
+
+    thresholds: Mapping[str, float]
+    persistence: int = 1
+    filter_tau_s: float = 0.0
+    isolation_persistence: int = 1
+    isolation_rule: str = "bankwise"
+    isolation_window_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, v in self.thresholds.items():
+            if not (np.isfinite(v) and v > 0):
+                raise ScenarioError(f"threshold of {name} is {v}; give a positive number")
+        if int(self.persistence) != self.persistence or self.persistence < 1:
+            raise ScenarioError(f"persistence {self.persistence} must be a whole number >= 1")
+        if int(self.isolation_persistence) != self.isolation_persistence or self.isolation_persistence < 1:
+            raise ScenarioError(
+                f"isolation_persistence {self.isolation_persistence} must be a whole number >= 1")
+        if not (np.isfinite(self.isolation_window_s) and self.isolation_window_s >= 0):
+            raise ScenarioError(f"isolation_window_s {self.isolation_window_s} must be >= 0")
+        if self.isolation_rule not in ("bankwise", "strict", "directional"):
+            raise ScenarioError(f"isolation_rule {self.isolation_rule!r}: use 'bankwise', "
+                                "'strict' or 'directional'")
+        if self.isolation_rule == "directional" and self.isolation_window_s <= 0:
+            raise ScenarioError("isolation_rule 'directional' decides over a window: give "
+                                "isolation_window_s > 0")
+        if not (np.isfinite(self.filter_tau_s) and self.filter_tau_s >= 0):
+            raise ScenarioError(f"filter_tau_s {self.filter_tau_s} must be >= 0 (0 = no filter)")
+        object.__setattr__(self, "thresholds", dict(self.thresholds))
+
+    def vector(self, names: Sequence[str]) -> np.ndarray:
+        """Thresholds in the order of ``names``; a missing one is a :class:`ScenarioError`."""
+        missing = [n for n in names if n not in self.thresholds]
+        if missing:
+            raise ScenarioError(f"no threshold for residual(s) {missing}; give one per residual")
+        return np.array([self.thresholds[n] for n in names], dtype=float)
+
+
+@dataclass(frozen=True)
+class AccommodationSettings:
+    """Options of the reconfiguration.
+
+    Parameters
+    ----------
+    enabled : bool
+        False: detect and isolate, but never reconfigure (to see the unaccommodated fault).
+    settle_s : float
+        Residuals are ignored for this long after a reconfiguration [s]: about five time
+        constants of the slowest observer pole lets the observers forget the faulty signal.
+    monitor_tau_s : float
+        Time constant of the smoothed actuator position mismatch [s].
+    monitor_threshold_rad : float
+        Smoothed mismatch above which an actuator counts as misbehaving [rad of its
+        contribution to the effective deflection]. Used to name the failed actuator of an
+        isolated channel and, with the ``"directional"`` rule, to decide between a sensor and
+        an actuator fault whose residual directions the banks cannot tell apart.
+    sensor_monitor_threshold : tuple of float, optional
+        Per sensor, the smoothed ``|primary - redundant|`` above which the pair disagrees
+        [output units] (same time constant as the actuator monitor). With the
+        ``"directional"`` rule a sensor is then a candidate only while its pair disagrees, as
+        an actuator channel is only while its position monitor flags it: the hardware
+        redundancy the paper assumes for switching, used as evidence for isolation. None (the
+        default): the comparison is not used.
+    """
+
+    enabled: bool = True
+    settle_s: float = 0.5
+    monitor_tau_s: float = 0.2
+    monitor_threshold_rad: float = 0.0035
+    sensor_monitor_threshold: tuple[float, ...] | None = None

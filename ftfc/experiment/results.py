@@ -1,0 +1,81 @@
+"""Result folders: one run's time series, summary and figures on disk.
+
+A run folder holds ``timeseries.csv`` (one row per iteration), ``twin_timeseries.csv`` (the
+fault-free twin), ``unaccommodated_timeseries.csv`` (linear runs with a fault: the same fault with
+accommodation off), ``summary.json``, ``design.json`` (the design's info records),
+``scenario.json`` (the scenario as flown, defaults filled in, with its hash and seed) and the
+figures. Reports read these files and never re-run a simulation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ftfc.core.errors import ReportError
+from ftfc.report.figures import write_run_figures
+
+__all__ = ["write_run", "read_run", "json_ready", "write_json"]
+
+
+def json_ready(obj: Any) -> Any:
+    """A copy of ``obj`` that strict JSON accepts (NaN and inf as null, numpy as Python)."""
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_ready(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, complex):
+        return [obj.real, obj.imag]
+    return obj
+
+
+def write_json(path: Path, obj: Any) -> Path:
+    """Write strict, indented JSON."""
+    path.write_text(json.dumps(json_ready(obj), indent=2, allow_nan=False) + "\n")
+    return path
+
+
+def write_run(result, folder: str | Path, figures: bool = True) -> Path:
+    """Write a :class:`ftfc.experiment.runner.RunResult` into ``folder`` (created if needed)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    result.timeseries.to_csv(folder / "timeseries.csv", index=False)
+    if result.twin is not None:
+        result.twin.to_csv(folder / "twin_timeseries.csv", index=False)
+    if result.unaccommodated is not None:
+        result.unaccommodated.to_csv(folder / "unaccommodated_timeseries.csv", index=False)
+    write_json(folder / "summary.json", result.summary)
+    write_json(folder / "design.json", result.design_info)
+    write_json(folder / "scenario.json", {"path": result.scenario.path, "hash": result.scenario.digest(),
+                                          "scenario": result.scenario.raw})
+    if figures:
+        write_run_figures(folder, result.timeseries, result.summary, result.twin, result.unaccommodated)
+    return folder
+
+
+def read_run(folder: str | Path) -> tuple[dict, pd.DataFrame, pd.DataFrame | None]:
+    """Read a run folder: ``(summary, timeseries, twin timeseries or None)``."""
+    folder = Path(folder)
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+        ts = pd.read_csv(folder / "timeseries.csv", keep_default_na=False, na_values=[""])
+    except FileNotFoundError as exc:
+        raise ReportError(f"{folder}: not a run folder ({Path(exc.filename).name} missing); "
+                          "make one with `ftfc run SCENARIO -o FOLDER`") from None
+    twin_path = folder / "twin_timeseries.csv"
+    twin = pd.read_csv(twin_path) if twin_path.exists() else None
+    return summary, ts, twin

@@ -1,0 +1,150 @@
+"""Everything designed for one closed loop: controller, both banks, signature, thresholds.
+
+:func:`design_closed_loop` is pure: from a labelled model and the options it returns the frozen
+:class:`ClosedLoopDesign` (what the linear and the JSBSim simulations run) and an info record
+of what every step achieved.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ftfc.core.settings import AccommodationSettings
+from ftfc.core.actuators import SegmentLayout
+from ftfc.core.settings import EvaluationSettings
+from ftfc.core.models import LinearModel, save_arrays
+from ftfc.fdi.banks import ObserverBank, StackedObservers, actuator_bank, sensor_bank, stack_observers
+from ftfc.ftc.lqr import StateFeedback
+from ftfc.fdi.signature import SignatureTable, fault_signature
+
+__all__ = ["ClosedLoopDesign", "design_closed_loop", "export_design"]
+
+
+@dataclass(frozen=True)
+class ClosedLoopDesign:
+    """A designed closed loop.
+
+    Attributes
+    ----------
+    model : LinearModel
+        The model everything was designed on (deviations from its trim point).
+    controller : StateFeedback
+    sensor_bank, actuator_bank : ObserverBank
+    signature : SignatureTable
+    observers : StackedObservers
+        Both banks, sensor bank first, discretised at ``dt``.
+    evaluation : EvaluationSettings
+    accommodation : AccommodationSettings
+    layout : SegmentLayout
+    dt : float
+        Sample time of controller and observers [s].
+    """
+
+    model: LinearModel
+    controller: StateFeedback
+    sensor_bank: ObserverBank
+    actuator_bank: ObserverBank
+    signature: SignatureTable
+    observers: StackedObservers
+    evaluation: EvaluationSettings
+    accommodation: AccommodationSettings
+    layout: SegmentLayout
+    dt: float
+
+
+def design_closed_loop(
+    model: LinearModel,
+    controller: StateFeedback,
+    poles: Sequence[complex] | float,
+    thresholds: Mapping[str, float] | Mapping[str, Sequence[float] | float],
+    layout: SegmentLayout,
+    dt: float,
+    E: np.ndarray | None = None,
+    evaluation: Mapping[str, Any] | None = None,
+    accommodation: AccommodationSettings | None = None,
+) -> tuple[ClosedLoopDesign, dict]:
+    """Design both banks on ``model`` and bundle them with the controller and the settings.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Continuous-time model; one sensor per output, one channel per input.
+    controller : StateFeedback
+    poles : complex or sequence
+        Observer poles [1/s] for every observer of both banks (eq. 32).
+    thresholds : mapping
+        Either per residual name (``"sensor:beta": 0.07``) or per bank (``"sensor": 0.07``,
+        ``"actuator": 0.005``); per-residual values win.
+    layout : SegmentLayout
+        The actuators of each input channel.
+    dt : float
+        Sample time [s] of the controller and observers.
+    E : ndarray, optional
+        Unknown input distribution matrix for both banks.
+    evaluation : mapping, optional
+        ``persistence``, ``filter_tau_s``, ``isolation_persistence``.
+    accommodation : AccommodationSettings, optional
+
+    Returns
+    -------
+    design : ClosedLoopDesign
+    info : dict
+        The bank design infos, the signature table, isolability, the controller's poles.
+    """
+    sb, sinfo = sensor_bank(model, poles, E)
+    ab, ainfo = actuator_bank(model, poles, E)
+    sig = fault_signature([sb, ab])
+    per_name: dict[str, float] = {}
+    for name in sig.residuals:
+        bank = name.split(":", 1)[0]
+        if name in thresholds:
+            per_name[name] = float(thresholds[name])  # type: ignore[arg-type]
+        elif bank in thresholds:
+            per_name[name] = float(thresholds[bank])  # type: ignore[arg-type]
+    ev = EvaluationSettings(per_name, **dict(evaluation or {}))
+    ev.vector(sig.residuals)  # every residual needs a threshold
+    stacked = stack_observers(sb.observers + ab.observers, dt)
+    design = ClosedLoopDesign(model, controller, sb, ab, sig, stacked, ev,
+                              accommodation or AccommodationSettings(), layout, dt)
+    info = {
+        "sensor_bank": sinfo.as_dict(),
+        "actuator_bank": ainfo.as_dict(),
+        "signature": sig.as_dict(),
+        "not_isolable": [list(p) for p in sig.isolable()],
+        "controller_closed_loop_poles": [[float(p.real), float(p.imag)]
+                                         for p in controller.closed_loop_poles],
+        "controller": dict(controller.info),
+    }
+    return design, info
+
+
+def export_design(design: ClosedLoopDesign, path: str | Path) -> Path:
+    """Write A, B, C, K_lqr and every observer's F, T, K, H to ``.mat`` or ``.npz``.
+
+    Names: ``sensor_<j>_<M>`` and ``actuator_<i>_<M>`` for M in F, T, K, H, with j and i counted
+    from 1 in bank order as in the paper (sensor j excludes output j; actuator i treats input i
+    as unknown). Also the model's names and units and the signature table.
+    """
+    data: dict[str, Any] = {
+        "A": design.model.A, "B": design.model.B, "C": design.model.C,
+        "K_lqr": design.controller.K,
+        "state_names": np.array(design.model.state_names),
+        "input_names": np.array(design.model.input_names),
+        "output_names": np.array(design.model.output_names),
+        "state_units": np.array(design.model.state_units),
+        "signature": design.signature.sensitive.astype(float),
+        "signature_faults": np.array(design.signature.faults),
+        "signature_residuals": np.array(design.signature.residuals),
+    }
+    for bank in (design.sensor_bank, design.actuator_bank):
+        for j, o in enumerate(bank.observers, start=1):
+            for M in ("F", "T", "K", "H"):
+                data[f"{bank.kind}_{j}_{M}"] = getattr(o.observer, M)
+    path = Path(path)
+    save_arrays(path, data)
+    return path
