@@ -24,14 +24,9 @@ import pandas as pd
 import pytest
 
 from ftfc.analysis.calibration import Thresholds
-from ftfc.experiment.campaign import (
-    RUN_COLUMNS,
-    ProgressBar,
-    load_campaign,
-    plan_campaign,
-    read_rows,
-    run_campaign,
-)
+from ftfc.experiment.campaign import load_campaign, plan_campaign, read_rows, run_campaign
+from ftfc.experiment.progress import ProgressBar
+from ftfc.experiment.rows import RUN_COLUMNS
 from ftfc.cli.main import main
 from ftfc.core.errors import CampaignError, ScenarioError
 from ftfc.analysis.metrics import REQUIRED_COLUMNS
@@ -403,7 +398,7 @@ def test_calibrate_writes_thresholds_above_every_peak(tmp_path, capsys):
     for name, d in th.details.items():
         assert th.values[name] == pytest.approx(1.5 * d["max_peak"], rel=1e-15)
     assert "-> " in capsys.readouterr().out
-    from ftfc.experiment.campaign import calibrate
+    from ftfc.experiment.calibrate import calibrate
 
     th2, path, table = calibrate(sc, 30, false_alarm_per_hour=0.01, output=tmp_path / "g.json",
                                  workers=1, progress=False)
@@ -418,7 +413,7 @@ def test_calibrate_writes_thresholds_above_every_peak(tmp_path, capsys):
 
 
 def test_calibrate_errors(tmp_path):
-    from ftfc.experiment.campaign import calibrate
+    from ftfc.experiment.calibrate import calibrate
 
     with pytest.raises(ScenarioError, match="thresholds_file"):
         calibrate(PAPER, 3, workers=1, progress=False)  # no file named, no -o

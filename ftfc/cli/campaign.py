@@ -93,7 +93,9 @@ def register_calibrate(subparsers: Any) -> argparse.ArgumentParser:
 
 def campaign_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc campaign``."""
-    from ftfc.experiment.campaign import load_campaign, plan_campaign, run_campaign, summary_text
+    from ftfc.experiment.campaign import load_campaign, plan_campaign, run_campaign
+    from ftfc.experiment.execute import default_workers
+    from ftfc.experiment.rows import summary_text
 
     if args.scheduler and args.workers:
         raise CampaignError("give --workers (local processes) or --scheduler (Dask), not both")
@@ -109,8 +111,6 @@ def campaign_command(args: argparse.Namespace) -> int:
         _need_distributed()
     result = run_campaign(spec, args.output, workers=args.workers, scheduler=args.scheduler,
                           resume=args.resume, progress=not args.no_progress)
-    from ftfc.experiment.campaign import default_workers
-
     executor = (f"Dask {args.scheduler}" if args.scheduler else
                 f"{args.workers or default_workers()} local process(es)")
     print(summary_text(result.table, spec.name, result.wall_time_s, executor))
@@ -140,7 +140,7 @@ def _parse_sets(items: list[str]) -> dict[str, Any]:
 
 def calibrate_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc calibrate``."""
-    from ftfc.experiment.campaign import calibrate
+    from ftfc.experiment.calibrate import calibrate
 
     if args.scheduler and args.workers:
         raise CampaignError("give --workers (local processes) or --scheduler (Dask), not both")

@@ -1,0 +1,236 @@
+"""Flying a campaign's tasks: in this process, in local worker processes or on a Dask cluster.
+
+:func:`fly_task` flies one :class:`~ftfc.experiment.plan.Task` and returns one row per run
+(:func:`ftfc.experiment.rows.make_row`); it never raises for a run's failure (the run becomes a
+row with status ``"error"`` and its reason). :func:`task_design` is where the campaign's parent
+process makes each flight condition's design, once, and hands it to the workers.
+:func:`execute` flies a list of tasks and hands every task's rows to a callback as soon as they
+are back; the callers are :func:`ftfc.experiment.campaign.run_campaign` (which writes them to the
+row log) and :func:`ftfc.experiment.calibrate.calibrate`.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ftfc.core.errors import CampaignError
+from ftfc.experiment.plan import PlannedRun, Task
+from ftfc.experiment.rows import make_row
+
+__all__ = ["fly_task", "task_design", "execute", "default_workers", "OnRows"]
+
+
+# ---------------------------------------------------------------------------------------------
+# flying a task (runs in the worker)
+# ---------------------------------------------------------------------------------------------
+def _design(run: PlannedRun) -> Any:
+    """The run's closed-loop design, built once per design and process
+    (:func:`ftfc.experiment.runner.cached_design`)."""
+    from ftfc.experiment.runner import cached_design
+
+    return cached_design(run.scenario)[0]
+
+
+def _reason(exc: BaseException) -> str:
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return text if len(text) <= 500 else text[:497] + "..."
+
+
+def _fly_linear(runs: Sequence[PlannedRun]) -> list[dict]:
+    """Summaries of linear runs sharing a batch key: one vectorised batch, each faulty run with
+    its same-seed fault-free twin (for the tracking ratio), on the process's cached design."""
+    from ftfc.experiment.runner import run_linear_batch
+
+    return run_linear_batch([r.scenario for r in runs], _design(runs[0]), twins=True)
+
+
+_FAILED_DESIGNS: set[str] = set()
+
+
+def task_design(task: Task) -> tuple[str, Any] | None:
+    """The design ``task`` flies, made here so a worker process need not: ``(key, design)``
+    of :func:`ftfc.experiment.runner.cached_design` for :func:`fly_task`, or None if it cannot be made
+    (the worker then tries and records the failure as the runs' rows)."""
+    from ftfc.experiment.runner import cached_design, design_key
+
+    run = task.runs[0]
+    key = design_key(run.scenario)
+    if key in _FAILED_DESIGNS:  # tried once already: do not trim a bad condition per task
+        return None
+    try:
+        return key, cached_design(run.scenario)
+    except Exception:  # noqa: BLE001 - the worker records it
+        _FAILED_DESIGNS.add(key)
+        return None
+
+
+def fly_task(task: Task, design: tuple[str, Any] | None = None) -> list[dict]:
+    """Fly one task and return one row per run, in the task's order.
+
+    ``design``: the task's design as :func:`task_design` gives it (made by the parent process),
+    or None to make it here.
+
+    Never raises for a run's failure: a run that raises is a row with status ``"error"`` and the
+    exception as reason. If the design of a linear chunk fails, every run of it is such a row; if
+    its simulation fails, every run is flown alone to find the culprit (still a function of the
+    task only, so the table does not depend on the executor).
+    """
+    # Divergence is detected and recorded by the loops; numpy's overflow warnings on the way
+    # there would only flood the terminal.
+    if design is not None:
+        from ftfc.experiment.runner import remember_design
+
+        remember_design(*design)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if task.kind == "jsbsim":
+            return [_fly_jsbsim(r, task.campaign) for r in task.runs]
+        try:
+            _design(task.runs[0])
+        except Exception as exc:  # noqa: BLE001 - recorded, the campaign goes on
+            return [make_row(r, task.campaign, None, _reason(exc)) for r in task.runs]
+        try:
+            summaries = _fly_linear(task.runs)
+            return [make_row(r, task.campaign, s) for r, s in zip(task.runs, summaries)]
+        except Exception as exc:  # noqa: BLE001
+            if len(task.runs) == 1:
+                return [make_row(task.runs[0], task.campaign, None, _reason(exc))]
+        rows = []
+        for r in task.runs:
+            try:
+                rows.append(make_row(r, task.campaign, _fly_linear([r])[0]))
+            except Exception as exc:  # noqa: BLE001
+                rows.append(make_row(r, task.campaign, None, _reason(exc)))
+        return rows
+
+
+def _fly_jsbsim(run: PlannedRun, campaign: str) -> dict:
+    from ftfc.experiment.runner import run_scenario
+
+    try:
+        return make_row(run, campaign, run_scenario(run.scenario, twin=True).summary)
+    except Exception as exc:  # noqa: BLE001 - recorded, the campaign goes on
+        return make_row(run, campaign, None, _reason(exc))
+
+
+# ---------------------------------------------------------------------------------------------
+# executors
+# ---------------------------------------------------------------------------------------------
+#: ``on_rows(task, rows)``: called in the parent with a task's rows as soon as they are back.
+OnRows = Callable[[Task, list[dict]], None]
+
+
+def execute(tasks: Sequence[Task], on_rows: OnRows, workers: int, scheduler: str | None,
+             key_prefix: str = "ftfc") -> None:
+    """Fly ``tasks`` and hand every task's rows to ``on_rows`` as soon as they are back."""
+    # longest first: a JSBSim run started last would leave the other workers idle at the end
+    order = sorted(tasks, key=lambda t: (t.kind != "jsbsim", t.task_id))
+    if scheduler:
+        _execute_dask(order, on_rows, scheduler, key_prefix)
+    elif workers <= 1 or len(order) <= 1:
+        for t in order:
+            on_rows(t, fly_task(t))
+    else:
+        _execute_processes(order, on_rows, workers)
+
+
+def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int) -> None:
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    # spawn, not fork: a forked child would inherit the parent's threads and any JSBSim state
+    ctx = multiprocessing.get_context("spawn")
+    # One maths-library thread per worker: each worker is one core's worth of work, and idle
+    # OpenBLAS pools spin (measured by the benchmark: 5 of 17.6 CPU-s of a JSBSim campaign).
+    # The children inherit the environment at spawn; a value the user set is kept.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    pending = list(tasks)
+    restarts = 0
+    while pending:
+        n_workers = min(workers, len(pending))
+        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+        # Start the workers first (they import while this process designs), then hand each
+        # task its design, made once here per design (memoised) rather than once per worker.
+        warm = [pool.submit(_warm_up) for _ in range(n_workers)]
+        futures = {pool.submit(fly_task, t, task_design(t)): t for t in pending}
+        try:
+            wait(warm)
+            broken = False
+            not_done = set(futures)
+            while not_done:
+                done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    try:
+                        rows = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    on_rows(futures[fut], rows)
+                    pending.remove(futures[fut])
+            if broken:
+                restarts += 1
+                if restarts > 2:
+                    raise CampaignError(
+                        f"a worker process died {restarts} times (e.g. a crash inside JSBSim); "
+                        f"{len(pending)} tasks are not flown; run with --resume (or --workers 1 "
+                        "to see the crash)")
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+
+
+def _warm_up() -> None:
+    """A new worker's first job, while the parent makes the designs: import what flying needs
+    and load the compiled JSBSim loop kernel."""
+    from ftfc.experiment.runner import run_scenario  # noqa: F401
+    from ftfc.loop import jsbsim as jsbsim_loop  # noqa: F401
+    from ftfc.loop import kernel  # noqa: F401
+
+    kernel.warm_up()
+
+
+def _execute_dask(tasks: Sequence[Task], on_rows: OnRows, address: str, key_prefix: str) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise CampaignError(
+            "--scheduler needs dask.distributed, which is not installed; install it with "
+            "`pip install 'dask[distributed]'` or run without --scheduler (local processes)") from None
+    try:
+        client = Client(address, timeout="20s", set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise CampaignError(f"cannot connect to the Dask scheduler at {address!r} ({exc}); check "
+                            "the address (e.g. tcp://host:8786) and that the scheduler runs") from None
+    try:
+        keys = [f"{key_prefix}-{t.task_id}" for t in tasks]
+        futures = client.map(fly_task, list(tasks), key=keys, pure=False)
+        by_key = {f.key: t for f, t in zip(futures, tasks)}
+        with client.as_current():  # as_completed looks up the current client
+            for fut in as_completed(futures):
+                try:
+                    rows = fut.result()
+                except Exception as exc:  # noqa: BLE001 - e.g. ftfc missing on a worker
+                    raise CampaignError(
+                        f"a Dask worker failed task {by_key[fut.key].task_id} ({_reason(exc)}); "
+                        "the workers need ftfc installed, the same version as here, and the "
+                        "scenario files at the same paths; fix that and run with --resume") from None
+                on_rows(by_key[fut.key], rows)
+    finally:
+        client.close()
+
+
+def default_workers() -> int:
+    """The number of cores this process may use (the default of ``--workers``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
