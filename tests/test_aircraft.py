@@ -8,6 +8,7 @@ is involved the tolerance is stated at the assertion.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 
@@ -52,6 +53,25 @@ def test_composition_is_cached_by_settings(cache):
     assert (a.folder, a.key) == (b.folder, b.key) and b.xml_path.stat().st_mtime_ns == mtime
     c = compose_aircraft({"aileron": 3}, cache_dir=cache)
     assert c.key != a.key
+
+
+def test_an_edited_or_damaged_cached_aircraft_is_composed_again(tmp_path, capfd):
+    """The cached XML is checked against its recorded SHA-256: another actuator lag written into
+    it, or a cut file, is never flown; it is composed again and one line on stderr says so."""
+    a = compose_aircraft({"aileron": 2, "rudder": 2}, cache_dir=tmp_path)
+    good = a.xml_path.read_bytes()
+    record = (a.folder / "composition.json").read_text()
+    assert hashlib.sha256(good).hexdigest() in record
+    capfd.readouterr()
+    a.xml_path.write_bytes(good.replace(b"<lag>15.0</lag>", b"<lag>5.0</lag>"))
+    b = compose_aircraft({"aileron": 2, "rudder": 2}, cache_dir=tmp_path)
+    assert b.xml_path.read_bytes() == good
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not match its recorded SHA-256" in err[0]
+    a.xml_path.write_bytes(good[: len(good) // 2])  # torn
+    fdm = compose_aircraft({"aileron": 2, "rudder": 2}, cache_dir=tmp_path).load()
+    assert fdm is not None and a.xml_path.read_bytes() == good
+    assert "composing it again" in capfd.readouterr().err
 
 
 @pytest.mark.parametrize("n_ail, n_rud", [(1, 1), (3, 2)])

@@ -3,8 +3,11 @@
 Nothing of the stock model is vendored. :func:`compose_aircraft` reads the installed
 ``aircraft/B747/B747.xml`` of the jsbsim package, replaces its ``<flight_control>`` element with
 an FCS generated here from the manifest ``aircraft/b747_ftfc.toml``, writes the result into a
-cache folder keyed by a hash of the settings (repeated calls reuse it) and returns a
-:class:`ComposedAircraft` that names every property of the new FCS.
+cache folder keyed by a hash of the settings and returns a :class:`ComposedAircraft` that names
+every property of the new FCS. Repeated calls reuse the cached file only after checking it: the
+composition is made again in memory (a few ms), and a cached file whose bytes do not hash to it,
+or whose record (``composition.json``, beside it) does not name that hash, is written again, with
+one line on stderr when it was damaged or edited.
 
 Our FCS, per lateral channel (aileron, rudder)::
 
@@ -37,6 +40,7 @@ import hashlib
 import json
 import os
 import re
+import sys
 import tempfile
 import tomllib
 from collections.abc import Mapping
@@ -62,6 +66,9 @@ __all__ = [
 CHANNELS = ("aileron", "rudder")
 #: Bump when the generated FCS changes, so cached compositions are rebuilt.
 _GENERATOR_VERSION = "1"
+#: The record beside each cached composition: its settings and the SHA-256 of the XML file.
+RECORD_NAME = "composition.json"
+RECORD_FORMAT = "ftfc-aircraft-composition/1"
 _MAX_SEGMENTS = 8
 _DEG = 3.141592653589793 / 180.0
 
@@ -214,8 +221,8 @@ class ComposedAircraft:
         if fdm is None:
             raise AircraftError(
                 f"JSBSim could not load the composed aircraft {self.xml_path}: "
-                f"{' | '.join(msgs[-3:]) or 'no message'}; delete the cache folder {self.folder} "
-                "and compose again")
+                f"{' | '.join(msgs[-3:]) or 'no message'}; the file matches its recorded hash, so "
+                "this is not a damaged cache: check the jsbsim installation")
         return fdm
 
 
@@ -306,21 +313,60 @@ def compose_aircraft(
     xml_path = folder / name / f"{name}.xml"
 
     channels = tuple(_channel_properties(ch, segs[ch], chan_cfg.get(ch, {}), dyn) for ch in CHANNELS)
-    if not xml_path.exists():
-        fcs = _fcs_xml(channels, chan_cfg.get("elevator", {}), yd, dyn, key)
-        text = _splice(stock_text, fcs, stock_path)
-        try:
-            xml_path.parent.mkdir(parents=True, exist_ok=True)
-            # atomic: parallel workers composing the same key never see a half-written file
-            fd, tmp = tempfile.mkstemp(dir=xml_path.parent, suffix=".tmp")
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-            os.replace(tmp, xml_path)
-        except OSError as exc:
-            raise AircraftError(f"cannot write the composed aircraft to {xml_path}: {exc}; "
-                                "give a writable cache_dir") from None
+    # The composition is a pure function of the settings, so it is made every time (a few ms of
+    # string work) and the cached file is checked against it: a damaged or edited file (another
+    # actuator lag, say) is never flown, it is composed again and that is said on stderr.
+    fcs = _fcs_xml(channels, chan_cfg.get("elevator", {}), yd, dyn, key)
+    data = _splice(stock_text, fcs, stock_path).encode()
+    digest = hashlib.sha256(data).hexdigest()
+    record_path = folder / RECORD_NAME
+    _verified_write(xml_path, data, digest, record_path,
+                    {"format": RECORD_FORMAT, "key": key, "file": f"{name}/{name}.xml",
+                     "sha256": digest, "settings": settings})
     return ComposedAircraft(folder, name, xml_path, key, tuple(segs.items()), yd, dyn, channels,
                             settings=settings)
+
+
+def _verified_write(xml_path: Path, data: bytes, digest: str, record_path: Path,
+                    record: Mapping[str, Any]) -> None:
+    """Make ``xml_path`` hold ``data`` (SHA-256 ``digest``) and its record say so.
+
+    A file already there is used only if its bytes hash to ``digest`` and its record names
+    that hash; otherwise it is written again (atomically: parallel workers composing the same
+    key never see a half-written file) and, if it was there but different, one line on stderr
+    says so.
+    """
+    try:
+        current = hashlib.sha256(xml_path.read_bytes()).hexdigest()
+    except FileNotFoundError:
+        current = None
+    except OSError as exc:
+        raise AircraftError(f"cannot read the cached aircraft {xml_path}: {exc.strerror}; give "
+                            "a readable cache_dir (FTFC_CACHE_DIR)") from None
+    try:
+        recorded = json.loads(record_path.read_text(encoding="utf-8")).get("sha256")
+    except (OSError, ValueError, AttributeError):
+        recorded = None
+    if current == digest and recorded == digest:
+        return
+    if current is not None and current != digest:
+        print(f"ftfc: aircraft cache: {xml_path} does not match its recorded SHA-256 (damaged or "
+              "edited); composing it again", file=sys.stderr, flush=True)
+    try:
+        xml_path.parent.mkdir(parents=True, exist_ok=True)
+        for path, payload in ((xml_path, data),
+                              (record_path, (json.dumps(record, indent=1, sort_keys=True) + "\n").encode())):
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(payload)
+                os.replace(tmp, path)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+    except OSError as exc:
+        raise AircraftError(f"cannot write the composed aircraft to {xml_path}: {exc}; "
+                            "give a writable cache_dir (FTFC_CACHE_DIR)") from None
 
 
 def _channel_properties(ch: str, n: int, cfg: Mapping[str, Any], dyn: bool) -> ChannelProperties:
