@@ -271,7 +271,7 @@ kind = "none"
 
 [[faults]]
 target = "sensor"
-component = ["beta", "q"]       # the model has no output 'q': that run raises in the batch
+component = "beta"
 kind = "bias"
 magnitude = 0.1
 onset_s = 6.0
@@ -289,17 +289,15 @@ def test_failing_and_diverging_runs_are_rows_not_the_end(tmp_path):
     res = run_campaign(write(tmp_path, FAILING), tmp_path / "out", workers=1, progress=False)
     df = res.table.set_index(res.table["fault_component"] + "/" +
                              res.table["overrides"].str.contains("1.0,1.0").map({True: "bad", False: "ok"}))
-    assert len(df) == 8
+    assert len(df) == 6
     good = df.loc[["none/ok", "beta/ok"]]
     assert (good["status"] == "ok").all() and good["isolation_correct"].all()
-    q = df.loc["q/ok"]
-    assert q["status"] == "error" and "q" in q["reason"] and q["reason"].count("\n") == 0
     assert df.loc["aileron/ok", "status"] == "diverged"
     assert "linear range" in df.loc["aileron/ok", "reason"]
     bad = df[df.index.str.endswith("/bad")]
     assert (bad["status"] == "error").all() and bad["reason"].str.contains("DesignError").all()
     failed = pd.read_csv(res.folder / "aggregates" / "failed_runs.csv")
-    assert len(failed) == 6  # 4 of the unstable design, q, the hard-over
+    assert len(failed) == 4  # 3 of the unstable design, the hard-over
     # the rates count only the ok runs
     fa = res.aggregates["false_alarm_rate"]
     assert int(fa["runs"].sum()) == 2
@@ -337,6 +335,9 @@ BASE_OK = f'[campaign]\nname = "x"\nbase = "{PAPER}"\nmaster_seed = 1\n'
     (BASE_OK + '[sweep]\n"flight.kcas" = [250, "fast"]\n', ["run r00001", "flight.kcas", "number"]),
     (BASE_OK + '[[faults]]\ntarget = "sensor"\ncomponent = "p"\nkind = "wobble"\nonset_s = 1.0\n',
      ["run r00000", "wobble"]),
+    # a component the model does not have: refused at planning, as an unknown kind is
+    (BASE_OK + '[[faults]]\ntarget = "sensor"\ncomponent = "gamma"\nkind = "bias"\nonset_s = 1.0\n',
+     ["run r00000", "faults[1].component = 'gamma'", "beta, p, r, phi"]),
     ("[campaign\n", ["not valid TOML"]),
 ])
 def test_bad_campaign_files_name_the_file_and_the_key(tmp_path, text, words):

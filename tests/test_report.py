@@ -84,14 +84,6 @@ kind = "hardover"
 magnitude = 1.0
 onset_s = 4.0
 runs = 1
-
-[[faults]]
-target = "sensor"                # the model has no output 'q': the run errors
-component = "q"
-kind = "bias"
-magnitude = 0.1
-onset_s = 4.0
-runs = 1
 """
 
 
@@ -272,9 +264,10 @@ def test_campaign_report_lists_failed_runs_with_reasons(tiny, tiny_report):
     runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
     bad = runs[runs["status"] != "ok"]
     assert sorted(failed["run"]) == sorted(bad["run_id"])
-    assert set(failed["status"]) == {"diverged", "error"}
+    # (a fault on a component the model lacks, which made "error" rows here, is now refused
+    # when the campaign is planned; the failed-run table lists every status that is not ok)
+    assert set(failed["status"]) == {"diverged"}
     assert failed["reason"].str.len().min() > 0
-    assert failed.loc[failed["status"] == "error", "reason"].str.contains("q").all()
 
 
 def test_signature_and_thresholds_sections(tiny_report):

@@ -18,10 +18,10 @@ def _ftfc(*args):
 
 
 @pytest.mark.parametrize("change, words", [
-    (("dt_s = 0.01", "dtt_s = 0.01"), "[simulation] has unknown key 'dtt_s'"),
-    (("dt_s = 0.01", "dt_s = -0.01"), "simulation.dt_s = -0.01 must be positive"),
-    (('kind = "bias"', 'kind = "explode"'), "sensor fault kind 'explode'"),
-    (("onset_step = 600", "onset_step = 6000"), "onset 60.0 s is not before the end"),
+    (("dt_s = 0.01", "dtt_s = 0.01"), "[simulation]: unknown key 'dtt_s'"),
+    (("dt_s = 0.01", "dt_s = -0.01"), "simulation.dt_s = -0.01: must be > 0"),
+    (('kind = "bias"', 'kind = "explode"'), "faults[1].kind = 'explode': is not a sensor fault kind"),
+    (("onset_step = 600", "onset_step = 6000"), "onset 60 s is not before the end"),
     (('gain = "paper"', 'gain = "pid"'), "controller.gain = 'pid'"),
     (("thresholds = { sensor = 0.07, actuator = 0.005 }", "thresholds = { sensor = -1 }"),
      "evaluation.thresholds.sensor = -1"),
@@ -92,6 +92,5 @@ def test_thresholds_file_named_by_flight_condition():
     sc = load_scenario(ROOT / "scenarios/b747_nominal.toml")
     assert sc.thresholds_path().name == "b747_20000_300.json" and sc.thresholds_path().exists()
     assert sc.with_overrides({"flight.kcas": 250.0}).thresholds_path().name == "b747_20000_250.json"
-    bad = sc.with_overrides({"evaluation.thresholds_file": "t_{mach}.json"})
-    with pytest.raises(ScenarioError, match="placeholder"):
-        bad.thresholds_path()
+    with pytest.raises(ScenarioError, match="placeholder"):  # refused when the scenario is read
+        sc.with_overrides({"evaluation.thresholds_file": "t_{mach}.json"})

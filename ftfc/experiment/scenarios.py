@@ -26,65 +26,143 @@ import numpy as np
 
 from ftfc.core.errors import ScenarioError
 from ftfc.core.faults import ACTUATOR_KINDS, SENSOR_KINDS, FaultSpec
+from ftfc.core.models import LATERAL_INPUTS, LATERAL_STATES
+from ftfc.experiment.limits import check_fits, record_width, run_bytes
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
            "excitation_profile", "noise_std", "SCHEMA"]
 
 DEG = math.pi / 180.0
 
-# The schema: section -> key -> (type, default). A default of REQUIRED must be given; None means
-# optional (absent). Types: float, int, str, bool, list (of numbers), dict, "table-list".
+# The schema: section -> key -> (type, default[, check]). A default of REQUIRED must be given;
+# None means optional (absent). Types: float, int, str, bool, list (of numbers or names), dict.
+# The check (optional) is what the value must also be: a Bound for numbers (every number of a
+# list or table too), OneOf for a word, NAMES for a list of distinct names, a MATRIX of finite
+# numbers, or FILE_NAME. A key added here with a check is validated, and its refusals name the
+# file and the key, with no other change.
 REQUIRED = object()
-SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A range a number (or every number of a list or table) must lie in."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    why: str = ""
+
+    def holds(self, v: float) -> bool:
+        """Whether ``v`` lies in the range."""
+        if self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo):
+            return False
+        return not (self.hi is not None and (v >= self.hi if self.hi_open else v > self.hi))
+
+    def text(self) -> str:
+        """``"> 0 and <= 1"``."""
+        parts = []
+        if self.lo is not None:
+            parts.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
+        if self.hi is not None:
+            parts.append(f"{'<' if self.hi_open else '<='} {self.hi:g}")
+        return " and ".join(parts)
+
+
+@dataclass(frozen=True)
+class OneOf:
+    """A word from a fixed list."""
+
+    values: tuple[str, ...]
+
+
+NAMES = "names"        # a list of distinct non-empty strings
+MATRIX = "matrix"      # a list of finite numbers, or a list of equally long lists of them
+FILE_NAME = "file-name"  # a plain file name: no folder, no "..", no control character
+
+POSITIVE = Bound(0.0, lo_open=True)
+NON_NEGATIVE = Bound(0.0)
+#: Largest fault magnitude accepted [rad, rad/s, rad/s^2]: ten radians is far beyond any
+#: physical sensor or actuator error, and below it nothing overflows.
+MAX_FAULT_MAGNITUDE = 10.0
+#: JSBSim seeds the plant accepts (ftfc.plant.jsbsim.plant: JSBSim maps some seeds together).
+MAX_JSBSIM_SEED = 2**31 - 3
+
+SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
     "": {
-        "name": (str, REQUIRED), "description": (str, ""), "mode": (str, "linear"),
-        "base": (str, None),
+        "name": (str, REQUIRED, FILE_NAME), "description": (str, ""),
+        "mode": (str, "linear", OneOf(("linear", "jsbsim"))), "base": (str, None),
     },
     "model": {
-        "source": (str, "paper"), "A": (list, None), "B": (list, None), "C": (list, None),
-        "state_names": (list, None), "input_names": (list, None), "output_names": (list, None),
-        "state_units": (list, None), "input_units": (list, None), "yaw_damper": (bool, False),
+        "source": (str, "paper", OneOf(("paper", "matrices", "jsbsim"))),
+        "A": (list, None, MATRIX), "B": (list, None, MATRIX), "C": (list, None, MATRIX),
+        "state_names": (list, None, NAMES), "input_names": (list, None, NAMES),
+        "output_names": (list, None, NAMES), "state_units": (list, None),
+        "input_units": (list, None), "yaw_damper": (bool, False),
     },
-    "flight": {"altitude_ft": (float, 20000.0), "kcas": (float, 300.0), "gamma_deg": (float, 0.0)},
+    # the bounds of ftfc.plant.jsbsim.trim.FlightCondition (a test keeps them equal)
+    "flight": {"altitude_ft": (float, 20000.0, Bound(1000.0, 45000.0)),
+               "kcas": (float, 300.0, Bound(100.0, 500.0)),
+               "gamma_deg": (float, 0.0, Bound(-10.0, 10.0))},
     "simulation": {
-        "dt_s": (float, None), "iterations": (int, None), "duration_s": (float, None),
-        "seed": (int, 0), "rate_divisor": (int, 1),
-        "max_bank_deg": (float, 75.0), "max_altitude_loss_ft": (float, 3000.0),
+        "dt_s": (float, None, Bound(0.0, 1.0, lo_open=True,
+                                    why="the observers need several samples per time constant")),
+        "iterations": (int, None, Bound(1.0)), "duration_s": (float, None, POSITIVE),
+        "seed": (int, 0, Bound(0.0, 2.0**63 - 1)),
+        "rate_divisor": (int, 1, Bound(1.0, 120.0, why="1 = 120 Hz, 120 = 1 Hz")),
+        "max_bank_deg": (float, 75.0, Bound(0.0, 180.0, lo_open=True)),
+        "max_altitude_loss_ft": (float, 3000.0, POSITIVE),
     },
     "controller": {
-        "gain": (str, "lqr"), "K": (list, None), "Q": (list, None), "R": (list, None),
-        "u0": (list, None), "track": (str, None), "held_zero": (list, None),
-        "reference_tau_s": (float, 0.0),
+        "gain": (str, "lqr", OneOf(("paper", "lqr", "given"))), "K": (list, None, MATRIX),
+        "Q": (list, None, MATRIX), "R": (list, None, MATRIX), "u0": (list, None, MATRIX),
+        "track": (str, None), "held_zero": (list, None, NAMES),
+        "reference_tau_s": (float, 0.0, NON_NEGATIVE),
     },
-    "observers": {"poles": (list, [-10.0]), "unknown_input": (str, "none"), "E": (list, None)},
+    "observers": {"poles": (list, [-10.0], MATRIX),
+                  "unknown_input": (str, "none", OneOf(("none", "gust", "matrix"))),
+                  "E": (list, None, MATRIX)},
     "evaluation": {
-        "thresholds": (dict, None), "thresholds_file": (str, None), "persistence": (int, 1),
-        "filter_tau_s": (float, 0.0), "isolation_persistence": (int, 1),
-        "isolation_rule": (str, "bankwise"), "isolation_window_s": (float, 0.0),
+        "thresholds": (dict, None, POSITIVE), "thresholds_file": (str, None),
+        "persistence": (int, 1, Bound(1.0)), "filter_tau_s": (float, 0.0, NON_NEGATIVE),
+        "isolation_persistence": (int, 1, Bound(1.0)),
+        "isolation_rule": (str, "bankwise", OneOf(("bankwise", "strict", "directional"))),
+        "isolation_window_s": (float, 0.0, NON_NEGATIVE),
     },
     "accommodation": {
-        "enabled": (bool, True), "settle_s": (float, 0.5), "monitor_tau_s": (float, 0.2),
-        "monitor_threshold_deg": (float, 0.2), "sensor_monitor_sigma": (float, 0.0),
+        "enabled": (bool, True), "settle_s": (float, 0.5, NON_NEGATIVE),
+        "monitor_tau_s": (float, 0.2, NON_NEGATIVE),
+        "monitor_threshold_deg": (float, 0.2, POSITIVE),
+        "sensor_monitor_sigma": (float, 0.0, NON_NEGATIVE),
     },
     "actuators": {
-        "per_channel": (int, 2), "lag_s": (list, None), "rate_limit_deg_s": (list, None),
-        "limit_deg": (list, None),
+        "per_channel": (int, 2, Bound(1.0, 8.0)), "lag_s": (list, None, Bound(0.0, 10.0)),
+        "rate_limit_deg_s": (list, None, POSITIVE),
+        "limit_deg": (list, None, Bound(0.0, 180.0, lo_open=True)),
     },
-    "sensors": {"noise_std": (dict, None), "noise_std_deg": (dict, None)},
-    "turbulence": {"kind": (str, "none"), "severity": (int, 3), "windspeed_20ft_kt": (float, 15.0)},
-    "reference": {"kind": (str, REQUIRED), "start_s": (float, 0.0), "amplitude_deg": (float, REQUIRED),
-                  "width_s": (float, 5.0)},
-    "excitation": {"channel": (str, REQUIRED), "kind": (str, REQUIRED), "start_s": (float, 0.0),
-                   "amplitude_deg": (float, REQUIRED), "width_s": (float, 1.0)},
+    "sensors": {"noise_std": (dict, None, Bound(0.0, MAX_FAULT_MAGNITUDE)),
+                "noise_std_deg": (dict, None, Bound(0.0, MAX_FAULT_MAGNITUDE / DEG))},
+    "turbulence": {"kind": (str, "none", OneOf(("none", "milspec", "tustin"))),
+                   "severity": (int, 3, Bound(0.0, 7.0)),
+                   "windspeed_20ft_kt": (float, 15.0, Bound(0.0, 200.0))},
+    "reference": {"kind": (str, REQUIRED, OneOf(("step", "doublet", "pulse"))),
+                  "start_s": (float, 0.0, NON_NEGATIVE),
+                  "amplitude_deg": (float, REQUIRED, Bound(-90.0, 90.0)),
+                  "width_s": (float, 5.0, POSITIVE)},
+    "excitation": {"channel": (str, REQUIRED), "kind": (str, REQUIRED, OneOf(("step", "doublet", "pulse"))),
+                   "start_s": (float, 0.0, NON_NEGATIVE),
+                   "amplitude_deg": (float, REQUIRED, Bound(-90.0, 90.0)),
+                   "width_s": (float, 1.0, POSITIVE)},
     "faults": {
-        "target": (str, REQUIRED), "component": (str, REQUIRED), "kind": (str, REQUIRED),
-        "onset_s": (float, None), "onset_step": (int, None), "magnitude": (float, 0.0),
-        "magnitude_deg": (float, None), "segment": (int, 1), "note": (str, ""),
+        "target": (str, REQUIRED, OneOf(("sensor", "actuator"))), "component": (str, REQUIRED),
+        "kind": (str, REQUIRED), "onset_s": (float, None, NON_NEGATIVE),
+        "onset_step": (int, None, NON_NEGATIVE), "magnitude": (float, 0.0),
+        "magnitude_deg": (float, None), "segment": (int, 1, Bound(1.0, 8.0)), "note": (str, ""),
     },
 }
 TABLE_LISTS = ("reference", "excitation", "faults")
-MODES = ("linear", "jsbsim")
-SOURCES = ("paper", "matrices", "jsbsim")
+MODES = SCHEMA[""]["mode"][2].values
+SOURCES = SCHEMA["model"]["source"][2].values
 
 
 @dataclass(frozen=True)
@@ -92,13 +170,16 @@ class Scenario:
     """A validated scenario.
 
     ``raw`` holds every section with its defaults filled in (the form stored with results and
-    hashed); the typed views below are derived from it.
+    hashed); the typed views below are derived from it. ``thresholds_dir`` is the folder a
+    relative ``evaluation.thresholds_file`` is read from: that of the file that declares it
+    (a base file's, when it comes from the base), by default the scenario file's.
     """
 
     path: str
     raw: Mapping[str, Any]
     faults: tuple[FaultSpec, ...] = field(default_factory=tuple)
     given: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    thresholds_dir: str | None = field(default=None, repr=False, compare=False)
 
     @property
     def name(self) -> str:
@@ -130,22 +211,13 @@ class Scenario:
         return int(self.raw["simulation"]["seed"])
 
     def thresholds_path(self) -> Path | None:
-        """The thresholds file, relative to the scenario file, placeholders filled in.
+        """The thresholds file, placeholders filled in, relative to :attr:`thresholds_dir`.
 
         ``evaluation.thresholds_file`` may name the flight condition, e.g.
         ``"thresholds/b747_{altitude_ft:.0f}_{kcas:.0f}.json"``, so that one base scenario (and
         a campaign over the envelope) uses thresholds calibrated at each condition.
         """
-        name = self.raw["evaluation"]["thresholds_file"]
-        if name is None:
-            return None
-        try:
-            name = name.format(**self.raw["flight"])
-        except (KeyError, ValueError, IndexError) as exc:
-            raise ScenarioError(f"{self.path}: evaluation.thresholds_file {name!r}: bad placeholder "
-                                f"({exc}); use {{altitude_ft}}, {{kcas}} or {{gamma_deg}}") from None
-        p = Path(name)
-        return p if p.is_absolute() else Path(self.path).parent / p
+        return _thresholds_path(self.raw, self.path, self.thresholds_dir)
 
     def digest(self) -> str:
         """SHA-256 of the canonical JSON of ``raw`` (first 16 hex digits)."""
@@ -156,12 +228,15 @@ class Scenario:
         """A new scenario with dotted keys replaced (``"flight.kcas"``, ``"faults.0.magnitude"``).
 
         A value of None removes the key (back to its default). The result is validated like a
-        file; a bad key or value names the origin.
+        file; a bad key or value names the origin. A ``thresholds_file`` set here is relative
+        to the scenario file.
         """
         data = copy.deepcopy(dict(self.given) or strip_absent(self.raw))
         for dotted, value in overrides.items():
             _set_dotted(data, dotted, value, self.path)
-        return parse_scenario(data, self.path)
+        moved = any(k == "evaluation" or k.startswith("evaluation.thresholds_file")
+                    for k in overrides)
+        return parse_scenario(data, self.path, None if moved else self.thresholds_dir)
 
     def with_seed(self, seed: int) -> Scenario:
         """The same scenario with another seed."""
@@ -171,7 +246,7 @@ class Scenario:
         """The fault-free twin (same seed, noise, turbulence and manoeuvre)."""
         data = copy.deepcopy(dict(self.given) or strip_absent(self.raw))
         data["faults"] = []
-        return parse_scenario(data, self.path)
+        return parse_scenario(data, self.path, self.thresholds_dir)
 
     def in_mode(self, mode: str) -> Scenario:
         """The same scenario in another mode (the linear twin of a JSBSim run).
@@ -182,6 +257,19 @@ class Scenario:
         if mode == "linear":
             return self.with_overrides({"mode": mode, "simulation.dt_s": self.dt_s})
         return self.with_overrides({"mode": mode, "simulation.dt_s": None})
+
+
+def _thresholds_path(raw: Mapping[str, Any], origin: str, folder: str | None) -> Path | None:
+    name = raw["evaluation"]["thresholds_file"]
+    if name is None:
+        return None
+    try:
+        name = name.format(**raw["flight"])
+    except (KeyError, ValueError, IndexError, AttributeError, TypeError) as exc:
+        raise ScenarioError(f"{origin}: evaluation.thresholds_file = {name!r}: bad placeholder "
+                            f"({exc}); use {{altitude_ft}}, {{kcas}} or {{gamma_deg}}") from None
+    p = Path(name)
+    return p if p.is_absolute() else Path(folder if folder is not None else Path(origin).parent) / p
 
 
 def strip_absent(raw: Mapping[str, Any]) -> dict[str, Any]:
@@ -199,7 +287,10 @@ def strip_absent(raw: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _set_dotted(data: dict, dotted: str, value: Any, origin: str) -> None:
-    parts = dotted.split(".")
+    parts = dotted.split(".") if isinstance(dotted, str) else [""]
+    if not all(parts):
+        raise ScenarioError(f"{origin}: override {dotted!r}: not a dotted scenario key (e.g. "
+                            "'flight.kcas')")
     cur: Any = data
     for i, part in enumerate(parts[:-1]):
         if isinstance(cur, list):
@@ -207,8 +298,11 @@ def _set_dotted(data: dict, dotted: str, value: Any, origin: str) -> None:
                 cur = cur[int(part)]
             except (ValueError, IndexError):
                 raise ScenarioError(f"{origin}: override {dotted!r}: no item {part}") from None
-        else:
+        elif isinstance(cur, dict):
             cur = cur.setdefault(part, {} if not parts[i + 1].isdigit() else [])
+        else:
+            raise ScenarioError(f"{origin}: override {dotted!r}: {'.'.join(parts[:i])} is a "
+                                "value, not a table")
     last = parts[-1]
     if value is None and isinstance(cur, dict):
         cur.pop(last, None)  # None removes an optional key (back to its default)
@@ -218,8 +312,11 @@ def _set_dotted(data: dict, dotted: str, value: Any, origin: str) -> None:
             cur[int(last)] = value
         except (ValueError, IndexError):
             raise ScenarioError(f"{origin}: override {dotted!r}: no item {last}") from None
-    else:
+    elif isinstance(cur, dict):
         cur[last] = value
+    else:
+        raise ScenarioError(f"{origin}: override {dotted!r}: {'.'.join(parts[:-1])} is a value, "
+                            "not a table")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -233,8 +330,8 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     _, data = read_toml(path, "scenario")
-    data = _with_base(data, path, [path.resolve()])
-    return parse_scenario(data, str(path))
+    data, thresholds_dir = _with_base(data, path, [path.resolve()])
+    return parse_scenario(data, str(path), str(thresholds_dir))
 
 
 def read_toml(path: Path, kind: str) -> tuple[bytes, dict[str, Any]]:
@@ -243,38 +340,46 @@ def read_toml(path: Path, kind: str) -> tuple[bytes, dict[str, Any]]:
     ``kind`` names the file in the messages (``"scenario"``, ``"campaign"``).
     """
     try:
+        if path.is_dir():
+            raise ScenarioError(f"{path}: is a folder, not a {kind} file")
         raw = path.read_bytes()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such {kind} file") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read the {kind} file ({exc.strerror})") from None
     try:
-        return raw, tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a text file (byte {exc.start} is not UTF-8); a {kind} "
+                            "file is TOML") from None
+    try:
+        return raw, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
 
 
-def _with_base(data: dict[str, Any], path: Path, chain: list[Path]) -> dict[str, Any]:
+def _with_base(data: dict[str, Any], path: Path, chain: list[Path]) -> tuple[dict[str, Any], Path]:
     """Merge the file named by ``base`` (relative to this file) under ``data``.
 
     Sections merge key by key; lists of tables (``[[faults]]``, ``[[reference]]``) given in the
-    file replace the base's. The ``base`` key itself is kept for the record.
+    file replace the base's. The ``base`` key itself is kept for the record. Also returns the
+    folder that a relative ``evaluation.thresholds_file`` is read from: the folder of the file of
+    the chain that declares it.
     """
+    own = isinstance(data.get("evaluation"), dict) and "thresholds_file" in data["evaluation"]
     if "base" not in data:
-        return data
+        return data, path.parent
     base_name = data["base"]
-    if not isinstance(base_name, str):
-        raise ScenarioError(f"{path}: base = {base_name!r} must be a file name")
+    if not isinstance(base_name, str) or not base_name.strip():
+        raise ScenarioError(f"{path}: base = {base_name!r}: must be the name of a scenario file")
     base_path = (path.parent / base_name).resolve()
     if base_path in chain:
-        raise ScenarioError(f"{path}: base {base_name!r} includes itself")
+        raise ScenarioError(f"{path}: base = {base_name!r}: includes itself")
     try:
-        base = tomllib.loads(base_path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: base {base_name!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{base_path}: not valid TOML ({exc})") from None
-    base = _with_base(base, base_path, chain + [base_path])
+        _, base = read_toml(base_path, "scenario")
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: base = {base_name!r}: {exc}") from None
+    base, base_dir = _with_base(base, base_path, chain + [base_path])
     base.pop("base", None)
     merged = copy.deepcopy(base)
     for key, value in data.items():
@@ -282,74 +387,140 @@ def _with_base(data: dict[str, Any], path: Path, chain: list[Path]) -> dict[str,
             merged[key] = {**merged[key], **value}
         else:
             merged[key] = value
-    return merged
+    return merged, (path.parent if own else base_dir)
+
+
+def _bad(origin: str, key: str, what: str, value: Any = REQUIRED) -> ScenarioError:
+    """The one form of a refusal: ``"<file>: <key> = <value>: <what is wrong, what to do>"``."""
+    shown = "" if value is REQUIRED else f" = {_short(value)}"
+    return ScenarioError(f"{origin}: {key}{shown}: {what}")
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _typed(origin: str, key: str, value: Any, typ: Any) -> Any:
-    where = f"{origin}: {key}"
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{where} = {value!r} must be a number")
+            raise _bad(origin, key, "must be a number", value)
         if not math.isfinite(value):
-            raise ScenarioError(f"{where} = {value!r} must be finite")
+            raise _bad(origin, key, "must be a finite number", value)
         return float(value)
     if typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 return int(value)
-            raise ScenarioError(f"{where} = {value!r} must be a whole number")
+            raise _bad(origin, key, "must be a whole number", value)
         return int(value)
     if typ is bool:
         if not isinstance(value, bool):
-            raise ScenarioError(f"{where} = {value!r} must be true or false")
+            raise _bad(origin, key, "must be true or false", value)
         return value
     if typ is str:
         if not isinstance(value, str):
-            raise ScenarioError(f"{where} = {value!r} must be a string")
+            raise _bad(origin, key, "must be a string", value)
         return value
     if typ is list:
         if not isinstance(value, list):
-            raise ScenarioError(f"{where} must be a list, got {value!r}")
+            raise _bad(origin, key, "must be a list", value)
         return value
     if typ is dict:
         if not isinstance(value, dict):
-            raise ScenarioError(f"{where} must be a table, got {value!r}")
+            raise _bad(origin, key, "must be a table", value)
         return value
     raise AssertionError(typ)
 
 
-def _section(origin: str, name: str, given: Any) -> dict[str, Any]:
+def _numbers(origin: str, key: str, value: Any, bound: Bound | None = None) -> tuple[int, ...]:
+    """Check a number, a list of numbers or a list of equally long lists of numbers (finite,
+    within ``bound``); returns its shape."""
+    if isinstance(value, list):
+        if not value:
+            raise _bad(origin, key, "is an empty list", value)
+        shapes = {_numbers(origin, f"{key}[{i + 1}]", v, bound) for i, v in enumerate(value)}
+        if len(shapes) != 1:
+            raise _bad(origin, key, "rows have different lengths; give a rectangular matrix", value)
+        shape = (len(value), *shapes.pop())
+        if len(shape) > 2:
+            raise _bad(origin, key, "must be a list of numbers or a matrix (a list of rows)", value)
+        return shape
+    v = _typed(origin, key, value, float)
+    if bound is not None and not bound.holds(v):
+        raise _bad(origin, key, f"must be {bound.text()}" + (f" ({bound.why})" if bound.why else ""),
+                   value)
+    return ()
+
+
+def _apply_check(origin: str, key: str, value: Any, typ: Any, check: Any) -> None:
+    if check is None or value is None:
+        return
+    if isinstance(check, Bound):
+        if typ is dict:
+            for k, v in value.items():
+                _numbers(origin, f"{key}.{k}", v, check)
+        else:
+            _numbers(origin, key, value, check)
+    elif isinstance(check, OneOf):
+        if value not in check.values:
+            raise _bad(origin, key, f"use one of {', '.join(repr(v) for v in check.values)}", value)
+    elif check == MATRIX:
+        _numbers(origin, key, value)
+    elif check == NAMES:
+        if not all(isinstance(v, str) and v for v in value):
+            raise _bad(origin, key, "must be a list of non-empty names", value)
+        if len(set(value)) != len(value):
+            raise _bad(origin, key, "names must be distinct", value)
+    elif check == FILE_NAME:
+        if (not value or value in (".", "..") or "/" in value or "\\" in value
+                or any(ord(c) < 32 for c in value) or len(value.encode()) > 200):
+            raise _bad(origin, key, "must be a plain file name (it names the run's folder): no "
+                       "'/', no '..', no control characters, at most 200 bytes", value)
+
+
+def _section(origin: str, name: str, given: Any, label: str | None = None) -> dict[str, Any]:
+    """One section (or one table of a list of tables, ``label`` e.g. ``"faults[1]"``) checked
+    against the schema, defaults filled in."""
     schema = SCHEMA[name]
-    label = f"[{name}]" if name else "top level"
+    label = label or (f"[{name}]" if name else "top level")
+    prefix = label.strip("[]") if name else ""
     if not isinstance(given, dict):
-        raise ScenarioError(f"{origin}: {label} must be a table")
+        raise _bad(origin, label, "must be a table")
     unknown = sorted(set(given) - set(schema))
     if unknown:
-        raise ScenarioError(
-            f"{origin}: {label} has unknown key {unknown[0]!r}; known keys: {', '.join(sorted(schema))}")
+        raise _bad(origin, label, f"unknown key {unknown[0]!r}; known keys: {', '.join(sorted(schema))}")
     out: dict[str, Any] = {}
-    for key, (typ, default) in schema.items():
-        dotted = f"{name}.{key}" if name else key
+    for key, spec in schema.items():
+        typ, default = spec[0], spec[1]
+        dotted = f"{prefix}.{key}" if prefix else key
         if key in given:
             out[key] = _typed(origin, dotted, given[key], typ)
+            _apply_check(origin, dotted, out[key], typ, spec[2] if len(spec) > 2 else None)
         elif default is REQUIRED:
-            raise ScenarioError(f"{origin}: {label} needs key {key!r}")
+            raise _bad(origin, label, f"needs key {key!r}")
         else:
             out[key] = copy.deepcopy(default)
     return out
 
 
-def parse_scenario(data: Mapping[str, Any], origin: str = "<scenario>") -> Scenario:
-    """Validate a scenario given as a dict (the parsed TOML); see :func:`load_scenario`."""
+def parse_scenario(data: Mapping[str, Any], origin: str = "<scenario>",
+                   thresholds_dir: str | None = None) -> Scenario:
+    """Validate a scenario given as a dict (the parsed TOML); see :func:`load_scenario`.
+
+    ``thresholds_dir``: the folder a relative ``evaluation.thresholds_file`` is read from
+    (default the folder of ``origin``).
+    """
+    if not isinstance(data, Mapping):
+        raise _bad(origin, "top level", "must be a table")
     given = copy.deepcopy(dict(data))
     data = dict(data)
     top_schema = SCHEMA[""]
     sections = [s for s in SCHEMA if s]
-    unknown = sorted(set(data) - set(top_schema) - set(sections))
+    unknown = sorted(set(data) - set(top_schema) - set(sections), key=str)
     if unknown:
-        raise ScenarioError(
-            f"{origin}: unknown key or section {unknown[0]!r}; known: "
-            f"{', '.join(sorted(set(top_schema) | set(sections)))}")
+        raise _bad(origin, "top level", f"unknown key or section {unknown[0]!r}; known: "
+                   f"{', '.join(sorted(set(top_schema) | set(sections)))}")
     raw: dict[str, Any] = _section(origin, "", {k: v for k, v in data.items() if k in top_schema})
     for s in sections:
         if s in TABLE_LISTS:
@@ -357,134 +528,228 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<scenario>") -> Scena
             if isinstance(items, dict):
                 items = [items]
             if not isinstance(items, list):
-                raise ScenarioError(f"{origin}: {s} must be a list of tables ([[{s}]])")
-            raw[s] = [_section(f"{origin}: {s}[{i + 1}]", s, it) for i, it in enumerate(items)]
+                raise _bad(origin, s, f"must be a list of tables ([[{s}]])")
+            raw[s] = [_section(origin, s, it, f"{s}[{i + 1}]") for i, it in enumerate(items)]
         else:
             raw[s] = _section(origin, s, data.get(s, {}))
     _check(raw, origin)
-    faults = tuple(_fault(raw, f, f"{origin}: faults[{i + 1}]") for i, f in enumerate(raw["faults"]))
-    return Scenario(origin, raw, faults, given)
+    faults = tuple(_fault(raw, f, origin, i) for i, f in enumerate(raw["faults"]))
+    _check_names(raw, origin)
+    _check_thresholds_file(raw, origin, thresholds_dir)
+    _check_size(raw, origin)
+    return Scenario(origin, raw, faults, given, thresholds_dir)
 
 
 def _check(raw: dict[str, Any], origin: str) -> None:
-    if raw["mode"] not in MODES:
-        raise ScenarioError(f"{origin}: mode = {raw['mode']!r}; use one of {MODES}")
+    """What one key alone cannot say: keys that depend on each other."""
     model = raw["model"]
-    if model["source"] not in SOURCES:
-        raise ScenarioError(f"{origin}: model.source = {model['source']!r}; use one of {SOURCES}")
     if raw["mode"] == "jsbsim" and model["source"] != "jsbsim":
-        raise ScenarioError(f"{origin}: mode = 'jsbsim' needs model.source = 'jsbsim' (the design "
-                            "model is the B747 linearised at the flight condition)")
+        raise _bad(origin, "mode", "needs model.source = 'jsbsim' (the design model is the B747 "
+                   "linearised at the flight condition)", "jsbsim")
     if model["source"] == "matrices" and (model["A"] is None or model["B"] is None):
-        raise ScenarioError(f"{origin}: model.source = 'matrices' needs model.A and model.B")
+        raise _bad(origin, "model.source", "needs model.A and model.B", "matrices")
     sim = raw["simulation"]
     if sim["dt_s"] is None:
         sim["dt_s"] = 1.0 / 120.0 * sim["rate_divisor"] if raw["mode"] == "jsbsim" else 0.01
-    if not sim["dt_s"] > 0:
-        raise ScenarioError(f"{origin}: simulation.dt_s = {sim['dt_s']} must be positive")
-    if sim["rate_divisor"] < 1:
-        raise ScenarioError(f"{origin}: simulation.rate_divisor must be a whole number >= 1")
     if raw["mode"] == "jsbsim":
         want = sim["rate_divisor"] / 120.0
         if abs(sim["dt_s"] - want) > 1e-12:
-            raise ScenarioError(
-                f"{origin}: simulation.dt_s = {sim['dt_s']} but JSBSim runs at 120 Hz; leave dt_s "
-                f"out and set rate_divisor (dt_s = rate_divisor / 120 s = {want:.6g} s)")
+            raise _bad(origin, "simulation.dt_s", "JSBSim runs at 120 Hz; leave dt_s out and set "
+                       f"rate_divisor (dt_s = rate_divisor / 120 s = {want:.6g} s)", sim["dt_s"])
+        if sim["seed"] > MAX_JSBSIM_SEED:
+            raise _bad(origin, "simulation.seed", f"JSBSim takes seeds 0..{MAX_JSBSIM_SEED}",
+                       sim["seed"])
     if sim["iterations"] is None and sim["duration_s"] is None:
-        raise ScenarioError(f"{origin}: [simulation] needs iterations or duration_s")
+        raise _bad(origin, "[simulation]", "needs iterations or duration_s")
     if sim["iterations"] is not None and sim["duration_s"] is not None:
         if abs(sim["iterations"] * sim["dt_s"] - sim["duration_s"]) > 1e-9:
-            raise ScenarioError(f"{origin}: simulation.iterations and duration_s disagree; give one")
+            raise _bad(origin, "simulation.iterations", "disagrees with simulation.duration_s; "
+                       "give one of them", sim["iterations"])
     if sim["iterations"] is None:
         sim["iterations"] = int(round(sim["duration_s"] / sim["dt_s"]))
+        if sim["iterations"] < 1:
+            raise _bad(origin, "simulation.duration_s", f"is less than one sample "
+                       f"({sim['dt_s']:g} s)", sim["duration_s"])
     sim["duration_s"] = sim["iterations"] * sim["dt_s"]
-    if sim["iterations"] < 1:
-        raise ScenarioError(f"{origin}: simulation.iterations must be >= 1")
-    if sim["seed"] < 0:
-        raise ScenarioError(f"{origin}: simulation.seed must be >= 0")
     ctrl = raw["controller"]
-    if ctrl["gain"] not in ("paper", "lqr", "given"):
-        raise ScenarioError(f"{origin}: controller.gain = {ctrl['gain']!r}; use 'paper', 'lqr' or 'given'")
     if ctrl["gain"] == "given" and ctrl["K"] is None:
-        raise ScenarioError(f"{origin}: controller.gain = 'given' needs controller.K")
+        raise _bad(origin, "controller.gain", "needs controller.K", "given")
     if ctrl["gain"] == "paper" and model["source"] != "paper":
-        raise ScenarioError(f"{origin}: controller.gain = 'paper' (eq. 31) only fits model.source = 'paper'")
+        raise _bad(origin, "controller.gain", "(eq. 31) only fits model.source = 'paper'", "paper")
     ev = raw["evaluation"]
     if ev["thresholds"] is None and ev["thresholds_file"] is None:
-        raise ScenarioError(f"{origin}: [evaluation] needs thresholds or thresholds_file")
-    if ev["thresholds"] is not None:
-        for k, v in ev["thresholds"].items():
-            _typed(origin, f"evaluation.thresholds.{k}", v, float)
-            if v <= 0:
-                raise ScenarioError(f"{origin}: evaluation.thresholds.{k} = {v} must be positive")
-    if ev["isolation_rule"] not in ("bankwise", "strict", "directional"):
-        raise ScenarioError(f"{origin}: evaluation.isolation_rule must be 'bankwise', 'strict' "
-                            "or 'directional'")
+        raise _bad(origin, "[evaluation]", "needs thresholds or thresholds_file")
     if ev["isolation_rule"] == "directional" and ev["isolation_window_s"] <= 0:
-        raise ScenarioError(f"{origin}: evaluation.isolation_rule = 'directional' needs "
-                            "isolation_window_s > 0 (it decides over a window)")
-    for key in ("persistence", "isolation_persistence"):
-        if ev[key] < 1:
-            raise ScenarioError(f"{origin}: evaluation.{key} = {ev[key]} must be >= 1")
-    if ev["filter_tau_s"] < 0:
-        raise ScenarioError(f"{origin}: evaluation.filter_tau_s must be >= 0 (0 = off)")
+        raise _bad(origin, "evaluation.isolation_rule", "needs isolation_window_s > 0 (it decides "
+                   "over a window)", "directional")
     obs = raw["observers"]
-    if obs["unknown_input"] not in ("none", "gust", "matrix"):
-        raise ScenarioError(f"{origin}: observers.unknown_input must be 'none', 'gust' or 'matrix'")
     if obs["unknown_input"] == "matrix" and obs["E"] is None:
-        raise ScenarioError(f"{origin}: observers.unknown_input = 'matrix' needs observers.E")
-    for p in obs["poles"]:
-        _typed(origin, "observers.poles[]", p, float)
-    if raw["actuators"]["per_channel"] < 1:
-        raise ScenarioError(f"{origin}: actuators.per_channel must be >= 1")
-    turb = raw["turbulence"]
-    if turb["kind"] not in ("none", "milspec", "tustin"):
-        raise ScenarioError(f"{origin}: turbulence.kind must be 'none', 'milspec' or 'tustin'")
-    for i, ref in enumerate(raw["reference"]):
-        if ref["kind"] not in ("step", "doublet", "pulse"):
-            raise ScenarioError(f"{origin}: reference[{i + 1}].kind must be 'step', 'doublet' or 'pulse'")
-        if ref["width_s"] <= 0:
-            raise ScenarioError(f"{origin}: reference[{i + 1}].width_s must be positive")
-    if ev["isolation_window_s"] < 0:
-        raise ScenarioError(f"{origin}: evaluation.isolation_window_s must be >= 0 (0 = the paper's)")
-    for i, ex in enumerate(raw["excitation"]):
-        if ex["kind"] not in ("step", "doublet", "pulse"):
-            raise ScenarioError(f"{origin}: excitation[{i + 1}].kind must be 'step', 'doublet' or 'pulse'")
-        if ex["width_s"] <= 0:
-            raise ScenarioError(f"{origin}: excitation[{i + 1}].width_s must be positive")
-    if ctrl["reference_tau_s"] < 0:
-        raise ScenarioError(f"{origin}: controller.reference_tau_s must be >= 0 (0 = no filter)")
+        raise _bad(origin, "observers.unknown_input", "needs observers.E", "matrix")
     if raw["reference"] and ctrl["track"] is None:
-        raise ScenarioError(f"{origin}: a [[reference]] profile needs controller.track (e.g. 'phi')")
+        raise _bad(origin, "reference", "a [[reference]] profile needs controller.track (e.g. 'phi')")
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
-        raise ScenarioError(f"{origin}: give sensors.noise_std (rad) or noise_std_deg, not both")
+        raise _bad(origin, "sensors.noise_std", "give noise_std (rad) or noise_std_deg, not both")
 
 
-def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
+def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> FaultSpec:
+    where = f"faults[{i + 1}]"
     dt = raw["simulation"]["dt_s"]
     if (f["onset_s"] is None) == (f["onset_step"] is None):
-        raise ScenarioError(f"{where}: give exactly one of onset_s and onset_step")
+        raise _bad(origin, where, "give exactly one of onset_s and onset_step")
     onset = f["onset_s"] if f["onset_s"] is not None else f["onset_step"] * dt
+    key = f"{where}.onset_s" if f["onset_s"] is not None else f"{where}.onset_step"
     if onset >= raw["simulation"]["duration_s"]:
-        raise ScenarioError(f"{where}: onset {onset} s is not before the end of the run "
-                            f"({raw['simulation']['duration_s']} s)")
+        raise _bad(origin, key, f"onset {onset:g} s is not before the end of the run "
+                   f"({raw['simulation']['duration_s']:g} s)", f["onset_s"] if f["onset_s"]
+                   is not None else f["onset_step"])
     kinds = SENSOR_KINDS if f["target"] == "sensor" else ACTUATOR_KINDS
-    if f["target"] not in ("sensor", "actuator"):
-        raise ScenarioError(f"{where}: target = {f['target']!r}; use 'sensor' or 'actuator'")
     if f["kind"] not in kinds:
-        raise ScenarioError(f"{where}: {f['target']} fault kind {f['kind']!r}; use one of {kinds}")
-    mag = f["magnitude"]
+        raise _bad(origin, f"{where}.kind", f"is not a {f['target']} fault kind; use one of "
+                   f"{', '.join(kinds)}", f["kind"])
+    kind = f["kind"]
     if f["magnitude_deg"] is not None:
-        if f["kind"] == "loe":
-            raise ScenarioError(f"{where}: a loss of effectiveness is a fraction; use magnitude")
-        mag = f["magnitude_deg"] * DEG
-    if f["segment"] < 1:
-        raise ScenarioError(f"{where}: segment is counted from 1")
+        if kind in ("loe", "hardover"):
+            what = "a fraction" if kind == "loe" else "a sign (-1 or +1)"
+            raise _bad(origin, f"{where}.magnitude_deg", f"a {kind} fault's magnitude is {what}; "
+                       "use magnitude", f["magnitude_deg"])
+        mag, mkey, shown = f["magnitude_deg"] * DEG, f"{where}.magnitude_deg", f["magnitude_deg"]
+    else:
+        mag, mkey, shown = f["magnitude"], f"{where}.magnitude", f["magnitude"]
+    if kind == "loe" and not 0.0 <= mag < 1.0:
+        raise _bad(origin, mkey, "a loss of effectiveness keeps this fraction of the actuator; "
+                   "give 0 <= magnitude < 1 (0.5 = half)", shown)
+    if kind == "hardover" and mag not in (-1.0, 0.0, 1.0):
+        raise _bad(origin, mkey, "a hard-over's magnitude is the direction of the stop: -1 or +1 "
+                   "(0 = +1)", shown)
+    if kind == "noise" and not mag > 0:
+        raise _bad(origin, mkey, "a noise fault needs a positive standard deviation", shown)
+    if kind in ("bias", "drift", "noise") and abs(mag) > MAX_FAULT_MAGNITUDE:
+        limit = (f"{MAX_FAULT_MAGNITUDE / DEG:.0f} deg" if f["magnitude_deg"] is not None
+                 else f"{MAX_FAULT_MAGNITUDE:g} rad")
+        raise _bad(origin, mkey, f"is beyond any physical {f['target']} fault; give at most "
+                   f"{limit} in size", shown)
     try:
-        return FaultSpec(f["target"], f["component"], f["kind"], float(onset), float(mag),
+        return FaultSpec(f["target"], f["component"], kind, float(onset), float(mag),
                          f["segment"] - 1)
     except ScenarioError as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
+        raise _bad(origin, where, str(exc)) from None
+
+
+def model_names(raw: Mapping[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """The design model's (state, input, output) names as a scenario defines them, without
+    building the model: the lateral B747 and paper models' (beta, p, r, phi; aileron, rudder),
+    or those of given matrices (their ``*_names``, else ``x1..``, ``u1..``, ``y1..``)."""
+    m = raw["model"]
+    if m["source"] != "matrices":
+        return LATERAL_STATES, LATERAL_INPUTS, LATERAL_STATES
+    n = len(m["A"])
+    k = len(m["B"][0]) if isinstance(m["B"][0], list) else 1
+    p = len(m["C"]) if m["C"] is not None else n
+    states = tuple(m["state_names"] or (f"x{i + 1}" for i in range(n)))
+    inputs = tuple(m["input_names"] or (f"u{i + 1}" for i in range(k)))
+    outputs = tuple(m["output_names"] or (states if m["C"] is None else
+                                          tuple(f"y{i + 1}" for i in range(p))))
+    return states, inputs, outputs
+
+
+def _check_names(raw: dict[str, Any], origin: str) -> None:
+    """Every name a scenario uses (fault components, sensors, channels, tracked states, shapes
+    of the given matrices) exists in the design model."""
+    m = raw["model"]
+    if m["source"] == "matrices":
+        a = _numbers(origin, "model.A", m["A"])
+        if len(a) != 2 or a[0] != a[1]:
+            raise _bad(origin, "model.A", f"must be a square matrix, got shape {a}")
+        n = a[0]
+        b = _numbers(origin, "model.B", m["B"])
+        if b[0] != n:
+            raise _bad(origin, "model.B", f"needs {n} rows (one per state), has {b[0]}")
+        if m["C"] is not None:
+            c = _numbers(origin, "model.C", m["C"])
+            if len(c) != 2 or c[1] != n:
+                raise _bad(origin, "model.C", f"needs {n} columns (one per state), has shape {c}")
+        states, inputs, outputs = model_names(raw)
+        for key, names, want in (("state_names", m["state_names"], n),
+                                 ("input_names", m["input_names"], len(inputs)),
+                                 ("output_names", m["output_names"], len(outputs)),
+                                 ("state_units", m["state_units"], n),
+                                 ("input_units", m["input_units"], len(inputs))):
+            if names is not None and len(names) != want:
+                raise _bad(origin, f"model.{key}", f"has {len(names)} entries for {want}")
+    states, inputs, outputs = model_names(raw)
+    n, k = len(states), len(inputs)
+    per = raw["actuators"]["per_channel"]
+    for i, f in enumerate(raw["faults"]):
+        names = outputs if f["target"] == "sensor" else inputs
+        what = "sensor (output)" if f["target"] == "sensor" else "actuator channel (input)"
+        if f["component"] not in names:
+            raise _bad(origin, f"faults[{i + 1}].component", f"the model has no {what} of that "
+                       f"name; use one of {', '.join(names)}", f["component"])
+        if f["target"] == "actuator" and f["segment"] > per:
+            raise _bad(origin, f"faults[{i + 1}].segment", f"channel {f['component']} has "
+                       f"{per} actuators (actuators.per_channel); give 1..{per}", f["segment"])
+    for i, e in enumerate(raw["excitation"]):
+        if e["channel"] not in inputs:
+            raise _bad(origin, f"excitation[{i + 1}].channel", "is not an input of the model; use "
+                       f"one of {', '.join(inputs)}", e["channel"])
+    s = raw["sensors"]
+    for key in ("noise_std", "noise_std_deg"):
+        for name in s[key] or {}:
+            if name not in outputs:
+                raise _bad(origin, f"sensors.{key}.{name}", "the model has no output of that name; "
+                           f"outputs are {', '.join(outputs)}")
+    ctrl = raw["controller"]
+    if ctrl["track"] is not None and ctrl["track"] not in states:
+        raise _bad(origin, "controller.track", f"is not a state; use one of {', '.join(states)}",
+                   ctrl["track"])
+    for name in ctrl["held_zero"] or ():
+        if name not in states:
+            raise _bad(origin, "controller.held_zero", f"{name!r} is not a state; states are "
+                       f"{', '.join(states)}", ctrl["held_zero"])
+    shapes = {"K": ((k, n),), "u0": ((k,),), "Q": ((n,), (n, n)), "R": ((k,), (k, k))}
+    for key, allowed in shapes.items():
+        if ctrl[key] is not None:
+            got = _numbers(origin, f"controller.{key}", ctrl[key])
+            if got not in allowed:
+                raise _bad(origin, f"controller.{key}", f"has shape {got}; the model needs "
+                           f"{' or '.join(str(a) for a in allowed)} ({n} states, {k} inputs)")
+    E = raw["observers"]["E"]
+    if E is not None:
+        got = _numbers(origin, "observers.E", E)
+        if got[0] != n or len(got) != 2:
+            raise _bad(origin, "observers.E", f"has shape {got}; it needs {n} rows (one per state) "
+                       "and one column per unknown input")
+    for key in ("lag_s", "rate_limit_deg_s", "limit_deg"):
+        v = raw["actuators"][key]
+        if v is not None and _numbers(origin, f"actuators.{key}", v) != (k,):
+            raise _bad(origin, f"actuators.{key}", f"needs one value per channel ({', '.join(inputs)})",
+                       v)
+    residuals = {f"sensor:{o}" for o in outputs} | {f"actuator:{u}" for u in inputs}
+    for name in raw["evaluation"]["thresholds"] or {}:
+        if name not in residuals | {"sensor", "actuator"}:
+            raise _bad(origin, f"evaluation.thresholds.{name}", "is neither a bank ('sensor', "
+                       f"'actuator') nor a residual ({', '.join(sorted(residuals))})")
+
+
+def _check_thresholds_file(raw: dict[str, Any], origin: str, folder: str | None) -> None:
+    path = _thresholds_path(raw, origin, folder)
+    if path is not None and path.exists() and not path.is_file():
+        raise _bad(origin, "evaluation.thresholds_file", f"{path} is not a file (a folder?); name "
+                   "a thresholds JSON file", raw["evaluation"]["thresholds_file"])
+
+
+def _check_size(raw: dict[str, Any], origin: str) -> None:
+    """Refuse a run whose record could not fit in memory (``ftfc.experiment.limits``)."""
+    states, inputs, outputs = model_names(raw)
+    width = record_width(len(states), len(outputs), len(inputs),
+                         len(inputs) * raw["actuators"]["per_channel"], 1)
+    faulty = bool(raw["faults"])
+    flights = 1 + faulty + (faulty and raw["mode"] == "linear" and raw["accommodation"]["enabled"])
+    sim = raw["simulation"]
+    check_fits(run_bytes(sim["iterations"], width, flights), origin,
+               f"simulation.iterations = {sim['iterations']} ({sim['duration_s']:.4g} s): a run "
+               f"records {width} values per iteration for {flights} flight(s) and",
+               "fly fewer iterations (a shorter simulation.duration_s)")
 
 
 def _shape(t: np.ndarray, kind: str, t0: float, w: float, a: float) -> np.ndarray:
