@@ -92,6 +92,5 @@ def test_cli_bench_prints_the_table(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "linear batch throughput" in text and ">= 2,000 runs/s" in text and "machine:" in text
     assert json.loads(out.read_text())["results"][0]["unit"] == "runs/s"
-    with pytest.raises(SystemExit):
-        main(["bench", "--help"])
+    assert main(["bench", "--help"]) == 0
     assert "nonlinear" in capsys.readouterr().out

@@ -418,8 +418,31 @@ def test_calibrate_errors(tmp_path):
 
     with pytest.raises(ScenarioError, match="thresholds_file"):
         calibrate(PAPER, 3, workers=1, progress=False)  # no file named, no -o
-    with pytest.raises(ScenarioError, match="not both"):
+    with pytest.raises(ScenarioError, match="two rules"):
         calibrate(PAPER, 3, margin=2.0, false_alarm_per_hour=1.0, output=tmp_path / "t.json")
+    for kw, words in (({"margin": -1.0}, "--margin -1.0"), ({"margin": float("nan")}, "--margin nan"),
+                      ({"false_alarm_per_hour": 0.0}, "--false-alarm-per-hour 0.0"),
+                      ({"false_alarm_per_hour": 0.01}, "--runs 3 runs are too few")):
+        with pytest.raises(ScenarioError, match=words):  # before anything flies
+            calibrate(PAPER, 3, output=tmp_path / "t.json", **kw)
+
+
+def test_calibrate_never_overwrites_what_ftfc_did_not_write(tmp_path):
+    from ftfc.core.errors import OutputError
+    from ftfc.experiment.calibrate import calibrate
+
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"mine": 1}\n')
+    with pytest.raises(OutputError, match="not a thresholds file written by ftfc"):
+        calibrate(PAPER, 2, output=notes, workers=1, progress=False)
+    assert notes.read_text() == '{"mine": 1}\n'
+    # without -o: the scenario's thresholds_file, only inside the scenario's own folder
+    away = write(tmp_path, PAPER.read_text().replace(
+        "thresholds = { sensor = 0.07, actuator = 0.005 }", 'thresholds_file = "../elsewhere.json"'),
+        "away.toml")
+    with pytest.raises(OutputError, match="outside"):
+        calibrate(away, 2, workers=1, progress=False)
+    assert not (tmp_path.parent / "elsewhere.json").exists()
 
 
 # ------------------------------------------------------------------------------- JSBSim

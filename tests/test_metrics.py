@@ -306,7 +306,7 @@ def row(run_id, *, kind="none", component="none", fclass="none", magnitude=0.0, 
     return {
         "run_id": run_id, "seed": run_id, "mode": mode, "altitude_ft": alt, "kcas": 250.0,
         "fault_class": fclass, "fault_kind": kind, "fault_component": component,
-        "fault_magnitude": magnitude, "onset_time_s": onset, "duration_s": duration,
+        "fault_magnitude_si": magnitude, "onset_time_s": onset, "duration_s": duration,
         "status": status, "reason": reason,
         "first_detection_time_s": fa_time if not math.isnan(fa_time) else onset + delay,
         "detected": detected, "detected_time_s": onset + delay, "detection_delay_s": delay,
@@ -408,7 +408,7 @@ def test_detection_delay_bad_percentile():
 
 
 def test_missed_detection_rate_known():
-    md = missed_detection_rate(table()).set_index(["fault_kind", "fault_magnitude"])
+    md = missed_detection_rate(table()).set_index(["fault_kind", "fault_magnitude_si"])
     b = md.loc[("bias", 0.01)]
     assert b["runs"] == 2 and b["missed_detection_runs"] == 0
     assert b["missed_detection_rate"] == 0.0 and b["missed_detection_rate_lower"] == 0.0

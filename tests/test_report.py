@@ -243,7 +243,7 @@ def test_campaign_report_numbers_are_the_stored_ones(tiny, tiny_report):
     det = table(s, "detectability")
     for mag_rad in (0.002, 0.05):
         rows = ok[(ok["fault_class"] == "sensor") & (ok["fault_kind"] == "bias")
-                  & np.isclose(ok["fault_magnitude"], mag_rad)]
+                  & np.isclose(ok["fault_magnitude_si"], mag_rad)]
         missed = int(rows["missed_detection"].astype(bool).sum())
         r = det[(det["class"] == "sensor") & (det["kind"] == "bias")
                 & np.isclose(det["magnitude"], math.degrees(mag_rad))]

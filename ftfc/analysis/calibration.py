@@ -44,6 +44,7 @@ __all__ = [
     "THRESHOLDS_FORMAT",
     "DEFAULT_MARGIN",
     "MIN_RUNS_GUMBEL",
+    "rule_problem",
 ]
 
 #: Format tag of a thresholds JSON file.
@@ -177,6 +178,10 @@ class Thresholds:
             raise ScenarioError(
                 f"thresholds file {p}: cannot be read ({exc.strerror or exc}); check the path"
             ) from None
+        except UnicodeDecodeError:
+            raise ScenarioError(
+                f"thresholds file {p}: not a text file (not UTF-8); write it with Thresholds.save"
+            ) from None
         try:
             doc = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -212,6 +217,35 @@ class Thresholds:
             source_scenario=doc.get("source_scenario", ""),
             details=doc.get("details", {}),
         )
+
+
+def rule_problem(runs: Any, margin: Any = None, false_alarm_per_hour: Any = None,
+                 min_runs: int = MIN_RUNS_GUMBEL) -> tuple[str, str] | None:
+    """The first problem of a calibration's options as ``(option, what is wrong)``, or None.
+
+    Checked before any run flies: ``runs`` a whole number >= 1 (>= ``min_runs`` for the Gumbel
+    rule), ``margin`` (:func:`thresholds_from_peaks`) a finite number > 1,
+    ``false_alarm_per_hour`` (:func:`thresholds_for_false_alarm_rate`) a finite rate > 0, not
+    both rules at once.
+    """
+    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
+        return "runs", f"{runs!r} must be a whole number >= 1"
+    if margin is not None and false_alarm_per_hour is not None:
+        return "margin", "cannot be given with a false-alarm rate: they are two rules; give one"
+    if margin is not None:
+        m = _finite_float(margin)
+        if m is None or m <= 1.0:
+            return "margin", (f"{margin!r} must be a finite number > 1 (the calibration runs "
+                              "themselves would alarm at 1); e.g. 1.5")
+    if false_alarm_per_hour is not None:
+        r = _finite_float(false_alarm_per_hour)
+        if r is None or r <= 0:
+            return "false_alarm_per_hour", (f"{false_alarm_per_hour!r} must be a rate [1/h] > 0, "
+                                            "e.g. 0.01")
+        if runs < min_runs:
+            return "runs", (f"{runs} runs are too few for the Gumbel fit of a false-alarm rate; "
+                            f"give at least {min_runs}")
+    return None
 
 
 def _problem(doc: Mapping[str, Any]) -> tuple[str, str] | None:

@@ -445,7 +445,7 @@ REQUIRED_COLUMNS = (
     "fault_class",
     "fault_kind",
     "fault_component",
-    "fault_magnitude",
+    "fault_magnitude_si",
     "onset_time_s",
     "duration_s",
     "status",
@@ -710,7 +710,7 @@ def _binomial_rows(
 
 def missed_detection_rate(
     df: pd.DataFrame,
-    by: Sequence[str] | None = ("fault_kind", "fault_magnitude"),
+    by: Sequence[str] | None = ("fault_kind", "fault_magnitude_si"),
     confidence: float = 0.95,
 ) -> pd.DataFrame:
     """Fraction of faults never detected, with an exact Clopper-Pearson interval.
@@ -848,7 +848,7 @@ def aggregate(df: pd.DataFrame, confidence: float = 0.95) -> dict[str, pd.DataFr
     dict of str to pandas.DataFrame
         Keys ``"confusion_matrix"``, ``"detection_delay_percentiles"`` (by mode, fault_kind),
         ``"false_alarm_rate"`` (by mode), ``"missed_detection_rate"`` (by mode, fault_kind,
-        fault_magnitude), ``"isolation_accuracy"`` (by mode, fault_class, fault_component),
+        fault_magnitude_si), ``"isolation_accuracy"`` (by mode, fault_class, fault_component),
         ``"by_flight_condition"`` (by mode, altitude_ft, kcas) and ``"failed_runs"``.
     """
     m = ("mode",)
@@ -858,7 +858,7 @@ def aggregate(df: pd.DataFrame, confidence: float = 0.95) -> dict[str, pd.DataFr
             df, by=m + ("fault_class", "fault_kind")),
         "false_alarm_rate": false_alarm_rate(df, by=m, confidence=confidence),
         "missed_detection_rate": missed_detection_rate(
-            df, by=m + ("fault_class", "fault_kind", "fault_magnitude"), confidence=confidence),
+            df, by=m + ("fault_class", "fault_kind", "fault_magnitude_si"), confidence=confidence),
         "isolation_accuracy": isolation_accuracy(
             df, by=m + ("fault_class", "fault_component"), confidence=confidence),
         "by_flight_condition": by_flight_condition(

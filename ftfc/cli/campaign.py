@@ -9,11 +9,12 @@ and set ``func`` to a handler ``handler(args) -> int``. User errors are
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
-from ftfc.cli.types import positive_int
-from ftfc.core.errors import CampaignError, ScenarioError
+from ftfc.cli.types import finite_float, parse_sets, positive_int
+from ftfc.core.errors import CampaignError
 
 __all__ = ["register_campaign", "register_calibrate", "campaign_command", "calibrate_command"]
 
@@ -75,13 +76,16 @@ def register_calibrate(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--runs", type=positive_int, required=True, metavar="N",
                    help="number of fault-free runs (>= 30 for --false-alarm-per-hour)")
     p.add_argument("-o", "--output", default=None, metavar="FILE",
-                   help="thresholds JSON file (default: the scenario's evaluation.thresholds_file, "
-                        "relative to the scenario file)")
+                   help="thresholds JSON file: a new file, or one written by ftfc (replaced). "
+                        "Without -o: the scenario's evaluation.thresholds_file, and only if it "
+                        "lies in the folder of the scenario file that names it (or below) and "
+                        "is new or written by ftfc; anything else is refused")
     rule = p.add_mutually_exclusive_group()
-    rule.add_argument("--margin", type=float, default=None, metavar="M",
+    rule.add_argument("--margin", type=finite_float, default=None, metavar="M",
                       help="threshold = M x largest fault-free peak, M > 1 (default 1.5)")
-    rule.add_argument("--false-alarm-per-hour", type=float, default=None, metavar="R",
-                      help="target false-alarm rate of the whole bank [1/h] (Gumbel fit)")
+    rule.add_argument("--false-alarm-per-hour", type=finite_float, default=None, metavar="R",
+                      help="target false-alarm rate of the whole bank [1/h] > 0 (Gumbel fit; "
+                           "needs --runs >= 30)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (dotted, TOML value), e.g. --set "
                         "flight.altitude_ft=5000 --set flight.kcas=200: calibrate at another "
@@ -97,9 +101,17 @@ def campaign_command(args: argparse.Namespace) -> int:
     from ftfc.experiment.execute import default_workers
     from ftfc.experiment.rows import summary_text
 
+    from ftfc.experiment.execute import check_scheduler_address
+    from ftfc.experiment.plan import count_runs
+
     if args.scheduler and args.workers:
         raise CampaignError("give --workers (local processes) or --scheduler (Dask), not both")
+    if args.scheduler:
+        check_scheduler_address(args.scheduler)
     spec = load_campaign(args.campaign)
+    n = count_runs(spec)
+    if n > 20_000:  # planning takes about 0.4 ms per run: say so before a long silence
+        print(f"ftfc campaign: planning up to {n} runs ...", file=sys.stderr, flush=True)
     plan = plan_campaign(spec)
     e = plan.expansion
     modes = ", ".join(f"{n} {m}" for m, n in sorted(e["runs_by_mode"].items()))
@@ -122,35 +134,22 @@ def campaign_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_sets(items: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` pairs with TOML values (a bare word is a string)."""
-    import tomllib
-
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ScenarioError(f"--set {item!r}: write KEY=VALUE, e.g. flight.kcas=250")
-        try:
-            out[key.strip()] = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key.strip()] = text
-    return out
-
-
 def calibrate_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc calibrate``."""
     from ftfc.experiment.calibrate import calibrate
 
+    from ftfc.experiment.execute import check_scheduler_address
+
     if args.scheduler and args.workers:
         raise CampaignError("give --workers (local processes) or --scheduler (Dask), not both")
     if args.scheduler:
+        check_scheduler_address(args.scheduler)
         _need_distributed()
     th, path, table = calibrate(args.scenario, args.runs, margin=args.margin,
                                 false_alarm_per_hour=args.false_alarm_per_hour,
                                 output=args.output, workers=args.workers,
                                 scheduler=args.scheduler, progress=not args.no_progress,
-                                overrides=_parse_sets(args.set))
+                                overrides=parse_sets(args.set))
     failed = int((table["status"] != "ok").sum())
     print(f"{args.scenario}: {th.n_runs} fault-free runs used ({failed} failed and left out), "
           f"method {th.method} {dict(th.parameters)}")

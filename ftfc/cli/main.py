@@ -1,19 +1,34 @@
 """The ``ftfc`` command.
 
 Every subcommand has ``--help``. A user error (bad scenario, impossible design, untrimmable
-condition) prints one line ``ftfc: error: ...`` and exits with status 2, never a traceback.
+condition, a bad option or output path) prints one line ``ftfc: error: ...`` and exits with
+status 2, never a traceback; everything a command needs is checked before anything flies.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from ftfc.core.errors import FtfcError
+from ftfc.cli.types import positive_float, scenario_overrides
+from ftfc.core.errors import FtfcError, OutputError, ScenarioError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "Parser"]
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with its errors as one line ``ftfc: error: <command>: <what>`` (no usage
+    line: ``--help`` has it), exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        command = self.prog.partition(" ")[2]
+        where = f"{command}: " if command else ""
+        hint = f"ftfc {command} --help" if command else "ftfc --help"
+        sys.stderr.write(f"ftfc: error: {where}{' '.join(message.split())} (see {hint})\n")
+        sys.exit(2)
 
 
 def _describe(summary: dict) -> str:
@@ -34,17 +49,57 @@ def _describe(summary: dict) -> str:
     return "; ".join(parts)
 
 
+def _with_options(sc, overrides: dict):
+    """The scenario with ``--set`` / ``--duration`` applied; their refusals say where they came
+    from."""
+    if not overrides:
+        return sc
+    try:
+        return sc.with_overrides(overrides)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{exc} (from --set or --duration)") from None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    from ftfc.experiment.outputs import check_folder, replace_run_folder, run_folder_state
     from ftfc.experiment.results import write_run
     from ftfc.experiment.runner import run_scenario
     from ftfc.experiment.scenarios import load_scenario
 
-    scenarios = [load_scenario(p) for p in args.scenario]  # validate all before flying any
+    overrides = scenario_overrides(args.set, args.duration)
+    # every scenario and the output folder checked before anything flies
+    scenarios = [_with_options(load_scenario(p), overrides) for p in args.scenario]
+    names = [sc.name for sc in scenarios]
+    if len(scenarios) > 1 and len(set(names)) < len(names):
+        twice = next(n for n in names if names.count(n) > 1)
+        raise ScenarioError(f"two scenarios are named {twice!r} and would write one folder "
+                            f"{Path(args.output) / twice}; give each its own name")
     out = Path(args.output)
-    for sc in scenarios:
+    check_folder(out, "-o", create=False)
+    state = run_folder_state(out) if out.is_dir() else "empty"
+    if state == "other":
+        raise OutputError(f"-o {out}: holds files ftfc run did not write; choose another folder "
+                          "(--force replaces only a folder written by ftfc run)")
+    if state == "run" and not args.force:
+        raise OutputError(f"-o {out}: holds an earlier run; pass --force to replace the whole "
+                          "folder, or choose another one")
+    check_folder(out, "-o")
+    cleared = state == "empty"
+    for i, sc in enumerate(scenarios, start=1):
         folder = out if len(scenarios) == 1 else out / sc.name
+        t0 = time.monotonic()
+        if not args.no_progress:
+            twin = " and its fault-free twin" if sc.faults and not args.no_twin else ""
+            print(f"ftfc run: flying {sc.name} ({i}/{len(scenarios)}: {sc.mode}, "
+                  f"{sc.n_steps * sc.dt_s:g} s of flight{twin}) ...", file=sys.stderr, flush=True)
         result = run_scenario(sc, twin=not args.no_twin)
+        if not cleared:  # --force: the earlier run goes only once this one has flown
+            replace_run_folder(out)
+            cleared = True
         write_run(result, folder, figures=not args.no_figures)
+        if not args.no_progress:
+            print(f"ftfc run: {sc.name} flown and written in {time.monotonic() - t0:.1f} s",
+                  file=sys.stderr, flush=True)
         print(f"{_describe(result.summary)}\n  -> {folder}")
     return 0
 
@@ -52,11 +107,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_design(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ftfc.ftc.closed_loop import export_design
+    from ftfc.experiment.outputs import check_file
     from ftfc.experiment.runner import build_design
     from ftfc.experiment.scenarios import load_scenario
+    from ftfc.ftc.closed_loop import export_design
 
     sc = load_scenario(args.scenario)
+    check_file(args.output, "-o", (".mat", ".npz"))
     design, info = build_design(sc)
     path = export_design(design, args.output)
     sig = design.signature
@@ -78,22 +135,33 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``ftfc`` command."""
     from ftfc import __version__
 
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="ftfc",
         description="Fault-tolerant flight control testbed: UIO banks detect and isolate sensor "
                     "and actuator faults, switching and gain redistribution accommodate them; "
                     "linear (the paper's model) or against the nonlinear JSBSim B747.")
     p.add_argument("--version", action="version", version=f"ftfc {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=Parser)
 
     r = sub.add_parser("run", help="fly scenario files and write time series, figures, summary",
                        description="Fly one or more scenarios (each with its fault-free twin) and "
                                    "write timeseries.csv, summary.json and the figures. One "
-                                   "scenario goes into OUT, several into OUT/<scenario name>.")
+                                   "scenario goes into OUT, several into OUT/<scenario name>. "
+                                   "OUT must be new or empty; --force replaces an earlier ftfc "
+                                   "run there (the whole folder, once the new run has flown).")
     r.add_argument("scenario", nargs="+", help="scenario TOML file(s), e.g. scenarios/paper_sensor_fault.toml")
     r.add_argument("-o", "--output", required=True, help="output folder")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (dotted, TOML value) in every scenario, e.g. "
+                        "--set flight.kcas=250 --set faults.0.magnitude_deg=3")
+    r.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                   help="fly S seconds (simulation.duration_s) instead of the scenario's")
+    r.add_argument("--force", action="store_true",
+                   help="replace OUT if it holds an earlier ftfc run (every file in it goes); a "
+                        "folder holding anything else is never replaced")
     r.add_argument("--no-twin", action="store_true", help="do not fly the fault-free twin")
     r.add_argument("--no-figures", action="store_true", help="write no PNG figures")
+    r.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     r.set_defaults(func=_cmd_run)
 
     d = sub.add_parser("design", help="design the controller and both observer banks and export them",
@@ -124,7 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 2 user error, 130 interrupted)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a bad argument (2, said in one line)
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
     try:
         return int(args.func(args) or 0)
     except FtfcError as exc:
@@ -134,6 +205,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("ftfc: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # the machine, not the input: a full disk, a folder removed meanwhile
+        print(f"ftfc: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -9,13 +9,13 @@ and set ``func`` to a handler ``handler(args) -> int``. User errors are
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from ftfc.cli.types import positive_float
-
-from ftfc.core.errors import ReportError
+from ftfc.cli.types import positive_float, scenario_overrides
+from ftfc.core.errors import ReportError, ScenarioError
 
 __all__ = ["register_report", "register_compare", "report_command", "compare_command"]
 
@@ -67,16 +67,25 @@ def register_compare(subparsers: Any) -> argparse.ArgumentParser:
                    help="output folder (nonlinear/, linear/ and report/ are overwritten)")
     p.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="fly only S seconds (simulation.duration_s) instead of the scenario's")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (dotted, TOML value), e.g. --set flight.kcas=250")
     p.add_argument("--no-figures", action="store_true",
                    help="no per-run figures in the run folders (the report has its own)")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=compare_command)
     return p
 
 
 def report_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc report``."""
+    from ftfc.experiment.outputs import check_folder
     from ftfc.report.report import build_report
 
+    folder = Path(args.folder)
+    if not folder.is_dir():
+        raise ReportError(f"{folder}: no such folder; give a campaign folder (`ftfc campaign FILE "
+                          "-o DIR`) or a comparison folder (`ftfc compare SCENARIO -o DIR`)")
+    check_folder(args.output if args.output is not None else folder / "report", "-o")
     t0 = time.monotonic()
     rep = build_report(args.folder, args.output, signature=not args.no_signature)
     _print(rep, time.monotonic() - t0)
@@ -85,19 +94,31 @@ def report_command(args: argparse.Namespace) -> int:
 
 def compare_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc compare``."""
-    from ftfc.report.report import compare_scenario
+    from ftfc.experiment.outputs import check_folder
     from ftfc.experiment.scenarios import load_scenario
+    from ftfc.report.report import compare_scenario
 
     sc = load_scenario(args.scenario)
-    if args.duration is not None:
-        sc = sc.with_overrides({"simulation.duration_s": args.duration,
-                                "simulation.iterations": None})
+    overrides = scenario_overrides(args.set, args.duration)
+    if overrides:
+        try:
+            sc = sc.with_overrides(overrides)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{exc} (from --set or --duration)") from None
     if sc.mode != "jsbsim":
         raise ReportError(f"{args.scenario}: compare needs a JSBSim-mode scenario (mode = "
                           f"\"jsbsim\"), this one is {sc.mode!r}")
-    t0 = time.monotonic()
-    rep = compare_scenario(sc, args.output, figures=not args.no_figures)
     out = Path(args.output)
+    for sub in ("", "nonlinear", "linear", "report"):
+        check_folder(out / sub if sub else out, "-o")
+    t0 = time.monotonic()
+    if not args.no_progress:
+        print(f"ftfc compare: flying {sc.name} in JSBSim and its linear twin ({sc.n_steps * sc.dt_s:g} "
+              "s of flight each, each with its fault-free twin), then the report ...",
+              file=sys.stderr, flush=True)
+    rep = compare_scenario(sc, args.output, figures=not args.no_figures)
+    if not args.no_progress:
+        print(f"ftfc compare: done in {time.monotonic() - t0:.1f} s", file=sys.stderr, flush=True)
     print(f"{sc.name}: flown in both modes -> {out / 'nonlinear'}, {out / 'linear'}")
     _print(rep, time.monotonic() - t0)
     return 0

@@ -18,6 +18,7 @@ __all__ = [
     "SimulationError",
     "CampaignError",
     "ReportError",
+    "OutputError",
 ]
 
 
@@ -59,3 +60,8 @@ class CampaignError(FtfcError):
 
 class ReportError(FtfcError):
     """A report could not be built from stored results."""
+
+
+class OutputError(FtfcError):
+    """An output path cannot be written (a file where a folder is asked, not writable, a
+    kernel file system, a folder holding results it must not replace); checked before flying."""

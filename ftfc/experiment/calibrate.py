@@ -13,10 +13,11 @@ from typing import Any, TextIO
 
 import pandas as pd
 
-from ftfc.core.errors import CampaignError, ScenarioError
+from ftfc.core.errors import CampaignError, OutputError, ScenarioError
 from ftfc.experiment.campaign_file import DEFAULT_CHUNK_SIZE, CampaignSpec, FaultCase
-from ftfc.experiment.execute import default_workers, execute
-from ftfc.experiment.plan import Task, plan_campaign
+from ftfc.experiment.execute import check_scheduler_address, default_workers, execute
+from ftfc.experiment.outputs import check_file, check_folder
+from ftfc.experiment.plan import Task, check_plan_memory, plan_campaign
 from ftfc.experiment.progress import ProgressBar
 from ftfc.experiment.rows import runs_table
 
@@ -37,7 +38,13 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
     ``overrides`` (dotted scenario keys, e.g. ``{"flight.kcas": 250.0}``) calibrate the scenario
     at another condition; with a thresholds file named by condition
     (``thresholds/b747_{altitude_ft:.0f}_{kcas:.0f}.json``) the result goes to that condition's
-    file.
+    file. Everything (options, scenario, output) is checked before the first run flies.
+
+    Where the thresholds go, and what may be replaced: ``output`` if given (a new file, or a
+    thresholds file written by ftfc, in an existing folder); otherwise the scenario's
+    ``evaluation.thresholds_file``, but only if it lies in the folder of the scenario file that
+    names it (or below it: ``thresholds/...`` beside the scenario) and is new or a thresholds
+    file written by ftfc. Nothing else is ever overwritten.
 
     Parameters
     ----------
@@ -50,8 +57,7 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
     false_alarm_per_hour : float, optional
         Gumbel rule for this bank false-alarm rate [1/h]; exclusive with ``margin``.
     output : str or Path, optional
-        Thresholds file; default the scenario's ``evaluation.thresholds_file`` (relative to the
-        scenario file).
+        Thresholds file; see above for the default.
 
     Returns
     -------
@@ -61,29 +67,27 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
     Raises
     ------
     ScenarioError
-        Bad scenario, both rules asked for, no output and no ``thresholds_file``.
+        Bad scenario or option, no output and no ``thresholds_file``.
+    OutputError
+        The output cannot be written or holds a file that is not an ftfc thresholds file.
     CampaignError
         No calibration run finished ok.
     """
-    from ftfc.analysis.calibration import DEFAULT_MARGIN, thresholds_for_false_alarm_rate, thresholds_from_peaks
+    from ftfc.analysis.calibration import (DEFAULT_MARGIN, rule_problem,
+                                           thresholds_for_false_alarm_rate, thresholds_from_peaks)
     from ftfc.experiment.scenarios import load_scenario
 
     path = Path(scenario)
+    problem = rule_problem(runs, margin, false_alarm_per_hour)
+    if problem is not None:
+        option, what = problem
+        raise ScenarioError(f"calibrate {path}: --{option.replace('_', '-')} {what}")
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
     sc = load_scenario(path)
     if overrides:
         sc = sc.with_overrides(overrides)
-    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
-        raise ScenarioError(f"calibrate {path}: --runs {runs!r} must be a whole number >= 1")
-    if margin is not None and false_alarm_per_hour is not None:
-        raise ScenarioError(f"calibrate {path}: give --margin or --false-alarm-per-hour, not both")
-    ev = sc.section("evaluation")
-    if output is None:
-        if ev["thresholds_file"] is None:
-            raise ScenarioError(f"calibrate {path}: the scenario has no evaluation.thresholds_file; "
-                                "give -o FILE (and reference it from the scenario)")
-        target = sc.thresholds_path()
-    else:
-        target = Path(output)
+    target = _target(sc, path, output)
     spec = CampaignSpec(
         name=f"calibrate {sc.name}", origin=str(path),
         base=load_scenario(path.resolve()).with_overrides(dict(overrides or {})),
@@ -92,6 +96,8 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
              "evaluation.thresholds": {"sensor": _NEVER, "actuator": _NEVER}},
         faults=(FaultCase("none", None),))
     plan = plan_campaign(spec)
+    n_workers = workers or default_workers()
+    check_plan_memory(plan, 1 if scheduler else n_workers)
     rows: list[dict] = []
     bar = ProgressBar(len(plan.runs), sum(t.cost for t in plan.tasks), stream, progress)
 
@@ -99,8 +105,7 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
         rows.extend(new)
         bar.update(len(new), sum(1 for r in new if r["status"] != "ok"), task.cost)
 
-    execute(plan.tasks, on_rows, workers or default_workers(), scheduler,
-             f"ftfc-cal-{plan.digest[:8]}")
+    execute(plan.tasks, on_rows, n_workers, scheduler, f"ftfc-cal-{plan.digest[:8]}")
     table = runs_table(rows)
     ok = table[table["status"] == "ok"]
     if ok.empty:
@@ -119,3 +124,40 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
     target.parent.mkdir(parents=True, exist_ok=True)
     th.save(target)
     return th, target, table
+
+
+def _target(sc: Any, path: Path, output: str | Path | None) -> Path:
+    """Where the thresholds go (see :func:`calibrate`), checked before anything flies."""
+    from ftfc.analysis.calibration import Thresholds
+
+    if output is not None:
+        target = check_file(output, "-o")
+        option = f"-o {target}"
+    else:
+        if sc.section("evaluation")["thresholds_file"] is None:
+            raise ScenarioError(f"calibrate {path}: the scenario has no evaluation.thresholds_file; "
+                                "give -o FILE (and reference it from the scenario)")
+        target = sc.thresholds_path()
+        home = Path(sc.thresholds_dir if sc.thresholds_dir is not None else Path(sc.path).parent)
+        full, root = target.resolve(), home.resolve()
+        if root not in full.parents:
+            raise OutputError(f"calibrate {path}: evaluation.thresholds_file resolves to {target}, "
+                              f"outside {home} (the folder of the scenario file that names it); "
+                              "give -o FILE to write there")
+        check_folder(_existing_parent(full, root), "thresholds folder", create=False)
+        option = f"evaluation.thresholds_file {target}"
+    if target.exists():
+        try:
+            Thresholds.load(target)
+        except ScenarioError:
+            raise OutputError(f"calibrate {path}: {option} exists and is not a thresholds file "
+                              "written by ftfc; it is not replaced: give a new file name (-o) or "
+                              "move that file") from None
+    return target
+
+
+def _existing_parent(full: Path, root: Path) -> Path:
+    cur = full.parent
+    while not cur.exists() and cur != root:
+        cur = cur.parent
+    return cur

@@ -36,12 +36,14 @@ import pandas as pd
 from ftfc import __version__
 from ftfc.analysis.metrics import aggregate, write_aggregates
 from ftfc.core.errors import CampaignError
+from ftfc.experiment.cache import fingerprint_parts
 from ftfc.experiment.campaign_file import CampaignSpec, canonical, load_campaign
-from ftfc.experiment.execute import default_workers, execute
-from ftfc.experiment.plan import CAMPAIGN_FORMAT, CampaignPlan, Task, plan_campaign
+from ftfc.experiment.execute import MAX_WORKER_DEATHS, check_scheduler_address, default_workers, execute
+from ftfc.experiment.outputs import check_folder
+from ftfc.experiment.plan import CAMPAIGN_FORMAT, CampaignPlan, Task, check_plan_memory, plan_campaign
 from ftfc.experiment.progress import ProgressBar
 from ftfc.experiment.rowlog import RowLog, read_rows
-from ftfc.experiment.rows import counts, runs_table, twin_table
+from ftfc.experiment.rows import counts, runs_table, twin_table, without_aliases
 
 __all__ = [
     "run_campaign",
@@ -116,15 +118,25 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
         ``resume``), there is nothing to resume, or the executor failed.
     """
     t0 = time.monotonic()
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise CampaignError(f"--workers {workers!r}: give a whole number >= 1")
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
     spec = campaign if isinstance(campaign, CampaignSpec) else load_campaign(campaign)
     plan = plan_campaign(spec)
-    out = Path(output)
+    n_workers = workers or default_workers()
+    check_plan_memory(plan, 1 if scheduler else n_workers)
+    out = check_folder(output, "-o")
+    with _FolderLock(out):
+        return _run_in_folder(spec, plan, out, n_workers, scheduler, resume, progress, stream, t0)
+
+
+def _run_in_folder(spec: CampaignSpec, plan: CampaignPlan, out: Path, n_workers: int,
+                   scheduler: str | None, resume: bool, progress: bool, stream: TextIO | None,
+                   t0: float) -> CampaignResult:
     meta_path = out / "campaign.json"
     log_path = out / "runs.jsonl"
-    if workers is not None and workers < 1:
-        raise CampaignError(f"--workers {workers}: give at least 1")
-    n_workers = workers or default_workers()
-
     done: dict[str, dict] = {}
     meta: dict[str, Any]
     if resume:
@@ -137,9 +149,10 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
                 f"{out} holds campaign {meta.get('name')!r} with digest {meta.get('digest')}, but "
                 f"{spec.origin} now expands to digest {plan.digest} (the campaign, base scenario, "
                 "thresholds or ftfc version changed); resume with the original files or use a new -o folder")
+        _check_fingerprint(out, meta)
         known = set(plan.run_ids())
         for row in read_rows(log_path, repair=True):
-            rid = row.get("run_id")
+            rid = row.get("run_id") if isinstance(row, dict) else None
             if rid not in known:
                 raise CampaignError(f"{log_path}: row of run {rid!r}, which is not in this "
                                     "campaign's plan; use a new -o folder")
@@ -148,12 +161,12 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
         if log_path.exists() and log_path.stat().st_size > 0 or meta_path.exists():
             raise CampaignError(f"{out} already holds campaign results; pass --resume to finish "
                                 "them, or choose another -o folder")
-        out.mkdir(parents=True, exist_ok=True)
         _write_inputs(spec, plan, out)
         meta = {"format": CAMPAIGN_FORMAT, "name": spec.name, "description": spec.description,
                 "campaign_file": str(spec.origin), "base_scenario": spec.base.path,
                 "master_seed": spec.master_seed, "digest": plan.digest,
                 "files_digest": spec.text_digest, "ftfc_version": __version__,
+                "fingerprint": fingerprint_parts(),
                 "expansion": dict(plan.expansion), "status": "running", "sessions": [],
                 "wall_time_s": 0.0}
         _write_meta(meta_path, meta)
@@ -162,9 +175,10 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
     missing = {r.run_id for t in todo for r in t.runs if r.run_id not in done}
     bar = ProgressBar(len(plan.runs), sum(t.cost for t in todo), stream, progress, len(done))
     log = RowLog(log_path)
-    session = {"started": _now(), "executor": f"dask {scheduler}" if scheduler else
-               f"{n_workers} local process(es)", "resumed": resume, "runs_on_disk": len(done),
-               "runs_flown": None, "wall_time_s": None}
+    session = {"started": _now(), "pid": os.getpid(),
+               "executor": f"dask {scheduler}" if scheduler else f"{n_workers} local process(es)",
+               "resumed": resume, "runs_on_disk": len(done), "runs_flown": None,
+               "wall_time_s": None, "max_worker_deaths": MAX_WORKER_DEATHS, "worker_deaths": []}
     # on disk before flying: a session that is killed stays on record (runs_flown null)
     meta["sessions"] = list(meta.get("sessions", [])) + [session]
     _write_meta(meta_path, meta)
@@ -179,8 +193,13 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
         flown += len(new)
         bar.update(len(new), sum(1 for r in new if r["status"] != "ok"), task.cost)
 
+    def on_event(event: dict) -> None:
+        # a dead worker is on record at once, in this session
+        session["worker_deaths"].append(event)
+        _write_meta(meta_path, meta)
+
     try:
-        execute(todo, on_rows, n_workers, scheduler, f"ftfc-{plan.digest[:8]}")
+        execute(todo, on_rows, n_workers, scheduler, f"ftfc-{plan.digest[:8]}", on_event)
     finally:
         log.close()
         session["runs_flown"] = flown
@@ -191,7 +210,7 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
     table = runs_table(done[rid] for rid in plan.run_ids() if rid in done)
     if len(table) != len(plan.runs):  # defensive: every task hands back all its rows
         raise CampaignError(f"{out}: {len(plan.runs) - len(table)} runs have no row; run with --resume")
-    table.to_csv(out / "runs.csv", index=False)
+    without_aliases(table).to_csv(out / "runs.csv", index=False)
     aggs = aggregate(table)
     write_aggregates(aggs, out / "aggregates")
     if spec.twins:
@@ -202,6 +221,69 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
     meta["wall_time_s"] = round(sum(x["wall_time_s"] or 0.0 for x in meta["sessions"]), 3)
     _write_meta(meta_path, meta)
     return CampaignResult(out, table, aggs, wall, flown)
+
+
+class _FolderLock:
+    """One writer per campaign folder: an exclusive ``flock`` on ``<folder>/campaign.lock``,
+    held while the campaign flies. The kernel drops it when the process ends, however it ends,
+    so a killed campaign leaves no stale lock and ``--resume`` can take it."""
+
+    def __init__(self, folder: Path) -> None:
+        self.path = folder / LOCK_NAME
+        self.fh: Any = None
+
+    def __enter__(self) -> _FolderLock:
+        import fcntl
+
+        self.fh = open(self.path, "a+", encoding="utf-8")
+        try:
+            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.seek(0)
+            holder = " ".join(self.fh.read().split()) or "another process"
+            self.fh.close()
+            raise CampaignError(f"{self.path.parent} is in use by another ftfc campaign ({holder}); "
+                                "wait for it to end (or stop it), then --resume; or use another "
+                                "-o folder") from None
+        self.fh.seek(0)
+        self.fh.truncate()
+        self.fh.write(f"pid {os.getpid()} since {_now()}\n")
+        self.fh.flush()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        import fcntl
+
+        fcntl.flock(self.fh.fileno(), fcntl.LOCK_UN)
+        self.fh.close()
+
+
+#: The lock file of a campaign folder (see :class:`_FolderLock`).
+LOCK_NAME = "campaign.lock"
+
+
+def _check_fingerprint(out: Path, meta: Mapping[str, Any]) -> None:
+    """Refuse to resume when anything a run's result depends on besides the campaign's files
+    changed since the campaign started: the ftfc package source, the aircraft files, the
+    libraries (the design cache's fingerprint, :func:`ftfc.experiment.cache.fingerprint_parts`)."""
+    then = meta.get("fingerprint")
+    if not isinstance(then, dict):
+        raise CampaignError(f"{out}/campaign.json records no fingerprint of the code, aircraft "
+                            "files and libraries (written by an older ftfc), so a resume could mix "
+                            "results of different code; start again in a new -o folder")
+    now = fingerprint_parts()
+    changed = [k for k in ("package_source", "aircraft_files", "libraries") if then.get(k) != now[k]]
+    if changed:
+        what = {"package_source": "the ftfc source", "aircraft_files": "the aircraft files "
+                "(aircraft/*.toml)", "libraries": "the library versions"}
+        detail = ""
+        if "libraries" in changed:
+            diff = [f"{k} {then['libraries'].get(k)} -> {v}" for k, v in now["libraries"].items()
+                    if isinstance(then.get("libraries"), dict) and then["libraries"].get(k) != v]
+            detail = f" ({', '.join(diff)})" if diff else ""
+        raise CampaignError(f"{out}: {' and '.join(what[k] for k in changed)}{detail} changed since "
+                            "the campaign started; its rows so far would mix with rows of the "
+                            "changed setup: restore it to resume, or start again in a new -o folder")
 
 
 def _now() -> str:

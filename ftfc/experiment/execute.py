@@ -12,6 +12,7 @@ row log) and :func:`ftfc.experiment.calibrate.calibrate`.
 from __future__ import annotations
 
 import os
+import re
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -22,7 +23,8 @@ from ftfc.core.errors import CampaignError
 from ftfc.experiment.plan import PlannedRun, Task
 from ftfc.experiment.rows import make_row
 
-__all__ = ["fly_task", "task_design", "execute", "default_workers", "OnRows"]
+__all__ = ["fly_task", "task_design", "execute", "default_workers", "check_scheduler_address",
+           "OnRows", "MAX_WORKER_DEATHS"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -121,25 +123,54 @@ def _fly_jsbsim(run: PlannedRun, campaign: str) -> dict:
 # ---------------------------------------------------------------------------------------------
 # executors
 # ---------------------------------------------------------------------------------------------
-#: ``on_rows(task, rows)``: called in the parent with a task's rows as soon as they are back.
+#: ``on_rows(task, rows)``: called in the parent with a task's rows as soon as they are back;
+#: every row carries ``attempts``, the times its task was flown (1 unless a worker died).
 OnRows = Callable[[Task, list[dict]], None]
+#: ``on_event(event)``: called in the parent when a worker process dies (a dict saying when,
+#: which tasks were in flight, and what became of them), for the campaign's record.
+OnEvent = Callable[[dict], None]
+
+#: A task whose worker process dies is flown again on its own (one worker, nothing else in
+#: flight, so the culprit is known); if its worker dies this many times flying it alone, its
+#: runs become rows with status "error" and the campaign goes on. (A worker can die of the
+#: task, e.g. a crash inside JSBSim or memory, or of something else, e.g. a kill from outside:
+#: the second kind flies fine on the next try.)
+MAX_WORKER_DEATHS = 3
+
+
+def _stamped(rows: list[dict], attempts: int) -> list[dict]:
+    for row in rows:
+        row["attempts"] = attempts
+    return rows
+
+
+def _died_rows(task: Task, deaths: int, attempts: int, how: str) -> list[dict]:
+    reason = (f"the worker process died {how} {deaths} time(s) flying this task (a crash inside "
+              "JSBSim, out of memory, or killed); not flown again")
+    return _stamped([make_row(r, task.campaign, None, reason) for r in task.runs], attempts)
 
 
 def execute(tasks: Sequence[Task], on_rows: OnRows, workers: int, scheduler: str | None,
-             key_prefix: str = "ftfc") -> None:
-    """Fly ``tasks`` and hand every task's rows to ``on_rows`` as soon as they are back."""
+            key_prefix: str = "ftfc", on_event: OnEvent | None = None) -> None:
+    """Fly ``tasks`` and hand every task's rows to ``on_rows`` as soon as they are back.
+
+    In this process (``workers`` 1), in local processes (``workers`` > 1; a dead worker is
+    handled as :data:`MAX_WORKER_DEATHS` says) or on the Dask scheduler at ``scheduler``.
+    """
     # longest first: a JSBSim run started last would leave the other workers idle at the end
     order = sorted(tasks, key=lambda t: (t.kind != "jsbsim", t.task_id))
+    event = on_event or (lambda e: None)
     if scheduler:
-        _execute_dask(order, on_rows, scheduler, key_prefix)
+        _execute_dask(order, on_rows, scheduler, key_prefix, event)
     elif workers <= 1 or len(order) <= 1:
         for t in order:
-            on_rows(t, fly_task(t))
+            on_rows(t, _stamped(fly_task(t, task_design(t)), 1))
     else:
-        _execute_processes(order, on_rows, workers)
+        _execute_processes(order, on_rows, workers, event)
 
 
-def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int) -> None:
+def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int,
+                       on_event: OnEvent) -> None:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -151,18 +182,29 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int) -> 
     # The children inherit the environment at spawn; a value the user set is kept.
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    pending = list(tasks)
-    restarts = 0
-    while pending:
+    pending = list(tasks)  # in submission order
+    suspects: list[Task] = []  # in flight when a worker died: flown again alone
+    attempts = {t.task_id: 0 for t in tasks}
+    deaths = {t.task_id: 0 for t in tasks}
+    while pending or suspects:
+        if suspects:
+            _fly_alone(suspects, on_rows, on_event, ctx, attempts, deaths)
+            continue
         n_workers = min(workers, len(pending))
         pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
         # Start the workers first (they import while this process designs), then hand each
         # task its design, made once here per design (memoised) rather than once per worker.
-        warm = [pool.submit(_warm_up) for _ in range(n_workers)]
-        futures = {pool.submit(fly_task, t, task_design(t)): t for t in pending}
+        futures = {}
+        broken = False
         try:
+            try:
+                warm = [pool.submit(_warm_up) for _ in range(n_workers)]
+                for t in pending:
+                    futures[pool.submit(fly_task, t, task_design(t))] = t
+                    attempts[t.task_id] += 1
+            except BrokenProcessPool:  # a worker died while the tasks were handed out
+                broken, warm = True, []
             wait(warm)
-            broken = False
             not_done = set(futures)
             while not_done:
                 done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
@@ -172,19 +214,56 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int) -> 
                     except BrokenProcessPool:
                         broken = True
                         continue
-                    on_rows(futures[fut], rows)
-                    pending.remove(futures[fut])
-            if broken:
-                restarts += 1
-                if restarts > 2:
-                    raise CampaignError(
-                        f"a worker process died {restarts} times (e.g. a crash inside JSBSim); "
-                        f"{len(pending)} tasks are not flown; run with --resume (or --workers 1 "
-                        "to see the crash)")
+                    t = futures[fut]
+                    on_rows(t, _stamped(rows, attempts[t.task_id]))
+                    pending.remove(t)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown(wait=True)
+        if broken:
+            # The executor starts tasks in submission order, so the tasks that were running
+            # are among the first n_workers not done; the others had not started.
+            suspects, pending = pending[:n_workers], pending[n_workers:]
+            on_event({"time": _now(), "workers": n_workers, "alone": False,
+                      "in_flight": [t.task_id for t in suspects],
+                      "outcome": "flown again alone"})
+
+
+def _fly_alone(suspects: list[Task], on_rows: OnRows, on_event: OnEvent, ctx: Any,
+               attempts: dict[str, int], deaths: dict[str, int]) -> None:
+    """Fly the first suspect on a worker of its own; a death there is the task's."""
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    t = suspects[0]
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+    attempts[t.task_id] += 1
+    try:
+        rows = pool.submit(fly_task, t, task_design(t)).result()
+    except BrokenProcessPool:
+        pool.shutdown(wait=False, cancel_futures=True)
+        deaths[t.task_id] += 1
+        final = deaths[t.task_id] >= MAX_WORKER_DEATHS
+        on_event({"time": _now(), "workers": 1, "alone": True, "in_flight": [t.task_id],
+                  "deaths_alone": deaths[t.task_id],
+                  "outcome": "error rows" if final else "flown again alone"})
+        if final:
+            suspects.pop(0)
+            on_rows(t, _died_rows(t, deaths[t.task_id], attempts[t.task_id], "alone"))
+        return
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    suspects.pop(0)
+    on_rows(t, _stamped(rows, attempts[t.task_id]))
+
+
+def _now() -> str:
+    import time
+
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
 
 def _warm_up() -> None:
@@ -197,7 +276,9 @@ def _warm_up() -> None:
     kernel.warm_up()
 
 
-def _execute_dask(tasks: Sequence[Task], on_rows: OnRows, address: str, key_prefix: str) -> None:
+def _execute_dask(tasks: Sequence[Task], on_rows: OnRows, address: str, key_prefix: str,
+                  on_event: OnEvent) -> None:
+    check_scheduler_address(address)
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -206,25 +287,56 @@ def _execute_dask(tasks: Sequence[Task], on_rows: OnRows, address: str, key_pref
             "`pip install 'dask[distributed]'` or run without --scheduler (local processes)") from None
     try:
         client = Client(address, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise CampaignError(f"cannot connect to the Dask scheduler at {address!r} ({exc}); check "
-                            "the address (e.g. tcp://host:8786) and that the scheduler runs") from None
+    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ValueError, ... all mean this
+        raise CampaignError(f"cannot connect to the Dask scheduler at {address!r} ({_reason(exc)}); "
+                            "check the address (e.g. tcp://host:8786) and that the scheduler "
+                            "runs") from None
     try:
+        import dask
+
+        allowed = int(dask.config.get("distributed.scheduler.allowed-failures", 3))
         keys = [f"{key_prefix}-{t.task_id}" for t in tasks]
         futures = client.map(fly_task, list(tasks), key=keys, pure=False)
         by_key = {f.key: t for f, t in zip(futures, tasks)}
         with client.as_current():  # as_completed looks up the current client
             for fut in as_completed(futures):
+                t = by_key[fut.key]
                 try:
-                    rows = fut.result()
+                    rows = _stamped(fut.result(), 1)
                 except Exception as exc:  # noqa: BLE001 - e.g. ftfc missing on a worker
+                    if type(exc).__name__ == "KilledWorker":
+                        # the scheduler retried it on other workers; each of them died
+                        on_event({"time": _now(), "dask": True, "in_flight": [t.task_id],
+                                  "deaths": allowed + 1, "outcome": "error rows"})
+                        on_rows(t, _died_rows(t, allowed + 1, allowed + 1, "on Dask"))
+                        continue
                     raise CampaignError(
-                        f"a Dask worker failed task {by_key[fut.key].task_id} ({_reason(exc)}); "
+                        f"a Dask worker failed task {t.task_id} ({_reason(exc)}); "
                         "the workers need ftfc installed, the same version as here, and the "
                         "scenario files at the same paths; fix that and run with --resume") from None
-                on_rows(by_key[fut.key], rows)
+                on_rows(t, rows)
     finally:
         client.close()
+
+
+_ADDRESS = re.compile(r"^(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):\d{1,5}$")
+
+
+def check_scheduler_address(address: str) -> None:
+    """Refuse a Dask scheduler address that cannot name a running scheduler, before anything
+    connects: ``[tcp|tls|ws|wss|ucx://]host:port``. (``inproc://`` names a scheduler inside
+    this process, which a campaign never has: connecting to one waits for its timeout.)
+
+    Raises
+    ------
+    CampaignError
+    """
+    if not isinstance(address, str) or not _ADDRESS.match(address.strip()):
+        raise CampaignError(f"--scheduler {address!r}: not the address of a Dask scheduler; give "
+                            "host:port or tcp://host:port (e.g. tcp://10.0.0.5:8786)")
+    port = int(address.rsplit(":", 1)[1])
+    if not 0 < port < 65536:
+        raise CampaignError(f"--scheduler {address!r}: port {port} is not 1..65535")
 
 
 def default_workers() -> int:

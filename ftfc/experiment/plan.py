@@ -27,9 +27,12 @@ import numpy as np
 from ftfc import __version__
 from ftfc.core.errors import ScenarioError
 from ftfc.experiment.campaign_file import CampaignSpec, canonical
-from ftfc.experiment.scenarios import TABLE_LISTS, Scenario, strip_absent
+from ftfc.experiment.limits import (CHUNK_BYTES_PER_RUN_STEP, PLANNED_RUN_BYTES, campaign_bytes,
+                                    check_fits, human_bytes, run_bytes)
+from ftfc.experiment.scenarios import TABLE_LISTS, Scenario, scenario_record_width, strip_absent
 
-__all__ = ["PlannedRun", "Task", "CampaignPlan", "plan_campaign", "CAMPAIGN_FORMAT"]
+__all__ = ["PlannedRun", "Task", "CampaignPlan", "plan_campaign", "count_runs", "task_bytes",
+           "check_plan_memory", "CAMPAIGN_FORMAT", "MAX_RUNS"]
 
 #: Format tag of ``campaign.json`` (part of the plan digest: a new format is a new campaign).
 CAMPAIGN_FORMAT = "ftfc-campaign/1"
@@ -39,6 +42,12 @@ CAMPAIGN_FORMAT = "ftfc-campaign/1"
 # ~ 1 s, one JSBSim run of 3600 steps ~ 1.5 s). Only the progress bar uses it.
 _JSBSIM_COST_PER_STEP = 1.0
 _LINEAR_COST_PER_STEP = 0.01
+
+
+#: Most runs one campaign may plan: planning costs about 0.4 ms per run (the envelope
+#: campaign's 2,520 runs plan in 1.1 s), so this many take about 7 minutes before the first
+#: flies; split a larger campaign.
+MAX_RUNS = 1_000_000
 
 
 def _fail(origin: str, where: str, what: str) -> ScenarioError:
@@ -168,6 +177,37 @@ def _short(overrides: Mapping[str, Any], limit: int = 160) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+def count_runs(spec: CampaignSpec) -> int:
+    """The number of runs :func:`plan_campaign` would make (twins counted as if every run were a
+    JSBSim run: an upper bound), without making them."""
+    points = int(np.prod([len(v) for _, v in spec.sweep])) if spec.sweep else 1
+    per_point = 0 if spec.faults else spec.runs_per_point
+    for case in spec.faults:
+        tables = 1 if case.fault is None else int(np.prod(
+            [len(v) if isinstance(v, list) else 1 for v in case.fault.values()]))
+        per_point += tables * (spec.runs_per_point if case.runs is None else case.runs)
+    return points * per_point * (2 if spec.twins else 1)
+
+
+def task_bytes(task: Task) -> int:
+    """Estimated memory of flying ``task`` in a worker [bytes] (:mod:`ftfc.experiment.limits`):
+    a JSBSim run records its time series and its twin's; a linear chunk flies without a record."""
+    sc = task.runs[0].scenario
+    if task.kind == "jsbsim":
+        return run_bytes(sc.n_steps, scenario_record_width(sc.raw), 2)
+    return 2 * len(task.runs) * sc.n_steps * CHUNK_BYTES_PER_RUN_STEP
+
+
+def check_plan_memory(plan: CampaignPlan, workers: int) -> None:
+    """Refuse a plan whose flying could not fit in memory (the plan, and each worker with its
+    largest task); one line with the estimate and the limit."""
+    largest = max(task_bytes(t) for t in plan.tasks)
+    check_fits(campaign_bytes(len(plan.runs), workers, largest), plan.spec.origin,
+               f"flying {len(plan.runs)} runs on {workers} worker(s) (largest task "
+               f"{human_bytes(largest)})", "fly fewer or shorter runs, a smaller "
+               "campaign.chunk_size, or fewer --workers")
+
+
 def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
     """Expand a campaign into its runs and tasks.
 
@@ -181,6 +221,13 @@ def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
         campaign file, the run and its overrides, and the scenario's own message names the key.
     """
     origin = spec.origin
+    n = count_runs(spec)
+    if n > MAX_RUNS:
+        raise _fail(origin, "expansion", f"{n} runs (counting linear twins) are more than the "
+                    f"{MAX_RUNS} one campaign may plan; reduce runs_per_point, a case's runs or "
+                    "the sweep, or split the campaign")
+    check_fits(n * PLANNED_RUN_BYTES, origin, f"the plan of {n} runs",
+               "reduce runs_per_point, a case's runs or the sweep")
     axes = [vals for _, vals in spec.sweep]
     keys = [k for k, _ in spec.sweep]
     cases = spec.faults or (None,)

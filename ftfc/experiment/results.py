@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from ftfc.core.errors import ReportError
+from ftfc.experiment.outputs import RUN_FILES
 from ftfc.report.figures import write_run_figures
 
 __all__ = ["write_run", "read_run", "json_ready", "write_json"]
@@ -50,9 +51,19 @@ def write_json(path: Path, obj: Any) -> Path:
 
 
 def write_run(result, folder: str | Path, figures: bool = True) -> Path:
-    """Write a :class:`ftfc.experiment.runner.RunResult` into ``folder`` (created if needed)."""
+    """Write a :class:`ftfc.experiment.runner.RunResult` into ``folder`` (created if needed).
+
+    The files of an earlier run in ``folder`` (:data:`ftfc.experiment.outputs.RUN_FILES` and
+    the figures) are removed first, so that no file of another run (a twin's time series that
+    this run does not have, say) is left beside this run's and read as its own.
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    stale = [folder / n for n in RUN_FILES]
+    if (folder / "scenario.json").exists():
+        stale += list(folder.glob("*.png"))
+    for path in stale:
+        path.unlink(missing_ok=True)
     result.timeseries.to_csv(folder / "timeseries.csv", index=False)
     if result.twin is not None:
         result.twin.to_csv(folder / "twin_timeseries.csv", index=False)

@@ -20,16 +20,18 @@ import pandas as pd
 from ftfc import __version__
 from ftfc.experiment.campaign_file import canonical
 from ftfc.experiment.plan import PlannedRun
+from ftfc.experiment.scenarios import magnitude_unit
 
-__all__ = ["RUN_COLUMNS", "make_row", "runs_table", "twin_table", "counts", "summary_text"]
+__all__ = ["RUN_COLUMNS", "make_row", "runs_table", "twin_table", "counts", "summary_text",
+           "without_aliases", "LEGACY_ALIASES"]
 
 #: Columns of the per-run table, in order (those :mod:`ftfc.analysis.metrics` needs and more).
 RUN_COLUMNS = (
     "run_id", "index", "campaign", "replicate", "scenario", "mode", "seed", "scenario_hash",
     "ftfc_version", "twin_of", "overrides",
     "altitude_ft", "kcas", "turbulence", "fault_class", "fault_kind", "fault_component",
-    "fault_segment", "fault_magnitude", "onset_time_s", "dt_s", "duration_s",
-    "status", "reason", "diverged",
+    "fault_segment", "fault_magnitude_si", "fault_magnitude_unit", "onset_time_s", "dt_s", "duration_s",
+    "status", "reason", "attempts", "diverged",
     "first_detection_time_s", "detected", "detected_time_s", "detection_delay_s",
     "isolated_component", "isolated_time_s", "isolation_delay_s", "isolation_correct",
     "false_alarm", "false_alarm_time_s", "missed_detection", "accommodated_time_s",
@@ -72,7 +74,8 @@ def make_row(run: PlannedRun, campaign: str, summary: dict | None, error: str | 
         "fault_class": f.target if f else "none", "fault_kind": f.kind if f else "none",
         "fault_component": f.component if f else "none",
         "fault_segment": f.segment + 1 if f else 0,
-        "fault_magnitude": float(f.magnitude) if f else math.nan,
+        "fault_magnitude_si": float(f.magnitude) if f else math.nan,
+        "fault_magnitude_unit": magnitude_unit(sc.raw, f) if f else "",
         "onset_time_s": float(f.onset_s) if f else math.nan,
         "dt_s": sc.dt_s, "duration_s": sc.n_steps * sc.dt_s,
     }
@@ -136,12 +139,24 @@ def runs_table(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     if len(df):
         df = df.sort_values("index", kind="stable").reset_index(drop=True)
     for c in df.columns:
-        if c.endswith("_s") or c in ("fault_magnitude", "tracking_rms_rad", "tracking_ratio",
+        if c.endswith("_s") or c in ("fault_magnitude_si", "tracking_rms_rad", "tracking_ratio",
                                      "tracking_fault_free_rms_rad", "altitude_ft", "kcas"):
             df[c] = pd.to_numeric(df[c], errors="coerce").astype(float)
-    for c in ("reason", "twin_of", "isolated_component", "accommodation"):
+    for c in ("reason", "twin_of", "isolated_component", "accommodation", "fault_magnitude_unit"):
         df[c] = df[c].astype(object).where(df[c].notna(), "").astype(str)
+    for old, new in LEGACY_ALIASES.items():
+        df[old] = df[new]
     return df
+
+
+#: Columns renamed for their units, kept in the in-memory table under their old name for
+#: ftfc.report until it reads the new one; never written to runs.csv (:func:`without_aliases`).
+LEGACY_ALIASES = {"fault_magnitude": "fault_magnitude_si"}
+
+
+def without_aliases(df: pd.DataFrame) -> pd.DataFrame:
+    """The table as written to ``runs.csv``: :data:`RUN_COLUMNS` only."""
+    return df.drop(columns=[c for c in LEGACY_ALIASES if c in df.columns])
 
 
 

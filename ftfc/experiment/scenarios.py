@@ -26,11 +26,13 @@ import numpy as np
 
 from ftfc.core.errors import ScenarioError
 from ftfc.core.faults import ACTUATOR_KINDS, SENSOR_KINDS, FaultSpec
-from ftfc.core.models import LATERAL_INPUTS, LATERAL_STATES
+from ftfc.core.models import LATERAL_INPUTS, LATERAL_STATE_UNITS, LATERAL_STATES
 from ftfc.experiment.limits import check_fits, record_width, run_bytes
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
-           "excitation_profile", "noise_std", "SCHEMA"]
+           "excitation_profile", "noise_std", "model_names", "output_units", "magnitude_unit",
+           "scenario_record_width", "SCHEMA",
+           "Bound", "OneOf", "NAMES", "MATRIX", "FILE_NAME", "REQUIRED"]
 
 DEG = math.pi / 180.0
 
@@ -652,6 +654,35 @@ def model_names(raw: Mapping[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...
     return states, inputs, outputs
 
 
+def output_units(raw: Mapping[str, Any]) -> tuple[str, ...]:
+    """The unit of each output of the design model (``"-"`` where given matrices say none)."""
+    m = raw["model"]
+    if m["source"] != "matrices":
+        return LATERAL_STATE_UNITS
+    _, _, outputs = model_names(raw)
+    if m["C"] is None and m["state_units"] is not None:
+        return tuple(m["state_units"])
+    return ("-",) * len(outputs)
+
+
+def magnitude_unit(raw: Mapping[str, Any], fault: FaultSpec) -> str:
+    """The unit of a fault's magnitude inside ftfc (SI): the sensor's unit for a bias or noise,
+    that unit per second for a drift (deg/s^2 in a file's ``magnitude_deg`` of a p or r drift
+    is rad/s^2 here), rad for an actuator bias, ``"fraction"`` (loss of effectiveness),
+    ``"sign"`` (hard-over), ``"unused"`` (stuck, float)."""
+    if fault.kind in ("stuck", "float"):
+        return "unused"
+    if fault.target == "actuator":
+        return {"bias": "rad", "loe": "fraction", "hardover": "sign"}[fault.kind]
+    _, _, outputs = model_names(raw)
+    unit = output_units(raw)[outputs.index(fault.component)]
+    if fault.kind != "drift":
+        return unit
+    if unit == "-":
+        return "1/s"
+    return f"{unit}^2" if unit.endswith("/s") else f"{unit}/s"
+
+
 def _check_names(raw: dict[str, Any], origin: str) -> None:
     """Every name a scenario uses (fault components, sensors, channels, tracked states, shapes
     of the given matrices) exists in the design model."""
@@ -738,11 +769,16 @@ def _check_thresholds_file(raw: dict[str, Any], origin: str, folder: str | None)
                    "a thresholds JSON file", raw["evaluation"]["thresholds_file"])
 
 
+def scenario_record_width(raw: Mapping[str, Any]) -> int:
+    """Values a run of this scenario records per iteration (:func:`ftfc.experiment.limits.record_width`)."""
+    states, inputs, outputs = model_names(raw)
+    return record_width(len(states), len(outputs), len(inputs),
+                        len(inputs) * raw["actuators"]["per_channel"], 1)
+
+
 def _check_size(raw: dict[str, Any], origin: str) -> None:
     """Refuse a run whose record could not fit in memory (``ftfc.experiment.limits``)."""
-    states, inputs, outputs = model_names(raw)
-    width = record_width(len(states), len(outputs), len(inputs),
-                         len(inputs) * raw["actuators"]["per_channel"], 1)
+    width = scenario_record_width(raw)
     faulty = bool(raw["faults"])
     flights = 1 + faulty + (faulty and raw["mode"] == "linear" and raw["accommodation"]["enabled"])
     sim = raw["simulation"]
