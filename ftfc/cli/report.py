@@ -85,11 +85,42 @@ def report_command(args: argparse.Namespace) -> int:
     if not folder.is_dir():
         raise ReportError(f"{folder}: no such folder; give a campaign folder (`ftfc campaign FILE "
                           "-o DIR`) or a comparison folder (`ftfc compare SCENARIO -o DIR`)")
+    if (folder / "campaign.json").exists():
+        _check_campaign_tables(folder)
     check_folder(args.output if args.output is not None else folder / "report", "-o")
     t0 = time.monotonic()
     rep = build_report(args.folder, args.output, signature=not args.no_signature)
     _print(rep, time.monotonic() - t0)
     return 0
+
+
+def _check_campaign_tables(folder: Path) -> None:
+    """The stored tables of a campaign folder, readable and as the campaign wrote them (a
+    hand-edited ``runs.csv`` is one line naming its row and column, not a traceback)."""
+    import pandas as pd
+
+    from ftfc.experiment.rowlog import read_rows
+    from ftfc.experiment.rows import check_table
+
+    for name in ("runs.csv", "twins.csv"):
+        path = folder / name
+        if not path.exists():
+            continue
+        try:
+            df = pd.read_csv(path, keep_default_na=False, na_values=[""], dtype=str)
+        except (OSError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+            raise ReportError(f"{path}: cannot be read as a table ({' '.join(str(exc).split())[:160]}); "
+                              "was it edited by hand? Delete it to report from runs.jsonl, or fly "
+                              "the campaign again") from None
+        if name == "runs.csv":
+            check_table(df, str(path))
+    if not (folder / "runs.csv").exists():
+        rows = read_rows(folder / "runs.jsonl")
+        if rows:
+            if not all(isinstance(r, dict) for r in rows):
+                raise ReportError(f"{folder / 'runs.jsonl'}: a line is not a JSON object; fly the "
+                                  "campaign again")
+            check_table(pd.DataFrame(rows), str(folder / "runs.jsonl"))
 
 
 def compare_command(args: argparse.Namespace) -> int:

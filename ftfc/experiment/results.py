@@ -82,11 +82,33 @@ def read_run(folder: str | Path) -> tuple[dict, pd.DataFrame, pd.DataFrame | Non
     """Read a run folder: ``(summary, timeseries, twin timeseries or None)``."""
     folder = Path(folder)
     try:
-        summary = json.loads((folder / "summary.json").read_text())
-        ts = pd.read_csv(folder / "timeseries.csv", keep_default_na=False, na_values=[""])
-    except FileNotFoundError as exc:
-        raise ReportError(f"{folder}: not a run folder ({Path(exc.filename).name} missing); "
-                          "make one with `ftfc run SCENARIO -o FOLDER`") from None
-    twin_path = folder / "twin_timeseries.csv"
-    twin = pd.read_csv(twin_path) if twin_path.exists() else None
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ReportError(f"{folder}: not a run folder (summary.json missing); make one with "
+                          "`ftfc run SCENARIO -o FOLDER`") from None
+    except (OSError, ValueError) as exc:  # ValueError: not JSON, not UTF-8
+        raise ReportError(f"{folder / 'summary.json'}: cannot be read ({_why(exc)}); fly the run "
+                          "again") from None
+    if not isinstance(summary, dict):
+        raise ReportError(f"{folder / 'summary.json'}: is not a JSON object; fly the run again")
+    ts = _read_csv(folder / "timeseries.csv", required=True,
+                   keep_default_na=False, na_values=[""])
+    twin = _read_csv(folder / "twin_timeseries.csv", required=False)
     return summary, ts, twin
+
+
+def _why(exc: BaseException) -> str:
+    return " ".join(str(exc).split())[:160]
+
+
+def _read_csv(path: Path, required: bool, **kw: Any) -> pd.DataFrame | None:
+    if not path.exists():
+        if required:
+            raise ReportError(f"{path.parent}: not a run folder ({path.name} missing); make one "
+                              "with `ftfc run SCENARIO -o FOLDER`")
+        return None
+    try:
+        return pd.read_csv(path, **kw)
+    except (OSError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise ReportError(f"{path}: cannot be read as a table ({_why(exc)}); fly the run "
+                          "again") from None

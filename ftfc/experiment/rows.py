@@ -23,7 +23,7 @@ from ftfc.experiment.plan import PlannedRun
 from ftfc.experiment.scenarios import magnitude_unit
 
 __all__ = ["RUN_COLUMNS", "make_row", "runs_table", "twin_table", "counts", "summary_text",
-           "without_aliases", "LEGACY_ALIASES"]
+           "without_aliases", "check_table", "LEGACY_ALIASES"]
 
 #: Columns of the per-run table, in order (those :mod:`ftfc.analysis.metrics` needs and more).
 RUN_COLUMNS = (
@@ -132,6 +132,9 @@ def _finite(row: dict) -> dict:
 def runs_table(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     """The per-run table from rows, in plan order (``index``), columns :data:`RUN_COLUMNS`."""
     df = pd.DataFrame(list(rows))
+    for old, new in LEGACY_ALIASES.items():  # a table written before the column was renamed
+        if old in df.columns and new not in df.columns:
+            df[new] = df[old]
     for c in RUN_COLUMNS:
         if c not in df.columns:
             df[c] = None
@@ -234,3 +237,105 @@ def summary_text(table: pd.DataFrame, name: str = "", wall_time_s: float | None 
             lines.append(f"    ... and {len(bad) - max_exceptions} more (runs.csv)")
     return "\n".join(lines)
 
+
+
+# ---------------------------------------------------------------------------------------------
+# checking a stored table (runs.csv as a person may have edited it)
+# ---------------------------------------------------------------------------------------------
+_INT_COLUMNS = ("index", "replicate", "seed", "fault_segment")
+_BOOL_COLUMNS = ("diverged", "detected", "isolation_correct", "false_alarm", "missed_detection")
+_JSON_OBJECT_COLUMNS = ("overrides", "thresholds", "residual_peak_before_fault",
+                        "residual_peak_after_fault", "extra")
+_WORDS = {
+    "mode": ("linear", "jsbsim"),
+    "status": ("ok", "diverged", "error"),
+    "fault_class": ("none", "sensor", "actuator"),
+    "fault_kind": ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover"),
+}
+_BOOL_TEXT = {"true": True, "false": False, "1": True, "0": False}
+
+
+def check_table(df: pd.DataFrame, origin: str) -> None:
+    """Check a stored per-run table cell by cell before anything reads it.
+
+    Every column of :data:`RUN_COLUMNS` present; whole numbers, finite numbers, true/false,
+    known words and JSON objects where the campaign wrote them; run ids distinct; a twin's
+    ``twin_of`` names a run of the table. The first bad cell is reported.
+
+    Raises
+    ------
+    CampaignError
+        ``"<origin>: row <n> (run <id>): column '<c>' = <value>: <what>"``, with what to do.
+    """
+    from ftfc.core.errors import CampaignError
+
+    fix = ("; was the file edited by hand? Delete runs.csv to report from runs.jsonl, or fly "
+           "the campaign again")
+    legacy = {new for old, new in LEGACY_ALIASES.items() if old in df.columns}
+    optional = {"attempts", "fault_magnitude_unit"} | legacy  # absent from older campaigns
+    missing = [c for c in RUN_COLUMNS if c not in df.columns and c not in optional]
+    if missing:
+        more = f" (and {len(missing) - 1} more of its {len(RUN_COLUMNS)})" if len(missing) > 1 else ""
+        raise CampaignError(f"{origin}: column {missing[0]!r} is missing{more}{fix}")
+    if df.empty:
+        return
+
+    def bad(i: int, col: str, value: Any, what: str) -> CampaignError:
+        rid = df["run_id"].iloc[i]
+        shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
+        return CampaignError(f"{origin}: row {i + 1} (run {rid!r}): column {col!r} = {shown}: "
+                             f"{what}{fix}")
+
+    def text(v: Any) -> str:
+        return "" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v).strip()
+
+    ids = [text(v) for v in df["run_id"]]
+    seen: set[str] = set()
+    for i, rid in enumerate(ids):
+        if not rid:
+            raise bad(i, "run_id", rid, "is empty")
+        if rid in seen:
+            raise bad(i, "run_id", rid, "appears twice")
+        seen.add(rid)
+    for col in df.columns:
+        if col not in RUN_COLUMNS:
+            continue
+        for i, v in enumerate(df[col]):
+            t = text(v)
+            if col in _INT_COLUMNS:
+                try:
+                    ok = float(t).is_integer() and float(t) >= 0
+                except ValueError:
+                    ok = False
+                if not ok:
+                    raise bad(i, col, v, "must be a whole number >= 0")
+            elif col in _BOOL_COLUMNS:
+                if t.lower() not in _BOOL_TEXT:
+                    raise bad(i, col, v, "must be True or False")
+            elif col in _WORDS:
+                if t not in _WORDS[col]:
+                    raise bad(i, col, v, f"use one of {', '.join(_WORDS[col])}")
+            elif col in _JSON_OBJECT_COLUMNS:
+                try:
+                    ok = isinstance(json.loads(t or "{}"), dict)
+                except ValueError:
+                    ok = False
+                if not ok:
+                    raise bad(i, col, v, "must be a JSON object")
+            elif col.endswith(("_s", "_ft", "_rad")) or col in ("kcas", "tracking_ratio",
+                                                                "fault_magnitude_si",
+                                                                *LEGACY_ALIASES):
+                if t == "" and col not in ("altitude_ft", "kcas", "dt_s", "duration_s"):
+                    continue
+                try:
+                    x = float(t)
+                except ValueError:
+                    x = math.nan
+                if not math.isfinite(x) and not (t.lower() in ("inf", "nan")
+                                                  and col == "tracking_ratio"):
+                    raise bad(i, col, v, "must be a finite number")
+                if col in ("dt_s", "duration_s") and not x > 0:
+                    raise bad(i, col, v, "must be a time > 0 [s]")
+            elif col == "twin_of":
+                if t and t not in seen:
+                    raise bad(i, col, v, "names no run of the table")
