@@ -102,7 +102,7 @@ def campaign_command(args: argparse.Namespace) -> int:
     from ftfc.experiment.rows import summary_text
 
     from ftfc.experiment.execute import check_scheduler_address
-    from ftfc.experiment.plan import count_runs
+    from ftfc.experiment.plan import MAX_RUNS, count_runs
 
     if args.scheduler and args.workers:
         raise CampaignError("give --workers (local processes) or --scheduler (Dask), not both")
@@ -110,7 +110,7 @@ def campaign_command(args: argparse.Namespace) -> int:
         check_scheduler_address(args.scheduler)
     spec = load_campaign(args.campaign)
     n = count_runs(spec)
-    if n > 20_000:  # planning takes about 0.4 ms per run: say so before a long silence
+    if 20_000 < n <= MAX_RUNS:  # planning takes about 0.4 ms per run: say so before a long silence
         print(f"ftfc campaign: planning up to {n} runs ...", file=sys.stderr, flush=True)
     plan = plan_campaign(spec)
     e = plan.expansion

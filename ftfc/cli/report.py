@@ -87,6 +87,11 @@ def report_command(args: argparse.Namespace) -> int:
                           "-o DIR`) or a comparison folder (`ftfc compare SCENARIO -o DIR`)")
     if (folder / "campaign.json").exists():
         _check_campaign_tables(folder)
+    elif not ((folder / "nonlinear" / "summary.json").exists()
+              and (folder / "linear" / "summary.json").exists()):
+        raise ReportError(f"{folder}: neither a campaign folder (campaign.json) nor a comparison "
+                          "folder (nonlinear/ and linear/ run folders); make one with `ftfc "
+                          "campaign FILE -o DIR` or `ftfc compare SCENARIO -o DIR`")
     check_folder(args.output if args.output is not None else folder / "report", "-o")
     t0 = time.monotonic()
     rep = build_report(args.folder, args.output, signature=not args.no_signature)

@@ -295,7 +295,12 @@ def parse_campaign(data: Mapping[str, Any], origin: str = "<campaign>",
     if "base" not in camp:
         raise _fail(origin, "[campaign]", "needs key 'base', the base scenario file relative to "
                     "the campaign file (e.g. base = \"../b747_nominal.toml\")")
+    if not camp["base"].strip() or "\x00" in camp["base"]:
+        raise _fail(origin, "campaign.base", f"{camp['base']!r} is not a file name")
     base_path = (Path(base_dir) / camp["base"]).resolve()
+    if base_path.is_dir():
+        raise _fail(origin, "campaign.base", f"{camp['base']!r} is a folder; name the base "
+                    "scenario file (relative to the campaign file)")
     if not base_path.is_file():
         raise _fail(origin, "campaign.base", f"{camp['base']!r}: no such scenario file (looked "
                     f"for {base_path}; the path is relative to the campaign file)")

@@ -2,9 +2,10 @@
 
 Every command that writes (``run``, ``campaign``, ``design``, ``report``, ``compare``,
 ``calibrate``) checks its output first, so that a bad ``-o`` costs nothing: :func:`check_folder`
-for an output folder (created if missing, then proven writable with a probe file that is removed
-at once), :func:`check_file` for an output file (its folder must exist and be writable). Both
-refuse kernel file systems (``/proc``, ``/sys``: writing there changes the running system, not a
+for an output folder (writable, created if missing), :func:`check_file` for an output file (its
+folder must exist and be writable). Writability is asked of the kernel (``access(2)``, which also
+answers for read-only file systems), so a refused path is left exactly as it was. Both refuse
+kernel file systems (``/proc``, ``/sys``: writing there changes the running system, not a
 file). :func:`run_folder_state` tells an empty folder from an earlier ``ftfc run`` folder and from
 a folder holding other files, for ``ftfc run --force``.
 """
@@ -14,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from ftfc.core.errors import OutputError
@@ -33,9 +33,11 @@ def _fail(path: Path, option: str, what: str) -> OutputError:
 
 
 def _resolved(path: Path, option: str) -> Path:
+    if "\x00" in str(path):
+        raise _fail(path, option, "is not a path (it holds a NUL byte)")
     try:
         full = path.expanduser().resolve()
-    except (OSError, RuntimeError) as exc:
+    except (OSError, RuntimeError, ValueError) as exc:
         raise _fail(path, option, f"cannot be resolved ({exc})") from None
     for fs in _KERNEL_FS:
         if full == fs or fs in full.parents:
@@ -51,14 +53,10 @@ def _nearest_existing(full: Path) -> Path:
     return cur
 
 
-def _probe(folder: Path, path: Path, option: str) -> None:
-    try:
-        fd, name = tempfile.mkstemp(dir=folder, prefix=".ftfc-probe-")
-        os.close(fd)
-        os.unlink(name)
-    except OSError as exc:
-        raise _fail(path, option, f"cannot write in {folder} ({exc.strerror}); give a writable "
-                    "folder") from None
+def _writable(folder: Path, path: Path, option: str) -> None:
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise _fail(path, option, f"cannot write in {folder} (no permission or a read-only file "
+                    "system); give a writable folder")
 
 
 def check_folder(path: str | Path, option: str = "-o", *, create: bool = True) -> Path:
@@ -78,33 +76,14 @@ def check_folder(path: str | Path, option: str = "-o", *, create: bool = True) -
     above = _nearest_existing(full)
     if not above.is_dir():
         raise _fail(path, option, f"lies under {above}, which is a file, not a folder")
-    if not create:
-        if not os.access(above, os.W_OK | os.X_OK):
-            raise _fail(path, option, f"cannot write in {above}; give a writable folder")
-        return path
-    made = not full.exists()
-    try:
-        full.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise _fail(path, option, f"cannot be created ({exc.strerror}); give a writable "
-                    "folder") from None
-    try:
-        _probe(full, path, option)
-    except OutputError:
-        if made:
-            _remove_made(full, above)
-        raise
-    return path
-
-
-def _remove_made(full: Path, above: Path) -> None:
-    cur = full
-    while cur != above:
+    _writable(above, path, option)
+    if create:
         try:
-            cur.rmdir()
-        except OSError:
-            return
-        cur = cur.parent
+            full.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _fail(path, option, f"cannot be created ({exc.strerror}); give a writable "
+                        "folder") from None
+    return path
 
 
 def check_file(path: str | Path, option: str = "-o", suffixes: tuple[str, ...] = ()) -> Path:
@@ -132,7 +111,7 @@ def check_file(path: str | Path, option: str = "-o", suffixes: tuple[str, ...] =
         raise _fail(path, option, f"lies under {parent}, which is a file, not a folder")
     if full.exists() and not os.access(full, os.W_OK):
         raise _fail(path, option, "exists and cannot be written")
-    _probe(parent, path, option)
+    _writable(parent, path, option)
     return path
 
 

@@ -270,6 +270,9 @@ def _thresholds_path(raw: Mapping[str, Any], origin: str, folder: str | None) ->
     except (KeyError, ValueError, IndexError, AttributeError, TypeError) as exc:
         raise ScenarioError(f"{origin}: evaluation.thresholds_file = {name!r}: bad placeholder "
                             f"({exc}); use {{altitude_ft}}, {{kcas}} or {{gamma_deg}}") from None
+    if "\x00" in name:
+        raise ScenarioError(f"{origin}: evaluation.thresholds_file = {_short(name)}: not a file "
+                            "name (it holds a NUL byte)")
     p = Path(name)
     return p if p.is_absolute() else Path(folder if folder is not None else Path(origin).parent) / p
 
@@ -341,9 +344,11 @@ def read_toml(path: Path, kind: str) -> tuple[bytes, dict[str, Any]]:
 
     ``kind`` names the file in the messages (``"scenario"``, ``"campaign"``).
     """
+    if "\x00" in str(path):
+        raise ScenarioError(f"{str(path)!r}: not a file name (it holds a NUL byte)")
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a folder, not a {kind} file")
     try:
-        if path.is_dir():
-            raise ScenarioError(f"{path}: is a folder, not a {kind} file")
         raw = path.read_bytes()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such {kind} file") from None
@@ -372,8 +377,8 @@ def _with_base(data: dict[str, Any], path: Path, chain: list[Path]) -> tuple[dic
     if "base" not in data:
         return data, path.parent
     base_name = data["base"]
-    if not isinstance(base_name, str) or not base_name.strip():
-        raise ScenarioError(f"{path}: base = {base_name!r}: must be the name of a scenario file")
+    if not isinstance(base_name, str) or not base_name.strip() or "\x00" in base_name:
+        raise ScenarioError(f"{path}: base = {_short(base_name)}: must be the name of a scenario file")
     base_path = (path.parent / base_name).resolve()
     if base_path in chain:
         raise ScenarioError(f"{path}: base = {base_name!r}: includes itself")

@@ -1,0 +1,174 @@
+"""Campaign folders that cannot mix or lie: one writer per folder, a resume refused when what the
+results depend on changed, and a worker that dies is retried a stated number of times and then
+recorded as failed rows, never an endless campaign.
+
+The worker deaths are real (SIGKILL of the worker process, in the middle of its task): the test
+hands the process pool a wrapper of :func:`ftfc.experiment.execute.fly_task` that kills its own
+process on one task, the way a crash inside JSBSim or the kernel's out-of-memory killer would.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ftfc.cli.main import main
+from ftfc.core.errors import CampaignError
+from ftfc.experiment import campaign as campaign_mod
+from ftfc.experiment import execute
+from ftfc.experiment.campaign import load_campaign, plan_campaign, read_rows, run_campaign
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"
+
+# 8 linear runs in 4 tasks of 2 (chunk_size 2): enough tasks that two workers overlap
+SMALL = f"""
+[campaign]
+name = "small"
+base = "{PAPER}"
+master_seed = 11
+runs_per_point = 2
+chunk_size = 2
+
+[set]
+"simulation.iterations" = 300
+
+[[faults]]
+kind = "none"
+runs = 4
+
+[[faults]]
+target = "sensor"
+component = ["beta", "p"]
+kind = "bias"
+magnitude = 0.1
+onset_s = 1.0
+"""
+
+VICTIM = "t00001"
+
+
+def killer(task, design=None):
+    """fly_task, except that the worker process kills itself on the victim task: always, or
+    only the first time (then a marker file exists)."""
+    if task.task_id == os.environ.get("FTFC_TEST_KILL_TASK"):
+        marker = os.environ.get("FTFC_TEST_KILL_ONCE")
+        if not marker or not Path(marker).exists():
+            if marker:
+                Path(marker).touch()
+            os.kill(os.getpid(), signal.SIGKILL)
+    return execute.fly_task(task, design)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    d = tmp_path_factory.mktemp("small")
+    camp = d / "small.toml"
+    camp.write_text(SMALL)
+    serial = run_campaign(camp, d / "serial", workers=1, progress=False)
+    return camp, serial
+
+
+def _without(table, column="attempts"):
+    return table.drop(columns=[column]).reset_index(drop=True)
+
+
+def test_a_task_that_always_kills_its_worker_becomes_failed_rows(small, tmp_path, monkeypatch):
+    camp, serial = small
+    monkeypatch.setenv("FTFC_TEST_KILL_TASK", VICTIM)
+    monkeypatch.delenv("FTFC_TEST_KILL_ONCE", raising=False)
+    monkeypatch.setattr(execute, "fly_task", killer)
+    res = run_campaign(camp, tmp_path / "out", workers=2, progress=False)
+    plan = plan_campaign(load_campaign(camp))
+    victim = {r.run_id for t in plan.tasks if t.task_id == VICTIM for r in t.runs}
+    table = res.table.set_index("run_id")
+    dead = table.loc[sorted(victim)]
+    assert (dead["status"] == "error").all()
+    assert dead["reason"].str.contains(f"died alone {execute.MAX_WORKER_DEATHS} time").all()
+    # flown once with the others, then MAX_WORKER_DEATHS times alone
+    assert (dead["attempts"] == 1 + execute.MAX_WORKER_DEATHS).all()
+    # every other run is exactly the serial campaign's run
+    others = res.table[~res.table["run_id"].isin(victim)]
+    ref = serial.table[~serial.table["run_id"].isin(victim)]
+    assert _without(others).equals(_without(ref))
+    ids = [r["run_id"] for r in read_rows(res.folder / "runs.jsonl")]
+    assert len(ids) == len(set(ids)) == len(plan.runs)
+    meta = json.loads((res.folder / "campaign.json").read_text())
+    deaths = meta["sessions"][-1]["worker_deaths"]
+    assert [e["alone"] for e in deaths] == [False] + [True] * execute.MAX_WORKER_DEATHS
+    assert deaths[-1]["outcome"] == "error rows" and deaths[-1]["in_flight"] == [VICTIM]
+    assert VICTIM in deaths[0]["in_flight"]
+
+
+def test_a_worker_killed_once_costs_one_more_attempt_and_nothing_else(small, tmp_path,
+                                                                      monkeypatch):
+    camp, serial = small
+    monkeypatch.setenv("FTFC_TEST_KILL_TASK", VICTIM)
+    monkeypatch.setenv("FTFC_TEST_KILL_ONCE", str(tmp_path / "killed-once"))
+    monkeypatch.setattr(execute, "fly_task", killer)
+    res = run_campaign(camp, tmp_path / "out", workers=2, progress=False)
+    assert (res.table["status"] == "ok").all()
+    assert _without(res.table).equals(_without(serial.table))
+    assert (res.table["attempts"] >= 1).all() and (res.table["attempts"] == 2).any()
+    assert (res.folder / "runs.csv").read_text().count("\n") == len(serial.table) + 1
+
+
+# ------------------------------------------------------------------------------- one writer
+SLOW = SMALL.replace("runs_per_point = 2", "runs_per_point = 20").replace(
+    '"simulation.iterations" = 300', '"simulation.iterations" = 1000')
+
+
+def test_one_writer_per_folder_and_resume_checks_the_code(tmp_path, monkeypatch, capsys):
+    camp = tmp_path / "slow.toml"
+    camp.write_text(SLOW)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o",
+                             str(out), "--workers", "1", "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "runs.jsonl").exists() or (out / "runs.jsonl").stat().st_size == 0:
+            assert proc.poll() is None, "the campaign ended before the test could reach it"
+            assert time.monotonic() < deadline, "no rows after 60 s"
+            time.sleep(0.05)
+        # a second writer, a fresh start or a resume, is refused while the first one flies
+        for resume in (False, True):
+            with pytest.raises(CampaignError, match="in use by another ftfc campaign"):
+                run_campaign(camp, out, workers=1, resume=resume, progress=False)
+        assert main(["campaign", str(camp), "-o", str(out), "--resume", "--workers", "1"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "in use" in err[0] and f"pid {proc.pid}" in err[0]
+    finally:
+        proc.kill()
+        proc.wait()
+    before = read_rows(out / "runs.jsonl")
+    # the kill released the lock; an edited aircraft file (or source, or library) refuses
+    real = campaign_mod.fingerprint_parts()
+    edited = dict(real, aircraft_files="0" * 24)
+    monkeypatch.setattr(campaign_mod, "fingerprint_parts", lambda: edited)
+    with pytest.raises(CampaignError, match="the aircraft files .* changed since the campaign started"):
+        run_campaign(camp, out, workers=1, resume=True, progress=False)
+    assert read_rows(out / "runs.jsonl") == before  # refused before anything was written
+    monkeypatch.setattr(campaign_mod, "fingerprint_parts", lambda: real)
+    res = run_campaign(camp, out, workers=1, resume=True, progress=False)
+    assert len(res.table) == len(plan_campaign(load_campaign(camp)).runs)
+    assert res.flown == len(res.table) - len(before)
+
+
+def test_scheduler_addresses_that_cannot_be_a_scheduler_are_refused_at_once(tmp_path, capsys):
+    camp = tmp_path / "c.toml"
+    camp.write_text(SMALL)
+    for address in ("not a url", "inproc://x", "tcp://host", "tcp://host:99999"):
+        t0 = time.monotonic()
+        assert main(["campaign", str(camp), "-o", str(tmp_path / "o"), "--scheduler", address]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--scheduler" in err[0], err
+        assert time.monotonic() - t0 < 10  # no 20 s connection timeout
+    assert not (tmp_path / "o").exists()
