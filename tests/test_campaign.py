@@ -163,6 +163,26 @@ def test_campaign_folder_and_table(serial):
     assert meta["counts"]["runs"] == len(df) and meta["expansion"]["runs"] == len(df)
     agg = json.loads((out / "aggregates" / "aggregates.json").read_text())
     assert agg["format"] == "ftfc-aggregates/1"
+    # units travel with the magnitudes; no column without its unit (fault_magnitude renamed)
+    assert "fault_magnitude" not in df.columns
+    units = dict(zip(faulty["fault_component"], faulty["fault_magnitude_unit"]))
+    assert units == {"beta": "rad", "p": "rad/s", "r": "rad/s", "phi": "rad", "aileron": "unused"}
+    assert (df.loc[df["fault_kind"] == "none", "fault_magnitude_unit"].fillna("") == "").all()
+    assert (df["attempts"] == 1).all() and meta["fingerprint"]["libraries"]["numpy"]
+
+
+def test_magnitude_units_of_every_kind():
+    from ftfc.core.faults import FaultSpec
+    from ftfc.experiment.scenarios import load_scenario, magnitude_unit
+
+    raw = load_scenario(B747).raw
+    cases = {("sensor", "p", "drift"): "rad/s^2", ("sensor", "phi", "drift"): "rad/s",
+             ("sensor", "r", "noise"): "rad/s", ("sensor", "beta", "stuck"): "unused",
+             ("actuator", "rudder", "bias"): "rad", ("actuator", "rudder", "loe"): "fraction",
+             ("actuator", "aileron", "hardover"): "sign", ("actuator", "aileron", "float"): "unused"}
+    for (target, comp, kind), unit in cases.items():
+        mag = 0.5 if kind == "loe" else (1.0 if kind == "hardover" else 0.01)
+        assert magnitude_unit(raw, FaultSpec(target, comp, kind, 1.0, mag)) == unit
 
 
 def test_serial_parallel_and_dask_give_identical_tables(tiny, serial, tmp_path):

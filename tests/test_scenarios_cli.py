@@ -94,3 +94,54 @@ def test_thresholds_file_named_by_flight_condition():
     assert sc.with_overrides({"flight.kcas": 250.0}).thresholds_path().name == "b747_20000_250.json"
     with pytest.raises(ScenarioError, match="placeholder"):  # refused when the scenario is read
         sc.with_overrides({"evaluation.thresholds_file": "t_{mach}.json"})
+
+
+def test_flight_bounds_are_those_of_the_trim():
+    """The scenario schema refuses what FlightCondition would refuse at trim time, no more."""
+    from ftfc.core.errors import TrimError
+    from ftfc.experiment.scenarios import SCHEMA
+    from ftfc.plant.jsbsim.trim import FlightCondition
+
+    for key in ("altitude_ft", "kcas", "gamma_deg"):
+        b = SCHEMA["flight"][key][2]
+        base = {"altitude_ft": 20000.0, "kcas": 300.0, "gamma_deg": 0.0}
+        for v in (b.lo, b.hi):
+            FlightCondition(**{**base, key: v})  # the bounds themselves trim-checkable
+        for v in (b.lo - 1e-6, b.hi + 1e-6):
+            with pytest.raises(TrimError):
+                FlightCondition(**{**base, key: v})
+
+
+def test_a_relative_thresholds_file_is_read_from_the_file_that_names_it(tmp_path):
+    elsewhere = tmp_path / "mine.toml"
+    elsewhere.write_text(f'base = "{ROOT / "scenarios/b747_beta_bias.toml"}"\nname = "mine"\n')
+    sc = load_scenario(elsewhere)
+    assert sc.thresholds_path() == ROOT / "scenarios/thresholds/b747_20000_300.json"
+    assert sc.with_overrides({"flight.kcas": 250.0}).thresholds_path().name == "b747_20000_250.json"
+    # a thresholds_file given here (or by an override) is relative to this file
+    assert sc.with_overrides({"evaluation.thresholds_file": "t.json"}).thresholds_path() == \
+        tmp_path / "t.json"
+
+
+def test_run_refuses_a_used_folder_and_force_replaces_it(tmp_path):
+    from ftfc.cli.main import main
+
+    out = tmp_path / "out"
+    sc = ROOT / "scenarios/paper_sensor_fault.toml"
+    assert main(["run", str(sc), "-o", str(out), "--no-figures", "--no-progress",
+                 "--duration", "7"]) == 0
+    assert (out / "twin_timeseries.csv").exists()
+    first = (out / "summary.json").read_text()
+    assert main(["run", str(sc), "-o", str(out), "--no-figures", "--no-progress"]) == 2
+    assert (out / "summary.json").read_text() == first  # refused, untouched
+    # --force owns the folder: the new run without a twin leaves no twin file of the old one
+    assert main(["run", str(sc), "-o", str(out), "--no-figures", "--no-progress", "--force",
+                 "--no-twin", "--set", "faults.0.magnitude=0.2", "--duration", "8"]) == 0
+    assert not (out / "twin_timeseries.csv").exists()
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["fault"]["magnitude"] == 0.2 and summary["duration_s"] == pytest.approx(8.0)
+    (out / "notes.txt").write_text("mine\n")  # a file ftfc did not write: never replaced
+    assert main(["run", str(sc), "-o", str(out), "--force", "--no-progress"]) == 2
+    assert (out / "notes.txt").exists()

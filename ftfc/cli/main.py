@@ -64,11 +64,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ftfc.experiment.outputs import check_folder, replace_run_folder, run_folder_state
     from ftfc.experiment.results import write_run
     from ftfc.experiment.runner import run_scenario
-    from ftfc.experiment.scenarios import load_scenario
+    from ftfc.experiment.scenarios import check_flyable, load_scenario
 
     overrides = scenario_overrides(args.set, args.duration)
     # every scenario and the output folder checked before anything flies
     scenarios = [_with_options(load_scenario(p), overrides) for p in args.scenario]
+    for sc in scenarios:
+        check_flyable(sc)
     names = [sc.name for sc in scenarios]
     if len(scenarios) > 1 and len(set(names)) < len(names):
         twice = next(n for n in names if names.count(n) > 1)
@@ -109,10 +111,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
     from ftfc.experiment.outputs import check_file
     from ftfc.experiment.runner import build_design
-    from ftfc.experiment.scenarios import load_scenario
+    from ftfc.experiment.scenarios import check_flyable, load_scenario
     from ftfc.ftc.closed_loop import export_design
 
     sc = load_scenario(args.scenario)
+    check_flyable(sc)
     check_file(args.output, "-o", (".mat", ".npz"))
     design, info = build_design(sc)
     path = export_design(design, args.output)

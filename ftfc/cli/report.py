@@ -131,7 +131,7 @@ def _check_campaign_tables(folder: Path) -> None:
 def compare_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc compare``."""
     from ftfc.experiment.outputs import check_folder
-    from ftfc.experiment.scenarios import load_scenario
+    from ftfc.experiment.scenarios import check_flyable, load_scenario
     from ftfc.report.report import compare_scenario
 
     sc = load_scenario(args.scenario)
@@ -141,6 +141,7 @@ def compare_command(args: argparse.Namespace) -> int:
             sc = sc.with_overrides(overrides)
         except ScenarioError as exc:
             raise ScenarioError(f"{exc} (from --set or --duration)") from None
+    check_flyable(sc)
     if sc.mode != "jsbsim":
         raise ReportError(f"{args.scenario}: compare needs a JSBSim-mode scenario (mode = "
                           f"\"jsbsim\"), this one is {sc.mode!r}")

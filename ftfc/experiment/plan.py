@@ -29,7 +29,8 @@ from ftfc.core.errors import ScenarioError
 from ftfc.experiment.campaign_file import CampaignSpec, canonical
 from ftfc.experiment.limits import (CHUNK_BYTES_PER_RUN_STEP, PLANNED_RUN_BYTES, campaign_bytes,
                                     check_fits, human_bytes, run_bytes)
-from ftfc.experiment.scenarios import TABLE_LISTS, Scenario, scenario_record_width, strip_absent
+from ftfc.experiment.scenarios import (TABLE_LISTS, Scenario, check_flyable, scenario_record_width,
+                                       strip_absent)
 
 __all__ = ["PlannedRun", "Task", "CampaignPlan", "plan_campaign", "count_runs", "task_bytes",
            "check_plan_memory", "CAMPAIGN_FORMAT", "MAX_RUNS"]
@@ -282,6 +283,11 @@ def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
     if not runs:
         raise _fail(origin, "expansion", "the campaign has no runs")
 
+    checked: set[str] = set()
+    for r in runs:  # every thresholds file there before anything flies (once per design)
+        if r.batch_key not in checked:
+            check_flyable(r.scenario, f"{origin}: run {r.run_id}")
+            checked.add(r.batch_key)
     tasks = _cut_tasks(spec, runs)
     thr = sorted({_thresholds_digest(r.scenario) for r in runs})
     digest = _sha({"format": CAMPAIGN_FORMAT, "version": __version__, "chunk": spec.chunk_size,

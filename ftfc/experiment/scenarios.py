@@ -30,7 +30,7 @@ from ftfc.core.models import LATERAL_INPUTS, LATERAL_STATE_UNITS, LATERAL_STATES
 from ftfc.experiment.limits import check_fits, record_width, run_bytes
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
-           "excitation_profile", "noise_std", "model_names", "output_units", "magnitude_unit",
+           "excitation_profile", "noise_std", "check_flyable", "model_names", "output_units", "magnitude_unit",
            "scenario_record_width", "SCHEMA",
            "Bound", "OneOf", "NAMES", "MATRIX", "FILE_NAME", "REQUIRED"]
 
@@ -772,6 +772,25 @@ def _check_thresholds_file(raw: dict[str, Any], origin: str, folder: str | None)
     if path is not None and path.exists() and not path.is_file():
         raise _bad(origin, "evaluation.thresholds_file", f"{path} is not a file (a folder?); name "
                    "a thresholds JSON file", raw["evaluation"]["thresholds_file"])
+
+
+def check_flyable(scenario: Scenario, where: str | None = None) -> None:
+    """What a valid scenario still needs from outside to be designed and flown: its
+    thresholds file must exist (``ftfc calibrate`` makes it). Checked before anything is
+    designed or flown; a scenario that only describes (``ftfc calibrate`` itself) skips it.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, the key and the command that makes the file.
+    """
+    path = scenario.thresholds_path()
+    if path is not None and not path.is_file():
+        at = "" if not where else f"{where}: "
+        raise ScenarioError(f"{at}{scenario.path}: evaluation.thresholds_file: {path} does not "
+                            f"exist; make it with `ftfc calibrate {scenario.path} --runs N` (at "
+                            "this flight condition: add --set flight.altitude_ft=H --set "
+                            "flight.kcas=V)")
 
 
 def scenario_record_width(raw: Mapping[str, Any]) -> int:
