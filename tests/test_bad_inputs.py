@@ -473,6 +473,14 @@ def test_named_hand_edited_runs_csv(stored_campaign, tmp_path, case):
     refused(["report", folder, "--no-signature"], tmp_path, "runs.csv", *words, family="named")
 
 
+@pytest.mark.parametrize("where", ["a file", "under /proc"])
+def test_named_bad_report_outputs(stored_campaign, tmp_path, where):
+    target = _file(tmp_path) if where == "a file" else Path("/proc/ftfc-report")
+    refused(["report", stored_campaign, "-o", target, "--no-signature"], tmp_path,
+            str(target), family="named")
+    assert not (stored_campaign / "report").exists()
+
+
 def test_the_real_entry_point(tmp_path):
     """Through ``python -m ftfc.cli``: status 2 and one stderr line, no traceback."""
     for argv in (["run", str(tmp_path / "missing.toml"), "-o", str(tmp_path / "o")],

@@ -113,9 +113,14 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
     ------
     ScenarioError
         The campaign file is invalid.
+    OutputError
+        ``output`` is a file, under a file, not writable or under ``/proc``.
     CampaignError
         ``output`` already holds another campaign's results (or any results, without
-        ``resume``), there is nothing to resume, or the executor failed.
+        ``resume``), another campaign is flying into it (the folder lock), there is nothing to
+        resume, what the results depend on changed since the campaign started (``resume``),
+        the plan could not fit in memory, or the executor failed. A worker process that dies
+        is not an error: see :data:`ftfc.experiment.execute.MAX_WORKER_DEATHS`.
     """
     t0 = time.monotonic()
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
