@@ -177,7 +177,7 @@ def random_fault_specs(design, n_runs: int, duration_s: float, seed: int = 6,
     0.05-0.3 (rad, rad/s), noise 0.02-0.1 rad, losses of effectiveness keep 10-90 %.
     """
     from ftfc.core.faults import FaultSpec
-    from ftfc.loop.linear import RunSpec
+    from ftfc.loop.outcome import RunSpec
 
     rng = np.random.default_rng(seed)
     m = design.model

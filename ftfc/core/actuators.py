@@ -17,7 +17,7 @@ import numpy as np
 
 from ftfc.core.errors import ScenarioError
 
-__all__ = ["SegmentLayout", "ActuatorDynamics"]
+__all__ = ["SegmentLayout"]
 
 
 @dataclass(frozen=True)
@@ -103,63 +103,3 @@ class SegmentLayout:
     def segment_limits(self) -> np.ndarray:
         """Position limit of each segment's contribution: channel limit / n [rad]."""
         return np.concatenate([np.full(n, lim / n) for n, lim in zip(self.per_channel, self.limit)])
-
-
-class ActuatorDynamics:
-    """First-order lag, rate limit and clip of every segment, for a batch of runs.
-
-    The same discrete form as JSBSim's ``<actuator>`` (FGActuator: Tustin lag
-    ``y[k] = ca (c[k] + c[k-1]) + cb y[k-1]`` with ``ca = dt w / (2 + dt w)``,
-    ``cb = (2 - dt w) / (2 + dt w)``, ``w = 1 / lag``, then a rate limit on the lag output, then
-    the clip of the *output only*: the internal states are not clipped, so a saturated actuator
-    winds up and comes off its stop late, as JSBSim's does). Used as the plant's actuators in
-    linear mode and, in both modes, as the healthy replica the observers and the position
-    monitor compare against.
-    """
-
-    def __init__(self, layout: SegmentLayout, dt: float, n_runs: int) -> None:
-        self.layout = layout
-        ch = layout.channel_of
-        n = np.asarray(layout.per_channel, dtype=float)[ch]
-        lag = np.asarray(layout.lag_s)[ch]
-        self.ideal = bool(np.all(lag == 0) and np.all(np.isinf(layout.rate_limit))
-                          and np.all(np.isinf(layout.limit)))
-        w = np.where(lag > 0, 1.0 / np.where(lag > 0, lag, 1.0), 0.0)
-        self.has_lag = lag > 0
-        self.ca = np.where(self.has_lag, dt * w / (2.0 + dt * w), 0.0)
-        self.cb = np.where(self.has_lag, (2.0 - dt * w) / (2.0 + dt * w), 0.0)
-        self.max_step = np.asarray(layout.rate_limit)[ch] / n * dt
-        self.limit = layout.segment_limits()
-        self.all_lag = bool(np.all(self.has_lag))
-        self.rate_limited = bool(np.any(np.isfinite(self.max_step)))
-        shape = (n_runs, layout.n_segments)
-        self.lag_in = np.zeros(shape)
-        self.lag_out = np.zeros(shape)
-        self.rate_out = np.zeros(shape)
-        self.out = np.zeros(shape)
-        self._tmp = np.zeros(shape)
-
-    def step(self, command: np.ndarray) -> np.ndarray:
-        """Advance one sample with segment commands (n_runs, S); returns the outputs (own array)."""
-        if self.ideal:
-            np.copyto(self.out, command)
-            return self.out
-        tmp = self._tmp
-        if self.all_lag:
-            # lag_out = ca (c + lag_in) + cb lag_out, on the state arrays themselves
-            np.add(command, self.lag_in, out=tmp)
-            tmp *= self.ca
-            self.lag_out *= self.cb
-            self.lag_out += tmp
-        else:
-            lagged = np.where(self.has_lag,
-                              self.ca * (command + self.lag_in) + self.cb * self.lag_out, command)
-            self.lag_out[...] = lagged
-        self.lag_in[...] = command
-        # rate limit on the lag output, then the clip of the output only (JSBSim wind-up)
-        np.subtract(self.lag_out, self.rate_out, out=tmp)
-        if self.rate_limited:
-            np.clip(tmp, -self.max_step, self.max_step, out=tmp)
-        self.rate_out += tmp
-        np.clip(self.rate_out, -self.limit, self.limit, out=self.out)
-        return self.out

@@ -28,7 +28,8 @@ from ftfc.core.errors import ScenarioError
 from ftfc.analysis.metrics import RunMetrics
 from ftfc.core.models import PAPER_K_LQR, PAPER_U, LinearModel, paper_model
 from ftfc.experiment.scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
-from ftfc.loop.linear import BatchResult, RunSpec, simulate_linear
+from ftfc.loop.batch import simulate_linear
+from ftfc.loop.outcome import BatchResult, RunSpec
 
 __all__ = [
     "RunResult",

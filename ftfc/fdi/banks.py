@@ -282,7 +282,11 @@ def stack_observers(observers: Sequence[BankObserver], dt: float) -> StackedObse
             raise DesignError(f"observers designed for dt = {design_dt} s used at dt = {dt} s")
         Ad, Bd = F, np.hstack([Gu, Gy])
     else:
-        Ad, Bd = zoh(F, np.hstack([Gu, Gy]), dt)
+        # each observer on its own: the stacked Ad is then exactly block diagonal (the
+        # exponential of the whole block-diagonal F leaves round-off between the blocks)
+        parts = [zoh(o.observer.F, np.hstack([o.Gu, o.Gy]), dt) for o in observers]
+        Ad = scipy.linalg.block_diag(*[a for a, _ in parts])
+        Bd = np.vstack([b for _, b in parts])
     My = np.vstack([o.My for o in observers])
     Cz = scipy.linalg.block_diag(*[o.Cz for o in observers])
     sizes_z = [o.observer.F.shape[0] for o in observers]

@@ -1,9 +1,10 @@
-"""Accommodation: sensor switching and actuator gain redistribution (paper section 3.1).
+"""Accommodation: detection, isolation decisions, sensor switching and actuator gain
+redistribution (paper section 3.1), compiled for one run.
 
-The :class:`Supervisor` turns each sample's fired-residual pattern into decisions for a batch of
-runs: the first detection, the isolation (the pattern equals a row of the signature table for
-``isolation_persistence`` samples), and the reconfiguration, which takes effect at the next
-sample:
+:func:`supervise` turns each sample's fired-residual pattern into decisions: the first
+detection, the isolation (a pattern rule of :mod:`ftfc.fdi.isolation` held for
+``isolation_persistence`` samples, or a directional decision at the end of a window opened by
+the first detection), and the reconfiguration, which takes effect at the next sample:
 
 * **sensor j isolated**: the controller and both banks switch from the primary to the redundant
   sensor of that variable (the paper assumes every sensor has a redundant twin);
@@ -11,320 +12,187 @@ sample:
   channel share one column of B, so no residual can tell them apart). The faulty actuator within
   the channel is identified by actuator position monitoring, as fly-by-wire actuator monitors do:
   every actuator's measured position is compared with what a healthy actuator would do with the
-  same command, and the actuator with the largest smoothed mismatch is declared failed. Its gain
-  goes to 0 and the others of the channel to ``1/(n-1)`` (``1/(number left)`` in general).
+  same command; the actuator with the largest smoothed mismatch *above the monitor threshold*
+  is declared failed (none above it: the channel is isolated but no healthy actuator is
+  switched off). Its gain goes to 0 and the others of the channel to ``1/(n-1)``
+  (:func:`redistribute`, ``1/(number left)`` in general).
 
-After a reconfiguration the residuals are ignored for a settling time (the observers' transient
-after the switch) and monitoring goes on against the reconfigured system. A component is
-reconfigured at most once: a pattern naming an already accommodated component changes nothing,
-so the configuration cannot chatter.
+After a reconfiguration the residuals are ignored for a settling time (the observers'
+transient after the switch) and monitoring goes on against the reconfigured system. A fault is
+handled at most once: it is never a candidate again, so the configuration cannot chatter and a
+second fault can still be isolated. The settings are
+:class:`ftfc.core.settings.AccommodationSettings`.
 """
 
 from __future__ import annotations
 
-
 import numpy as np
 
-from ftfc.core.actuators import SegmentLayout
-from ftfc.core.settings import AccommodationSettings
-from ftfc.fdi.signature import SignatureTable
-from ftfc.fdi.evaluation import ResidualEvaluator
+from ftfc.core.jit import jit
+from ftfc.fdi.isolation import decide_direction, match_pattern
 
-__all__ = ["Supervisor", "redistribute", "SINGLE_CANDIDATE_MIN_COSINE"]
+__all__ = ["redistribute", "supervise", "supervisor_rest", "SV_FIELDS", "N_SV",
+           "SV_DETECTED", "SV_LABEL", "SV_CANDIDATE", "SV_CAND_COUNT", "SV_BLANK_UNTIL",
+           "SV_WINDOW_END", "SV_FIRST_DETECTION", "SV_ISOLATION_STEP", "SV_ISOLATED_FAULT",
+           "SV_ACCOMMODATION_STEP", "SV_FAILED_SEGMENT", "SV_N_RECONF", "SV_PENDING",
+           "SV_IDLE", "SV_QUIET_UNTIL", "SV_UNACCOMMODATED"]
 
-#: Directional rule with both monitors on: the cosine that suffices for the only candidate the
-#: monitors leave (against 0.9 for a winner among several).
-SINGLE_CANDIDATE_MIN_COSINE = 0.5
+#: The supervisor's scalar state of one run (a float array ``sv``), in this order.
+SV_FIELDS = ("detected", "label", "candidate", "cand_count", "blank_until", "window_end",
+             "first_detection_step", "isolation_step", "isolated_fault", "accommodation_step",
+             "failed_segment", "n_reconfigurations", "pending_restart", "idle", "quiet_until",
+             "unaccommodated_fault")
+(SV_DETECTED, SV_LABEL, SV_CANDIDATE, SV_CAND_COUNT, SV_BLANK_UNTIL, SV_WINDOW_END,
+ SV_FIRST_DETECTION, SV_ISOLATION_STEP, SV_ISOLATED_FAULT, SV_ACCOMMODATION_STEP,
+ SV_FAILED_SEGMENT, SV_N_RECONF, SV_PENDING, SV_IDLE, SV_QUIET_UNTIL,
+ SV_UNACCOMMODATED) = range(len(SV_FIELDS))
+N_SV = len(SV_FIELDS)
 
 
-def redistribute(gains: np.ndarray, layout: SegmentLayout, segment: int) -> None:
+def initial_state() -> np.ndarray:
+    """The supervisor's scalar state before the first sample."""
+    sv = np.zeros(N_SV)
+    for i in (SV_LABEL, SV_CANDIDATE, SV_WINDOW_END, SV_FIRST_DETECTION, SV_ISOLATION_STEP,
+              SV_ISOLATED_FAULT, SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_UNACCOMMODATED):
+        sv[i] = -1.0
+    sv[SV_IDLE] = 1.0
+    return sv
+
+
+@jit
+def redistribute(gains, ch_of, segment):
     """Set a failed actuator's gain to 0 and share its channel among the others, in place.
 
-    ``gains`` is (S,) or (n_runs, S); with n actuators and one failed the others get
-    ``1/(n-1)`` (section 3.1); a channel with no healthy actuator left keeps all gains at 0.
+    With n actuators and one failed the others get ``1/(n-1)`` (section 3.1); a channel with
+    no healthy actuator left keeps all gains at 0.
     """
-    ch = layout.channel_of
-    same = np.nonzero(ch == ch[segment])[0]
-    g = gains if gains.ndim == 2 else gains[None, :]
-    g[:, segment] = 0.0
-    healthy = g[:, same] > 0
-    n_left = healthy.sum(axis=1, keepdims=True)
-    g[:, same] = np.where(healthy, 1.0 / np.maximum(n_left, 1), 0.0)
+    ch = ch_of[segment]
+    gains[segment] = 0.0
+    n_left = 0
+    for s in range(gains.size):
+        if ch_of[s] == ch and gains[s] > 0.0:
+            n_left += 1
+    for s in range(gains.size):
+        if ch_of[s] == ch:
+            gains[s] = 1.0 / n_left if gains[s] > 0.0 else 0.0
 
 
-class Supervisor:
-    """Detection, isolation and reconfiguration state of a batch of runs.
+@jit
+def supervisor_rest(k, sv):
+    """After :func:`supervise` at sample ``k``: may later samples skip it?
 
-    Parameters
-    ----------
-    signature : SignatureTable
-    evaluator : ResidualEvaluator
-    layout : SegmentLayout
-        The actuators of each input channel.
-    settings : AccommodationSettings
-    dt : float
-        Sample time [s].
-    n_runs : int
-
-    Attributes (arrays over runs)
-    -----------------------------
-    sensor_switched : bool (n_runs, p)
-        True where the redundant sensor is in use.
-    gains : (n_runs, S)
-        Actuator allocation gains ``a_k``.
-    first_detection_step, isolation_step, accommodation_step : int, -1 if none
-    isolated_fault : int
-        Row of the signature table first isolated, -1 if none.
-    failed_segment : int
-        Flat index of the actuator declared failed, -1 if none.
+    Sets ``sv[SV_IDLE]`` (a sample on which nothing fires leaves every state as it is) and
+    ``sv[SV_QUIET_UNTIL]`` (inside a settling time with a clean state, the samples before it
+    change nothing whatever fires; 0 if not).
     """
+    clean = (sv[SV_WINDOW_END] < 0.0 and sv[SV_CAND_COUNT] == 0.0 and sv[SV_LABEL] == -1.0
+             and sv[SV_DETECTED] == 0.0)
+    blanked = sv[SV_BLANK_UNTIL] > k + 1
+    sv[SV_IDLE] = 1.0 if clean and not blanked else 0.0
+    sv[SV_QUIET_UNTIL] = sv[SV_BLANK_UNTIL] if clean and blanked else 0.0
 
-    def __init__(self, signature: SignatureTable, evaluator: ResidualEvaluator,
-                 layout: SegmentLayout, settings: AccommodationSettings, dt: float,
-                 n_runs: int = 1) -> None:
-        self.signature = signature
-        self.evaluator = evaluator
-        self.layout = layout
-        self.settings = settings
-        self.dt = dt
-        n_f = len(signature.faults)
-        self.n_sensors = sum(f.startswith("sensor:") for f in signature.faults)
-        self.sensor_switched = np.zeros((n_runs, self.n_sensors), dtype=bool)
-        self.gains = np.tile(layout.default_gains(), (n_runs, 1))
-        self.handled = np.zeros((n_runs, n_f), dtype=bool)
-        self.candidate = np.full(n_runs, -1)
-        self.cand_count = np.zeros(n_runs, dtype=np.int64)
-        self.blank_until = np.zeros(n_runs, dtype=np.int64)
-        self.first_detection_step = np.full(n_runs, -1)
-        self.isolation_step = np.full(n_runs, -1)
-        self.accommodation_step = np.full(n_runs, -1)
-        self.isolated_fault = np.full(n_runs, -1)
-        self.failed_segment = np.full(n_runs, -1)
-        self.n_reconfigurations = np.zeros(n_runs, dtype=np.int64)
-        self.mismatch = np.zeros((n_runs, layout.n_segments))
-        self.sensor_mismatch = np.zeros((n_runs, self.n_sensors))
-        thr = settings.sensor_monitor_threshold
-        self.sensor_threshold = None if thr is None else np.asarray(thr, dtype=float)
-        if self.sensor_threshold is not None and self.sensor_threshold.shape != (self.n_sensors,):
-            raise ValueError(f"sensor_monitor_threshold has {self.sensor_threshold.size} "
-                             f"values for {self.n_sensors} sensors")
-        tau = settings.monitor_tau_s
-        self.mon_alpha = 1.0 - np.exp(-dt / tau) if tau > 0 else 1.0
-        self.settle_steps = int(round(settings.settle_s / dt))
-        self.iso_persistence = int(evaluator.settings.isolation_persistence)
-        self.detected = np.zeros(n_runs, dtype=bool)
-        self.label = np.full(n_runs, -1)
-        self.rule = evaluator.settings.isolation_rule
-        self.window_steps = int(round(evaluator.settings.isolation_window_s / dt))
-        self.window_end = np.full(n_runs, -1)
-        self.union = np.zeros((n_runs, len(signature.residuals)), dtype=bool)
-        self.wmax = np.zeros((n_runs, len(signature.residuals)))
-        self.threshold = evaluator.threshold
-        self._none = np.zeros(0, dtype=int)
-        self.reconfigured_rows = self._none
-        self._mtmp = np.zeros_like(self.mismatch)
-        # The isolation match depends on the fired pattern only: for a handful of residuals
-        # it is tabulated once for every pattern, and a step looks it up by the pattern's code
-        # (bit j = residual j, one small matrix product for all runs).
-        n_res = len(signature.residuals)
-        self._pow2 = 2.0 ** np.arange(n_res) if n_res <= 30 else None
-        self._table = None
-        if n_res <= 10 and self.rule in ("bankwise", "strict"):
-            codes = np.arange(2 ** n_res)
-            patterns = ((codes[:, None] >> np.arange(n_res)) & 1).astype(bool)
-            self._table = signature.match(patterns, self.rule)
 
-    def _match(self, fired: np.ndarray, codes: np.ndarray | None = None) -> np.ndarray:
-        """:meth:`SignatureTable.match` of each run's pattern (a fresh array)."""
-        if self._table is None:
-            return self.signature.match(fired, self.rule)
-        if codes is None:
-            codes = np.asarray(fired, dtype=bool) @ self._pow2
-        return self._table[codes.astype(np.intp)]
+@jit
+def supervise(k, fired, fired_code, norms, threshold, sensitive, own, step_peak, n_sensors,
+              ch_of, rule, window_steps, iso_persistence, settle_steps, enabled,
+              monitor_threshold, use_sensor_monitor, sensor_threshold, sv, union, wmax,
+              handled, gains, switched, mismatch, sensor_mismatch, count, cos):
+    """Decide at sample ``k`` from the fired pattern (n_res,); the newly isolated fault or -1.
 
-    def _decide_direction(self, rows: np.ndarray) -> np.ndarray:
-        """Directional isolation of ``rows`` at the end of their window, with the monitor.
-
-        The actuator position monitor is evidence both ways (and so is the sensor comparison,
-        when on: a sensor is a candidate only while its primary and redundant readings
-        disagree). An actuator channel is a candidate only while its monitor flags one of its
-        actuators (an actuator fault the residuals can see moves the actuator away from what a
-        healthy one does with the same command; one that does not, cannot show in the
-        residuals either). A clear winner (cosine >= 0.9,
-        ahead of the next by 0.02) is isolated. With the sensor comparison on, a candidate
-        left alone by both monitors is isolated from a cosine of
-        :data:`SINGLE_CANDIDATE_MIN_COSINE` on. When a flagged actuator channel and a sensor
-        are within 0.02 of each other, the flagged channel is taken (a sensor fault leaves the
-        actuators healthy); any other tie isolates nothing.
-        """
-        from ftfc.fdi.signature import pick_direction
-
-        cos = self.signature.direction_cosines(self.wmax[rows], self.threshold)
-        n_ch = len(self.layout.channels)
-        flagged = np.zeros((len(rows), n_ch), dtype=bool)
-        bad = self.mismatch[rows] > self.settings.monitor_threshold_rad
-        for c in range(n_ch):
-            flagged[:, c] = bad[:, self.layout.channel_of == c].any(axis=1)
-            cos[~flagged[:, c], self.n_sensors + c] = -np.inf
-        if self.sensor_threshold is not None:  # a sensor only while its pair disagrees
-            agree = self.sensor_mismatch[rows] <= self.sensor_threshold
-            cos[:, :self.n_sensors][agree] = -np.inf
-        out = pick_direction(cos)
-        for i in np.nonzero(out < 0)[0]:
-            best = np.max(cos[i])
-            if self.sensor_threshold is not None:
-                # Both monitors vetted every hypothesis: when they leave exactly one, its
-                # direction need only broadly agree with the residuals'.
-                left = np.flatnonzero(np.isfinite(cos[i]))
-                if left.size == 1 and best >= SINGLE_CANDIDATE_MIN_COSINE:
-                    out[i] = left[0]
-                    continue
-            if not best >= 0.9:
-                continue
-            cand = np.nonzero(cos[i] >= best - 0.02)[0]
-            acts = [f for f in cand if f >= self.n_sensors]  # flagged ones only (see above)
-            if len(acts) == 1:
-                out[i] = acts[0]
-        return out
-
-    def rest(self, k: int, run: int = 0) -> tuple[bool, int]:
-        """After :meth:`step` at sample ``k``: ``(idle, quiet_until)`` of one run. ``idle``: a
-        later sample on which nothing fires would leave every state of this run as it is;
-        ``quiet_until``: inside a settling time with such a state, the samples before it
-        change nothing whatever fires (0 if not). Lets a single-run loop skip those steps."""
-        clean = bool(self.window_end[run] < 0 and self.cand_count[run] == 0
-                     and self.label[run] == -1 and not self.detected[run])
-        blanked = self.blank_until[run] > k + 1
-        return clean and not blanked, int(self.blank_until[run]) if clean and blanked else 0
-
-    def monitor_sensors(self, primary: np.ndarray, redundant: np.ndarray) -> None:
-        """Update the smoothed ``|primary - redundant|`` of every sensor pair (n_runs, p)."""
-        d = np.abs(primary - redundant)
-        d -= self.sensor_mismatch
-        d *= self.mon_alpha
-        self.sensor_mismatch += d
-
-    def monitor(self, expected: np.ndarray, measured: np.ndarray) -> None:
-        """Update the smoothed |measured - expected| of every actuator (n_runs, S)."""
-        # mismatch += alpha (|measured - expected| - mismatch), without temporaries
-        t = self._mtmp
-        np.subtract(measured, expected, out=t)
-        np.abs(t, out=t)
-        t -= self.mismatch
-        t *= self.mon_alpha
-        self.mismatch += t
-
-    def step(self, k: int, fired: np.ndarray, norms: np.ndarray | None = None) -> np.ndarray:
-        """Decide at sample ``k`` from the fired pattern (n_runs, n_res).
-
-        Returns the rows whose fault was newly isolated at this sample (:attr:`label` holds the
-        matched signature row of every run). Rows reconfigured now are in
-        :attr:`reconfigured_rows`; their new configuration (:attr:`sensor_switched`,
-        :attr:`gains`) applies from sample k + 1.
-        """
-        # Per-run bookkeeping touches only the rows concerned (np.flatnonzero), so its cost
-        # follows what fires, not the number of runs.
-        active = k >= self.blank_until
-        all_active = bool(active.all())
-        codes = None
-        if self._pow2 is not None:
-            codes = np.asarray(fired, dtype=bool) @ self._pow2
-            self.detected = codes != 0
+    ``rule``: :data:`ftfc.fdi.isolation.RULE_CODES`. ``window_steps`` > 0: the first detection
+    opens a window of that many samples; the rule decides at its end on the union of what fired
+    (pattern rules) or on the largest norm / threshold of each residual (directional).
+    ``sensitive``, ``own``, ``step_peak``: the signature table's arrays (n_f x n_res, flat
+    row-major). State:
+    ``sv`` (:data:`SV_FIELDS`), ``union`` and ``wmax`` (n_res), ``handled`` (n_f), the
+    configuration ``gains`` (S) and ``switched`` (p, 1.0 = redundant sensor in use), the
+    persistence ``count`` (reset at a reconfiguration). A reconfiguration sets
+    ``sv[SV_PENDING]``: the caller restarts the observers at the next sample.
+    """
+    n_r = norms.size
+    active = k >= sv[SV_BLANK_UNTIL]
+    detected = fired_code != 0 and active
+    sv[SV_DETECTED] = 1.0 if detected else 0.0
+    if detected and sv[SV_FIRST_DETECTION] < 0.0:
+        sv[SV_FIRST_DETECTION] = k
+    idx = -1
+    if window_steps > 0:
+        if detected and sv[SV_WINDOW_END] < 0.0:  # open a window
+            sv[SV_WINDOW_END] = k + window_steps
+            for r in range(n_r):
+                union[r] = 0.0
+                wmax[r] = 0.0
+        is_open = sv[SV_WINDOW_END] >= 0.0 and active
+        if is_open:
+            for r in range(n_r):
+                if fired[r] != 0.0:
+                    union[r] = 1.0
+                q = norms[r] / threshold[r]
+                if q > wmax[r]:
+                    wmax[r] = q
+        if not active:
+            for r in range(n_r):
+                union[r] = 0.0
+            sv[SV_WINDOW_END] = -1.0
+        deciding = sv[SV_WINDOW_END] >= 0.0 and k >= sv[SV_WINDOW_END]
+        if rule == 2:
+            if deciding:
+                idx = decide_direction(wmax, step_peak, threshold, sensitive, n_sensors, ch_of,
+                                       mismatch, monitor_threshold, sensor_mismatch,
+                                       sensor_threshold, use_sensor_monitor, handled, cos)
+            sv[SV_LABEL] = idx
         else:
-            self.detected = fired.any(axis=1)
-        if not all_active:
-            self.detected &= active
-        det = np.flatnonzero(self.detected)
-        if det.size:
-            new_det = det[self.first_detection_step[det] < 0]
-            self.first_detection_step[new_det] = k
-        self.reconfigured_rows = self._none
-        if (self.window_steps and all_active and self.window_end.min() >= 0
-                and k < self.window_end.min()):
-            # Every run inside an open window that does not end now (the common case of a
-            # single JSBSim run deciding): only the window's union and maxima grow. The same
-            # as the general branch below, without its bookkeeping.
-            self.union |= fired
-            if norms is not None:
-                np.maximum(self.wmax, norms / self.threshold, out=self.wmax)
-            self.label = (np.full(len(self.window_end), -1) if self.rule == "directional"
-                          else self._match(self.union))
-            return self._none
-        if self.window_steps:
-            # Decision window: open at a detection, collect every residual that fires, decide
-            # at its end on the union; a window that ends without a match closes unisolated.
-            if det.size:
-                opening = det[self.window_end[det] < 0]
-                self.window_end[opening] = k + self.window_steps
-                self.union[opening] = False
-                self.wmax[opening] = 0.0
-            open_ = self.window_end >= 0
-            if not all_active:
-                open_ &= active
-            o = np.flatnonzero(open_)
-            if o.size:
-                self.union[o] |= fired[o]
-                if norms is not None:
-                    self.wmax[o] = np.maximum(self.wmax[o], norms[o] / self.threshold)
-            if not all_active:
-                off = np.flatnonzero(~active)
-                self.union[off] = False
-                self.window_end[off] = -1
-            deciding = np.flatnonzero((self.window_end >= 0) & (k >= self.window_end))
-            if self.rule == "directional":
-                idx = np.full(len(self.window_end), -1)
-                if deciding.size:
-                    idx[deciding] = self._decide_direction(deciding)
-                self.label = idx
-            else:
-                idx = self._match(self.union)
-                self.label = np.where(open_, idx, -1)
-                chosen = np.full(len(idx), -1)
-                chosen[deciding] = idx[deciding]
-                idx = chosen
-            self.window_end[deciding] = -1
-            rows = np.flatnonzero(idx >= 0)
+            m = match_pattern(union, sensitive, own, rule == 1, handled)
+            sv[SV_LABEL] = m if is_open else -1
+            if deciding:
+                idx = m
+        if deciding:
+            sv[SV_WINDOW_END] = -1.0
+        isolate = idx >= 0
+    else:
+        if active:
+            idx = match_pattern(fired, sensitive, own, rule == 1, handled)
+        sv[SV_LABEL] = idx
+        if idx >= 0 and idx == sv[SV_CANDIDATE]:
+            sv[SV_CAND_COUNT] += 1.0
         else:
-            idx = self._match(fired, codes)
-            if not all_active:
-                idx[~active] = -1
-            self.label = idx
-            same = (idx == self.candidate) & (idx >= 0)
-            self.cand_count = np.where(same, self.cand_count + 1, (idx >= 0).astype(np.int64))
-            self.candidate = idx
-            rows = np.flatnonzero(self.cand_count >= self.iso_persistence)
-        if rows.size:
-            rows = rows[~self.handled[rows, idx[rows]]]
-        if rows.size == 0:
-            return self._none
-        fault = idx[rows]
-        first = self.isolated_fault[rows] < 0
-        self.isolated_fault[rows[first]] = fault[first]
-        self.isolation_step[rows[first]] = k
-        self.handled[rows, fault] = True
-        if not self.settings.enabled:
-            return rows
-        done = []
-        for r, f in zip(rows, fault):
-            if f < self.n_sensors:
-                if self.sensor_switched[r, f]:
-                    continue  # no redundant sensor left for this variable
-                self.sensor_switched[r, f] = True
-            else:
-                ch = f - self.n_sensors
-                segs = np.nonzero((self.layout.channel_of == ch) & (self.gains[r] > 0))[0]
-                if segs.size <= 1:
-                    continue  # no healthy actuator left to take over
-                seg = int(segs[np.argmax(self.mismatch[r, segs])])
-                redistribute(self.gains[r], self.layout, seg)
-                if self.failed_segment[r] < 0:
-                    self.failed_segment[r] = seg
-            if self.accommodation_step[r] < 0:
-                self.accommodation_step[r] = k + 1
-            self.n_reconfigurations[r] += 1
-            self.blank_until[r] = k + 1 + self.settle_steps
-            done.append(r)
-        self.reconfigured_rows = np.array(done, dtype=int)
-        self.window_end[self.reconfigured_rows] = -1
-        self.evaluator.reset_runs(self.reconfigured_rows)
-        return rows
+            sv[SV_CAND_COUNT] = 1.0 if idx >= 0 else 0.0
+        sv[SV_CANDIDATE] = idx
+        isolate = sv[SV_CAND_COUNT] >= iso_persistence
+    if not isolate or idx < 0 or handled[idx] != 0.0:
+        return -1
+    if sv[SV_ISOLATED_FAULT] < 0.0:
+        sv[SV_ISOLATED_FAULT] = idx
+        sv[SV_ISOLATION_STEP] = k
+    handled[idx] = 1.0
+    if not enabled:
+        return idx
+    if idx < n_sensors:
+        if switched[idx] != 0.0:
+            return idx  # no redundant sensor left for this variable
+        switched[idx] = 1.0
+    else:
+        ch = idx - n_sensors
+        n_healthy, seg, worst = 0, -1, monitor_threshold
+        for s in range(gains.size):
+            if ch_of[s] == ch and gains[s] > 0.0:
+                n_healthy += 1
+                if mismatch[s] > worst:
+                    seg, worst = s, mismatch[s]
+        if n_healthy <= 1:
+            return idx  # no healthy actuator left to take over
+        if seg < 0:
+            sv[SV_UNACCOMMODATED] = idx  # no actuator flagged by its position monitor
+            return idx
+        redistribute(gains, ch_of, seg)
+        if sv[SV_FAILED_SEGMENT] < 0.0:
+            sv[SV_FAILED_SEGMENT] = seg
+    if sv[SV_ACCOMMODATION_STEP] < 0.0:
+        sv[SV_ACCOMMODATION_STEP] = k + 1
+    sv[SV_N_RECONF] += 1.0
+    sv[SV_BLANK_UNTIL] = k + 1 + settle_steps
+    sv[SV_PENDING] = 1.0
+    sv[SV_WINDOW_END] = -1.0
+    for r in range(n_r):
+        count[r] = 0.0
+    return idx

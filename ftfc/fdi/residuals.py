@@ -1,0 +1,144 @@
+"""The observer banks at run time: residuals, observer update, residual filter, norms (compiled).
+
+Every observer ``o`` of both banks is one block of the stacked discrete system
+(:class:`ftfc.fdi.banks.StackedObservers`), stored as one row-major matrix
+
+    W_o = [[My_o, -Cz_o,  0  ],      r_o   = My_o y - Cz_o z_o            (eq. 21b, 26b)
+           [By_o,  Ad_o, Bu_o]]      z_o'  = Ad_o z_o + Bu_o u + By_o y   (eq. 12)
+
+over ``[y, z_o, u]`` (the full output and input vectors). Only the blocks are multiplied (the
+stacked Ad is block diagonal), in index order, so a sum is the same as the dense product's.
+Each residual vector is low-pass filtered before its Euclidean norm: zero-mean noise averages
+out there, whereas a norm would rectify it first.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftfc.core.jit import jit
+from ftfc.fdi.banks import StackedObservers
+
+__all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "work_size", "restart_matrix", "bank_step"]
+
+#: Columns of the block table: state offset, states, residual offset, residuals, W offset.
+BLOCK_COLUMNS = ("z_offset", "n_states", "r_offset", "n_residuals", "w_offset")
+#: Rows of one tile of W: the residual and state rows of a block are computed 8 at a time in
+#: registers (one AVX-512 or two AVX2 vectors), column by column; a block's rows are padded
+#: with zeros to a multiple of 8.
+TILE = 8
+
+
+def pack_blocks(obs: StackedObservers) -> tuple[np.ndarray, np.ndarray]:
+    """The observers' blocks ``W_o`` packed flat as tiles of :data:`TILE` rows (each tile
+    column-major, rows zero padded), and the block table (n_obs, 5) of ints
+    (:data:`BLOCK_COLUMNS`)."""
+    p, m = obs.My.shape[1], obs.Bu.shape[1]
+    parts, table, w_off = [], [], 0
+    for zs, rs in zip(obs.state_slices, obs.residual_slices):
+        n_o, nr_o = zs.stop - zs.start, rs.stop - rs.start
+        if np.any(obs.Cz[rs, :zs.start]) or np.any(obs.Cz[rs, zs.stop:]) or np.any(
+                obs.Ad[zs, :zs.start]) or np.any(obs.Ad[zs, zs.stop:]):
+            raise ValueError("stacked observers are not block diagonal")
+        n_rows = nr_o + n_o
+        W = np.zeros((-(-n_rows // TILE) * TILE, p + n_o + m))
+        W[:nr_o, :p] = obs.My[rs]
+        W[:nr_o, p:p + n_o] = -obs.Cz[rs, zs]
+        W[nr_o:n_rows, :p] = obs.By[zs]
+        W[nr_o:n_rows, p:p + n_o] = obs.Ad[zs, zs]
+        W[nr_o:n_rows, p + n_o:] = obs.Bu[zs]
+        for r0 in range(0, W.shape[0], TILE):
+            parts.append(W[r0:r0 + TILE].ravel(order="F"))
+        table.append((zs.start, n_o, rs.start, nr_o, w_off))
+        w_off += W.size
+    return np.concatenate(parts), np.array(table, dtype=np.int64)
+
+
+def work_size(blocks: np.ndarray) -> int:
+    """Scratch a :func:`bank_step` needs: the largest block's rows, padded to tiles."""
+    return int(max(-(-(b[1] + b[3]) // TILE) * TILE for b in blocks))
+
+
+def restart_matrix(C: np.ndarray, observers) -> np.ndarray | None:
+    """``R0`` (nz, p) with ``z = R0 y`` the observers' state that matches the measurements.
+
+    With C of full column rank the state is ``x_hat = pinv(C) y`` and each observer's
+    ``z = x_hat - H S y`` (eq. 12, ``x_hat = z + H y``); used to restart the observers after a
+    reconfiguration and at the first sample. None when C has not full column rank (the
+    observers then restart from their own state).
+    """
+    if np.linalg.matrix_rank(C) < C.shape[1]:
+        return None
+    Cp = np.linalg.pinv(C)
+    eye = np.eye(C.shape[0])
+    return np.vstack([Cp - o.observer.H @ eye[list(o.outputs), :] for o in observers])
+
+
+@jit(inline="always")
+def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_blocks, n_obs, p,
+              m, restart, restart_filter, filtered, alpha):
+    """One sample of every observer: residual norms into ``b[o_norms:]``, then the update.
+
+    Vectors are a flat float array ``b`` and offsets (see :mod:`ftfc.plant.actuators`): the
+    used outputs ``y`` (p), the known inputs ``u`` (m), the stacked state ``z``, the blocks
+    ``W`` as tiles and their table ``blocks[o_blocks:]`` (:func:`pack_blocks`, 5 ints an
+    observer), ``R0`` (nz x p, row-major), the filter state ``fz``, a scratch ``work``
+    (:func:`work_size`). ``restart``: set every observer's state to ``R0 y`` first (at the
+    first sample and after a reconfiguration: the residual then starts at zero instead of at
+    the measurement). ``filtered``: low-pass the residual vectors with
+    ``alpha = 1 - exp(-dt/tau)``, restarted at the residual when ``restart_filter``.
+
+    Each tile of 8 rows is accumulated in registers column by column over ``[y, z_o, u]``:
+    every output sums its terms in index order (no reassociation), and the 8 rows of a column
+    are one vector operation.
+    """
+    for o in range(n_obs):
+        t = o_blocks + 5 * o
+        z0, n_o, r0, nr_o, w0 = blocks[t], blocks[t + 1], blocks[t + 2], blocks[t + 3], blocks[t + 4]
+        z = o_z + z0
+        if restart:
+            for i in range(n_o):
+                acc = 0.0
+                for j in range(p):
+                    acc += b[o_r0 + (z0 + i) * p + j] * b[o_y + j]
+                b[z + i] = acc
+        n_rows = nr_o + n_o
+        c = o_w + w0
+        for row in range(0, n_rows, 8):
+            a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
+            for part in range(3):  # the columns of y, then z_o, then u
+                src, n = (o_y, p) if part == 0 else ((z, n_o) if part == 1 else (o_u, m))
+                for j in range(n):
+                    vj = b[src + j]
+                    a0 += b[c] * vj
+                    a1 += b[c + 1] * vj
+                    a2 += b[c + 2] * vj
+                    a3 += b[c + 3] * vj
+                    a4 += b[c + 4] * vj
+                    a5 += b[c + 5] * vj
+                    a6 += b[c + 6] * vj
+                    a7 += b[c + 7] * vj
+                    c += 8
+            w = o_work + row
+            b[w] = a0
+            b[w + 1] = a1
+            b[w + 2] = a2
+            b[w + 3] = a3
+            b[w + 4] = a4
+            b[w + 5] = a5
+            b[w + 6] = a6
+            b[w + 7] = a7
+        s2 = 0.0
+        for i in range(nr_o):
+            r = b[o_work + i]
+            if filtered:
+                f = o_fz + r0 + i
+                if restart_filter:
+                    b[f] = r
+                else:
+                    b[f] += alpha * (r - b[f])
+                r = b[f]
+            s2 += r * r
+        b[o_norms + o] = np.sqrt(s2)
+        for i in range(n_o):
+            b[z + i] = b[o_work + nr_o + i]

@@ -1,0 +1,299 @@
+"""The batch driver: many runs of the linear closed loop, inside compiled code, in parallel.
+
+The plant ``x' = A x + B u_eff``, ``y = C x`` is discretised exactly for inputs held over the
+sample (zero-order hold, :func:`ftfc.core.models.zoh`); its actuators are
+:func:`ftfc.plant.actuators.actuator_step` with the run's actuator fault
+(:func:`ftfc.plant.actuators.actuator_fault`) on their outputs. Every sample of every run is
+:func:`ftfc.loop.step.step`, the same step the JSBSim driver calls; runs are independent, so
+:func:`run_batch` spreads them over the cores (numba ``prange``). Runs are counted in
+iterations like the paper: iteration k is time ``k dt``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numba
+import numpy as np
+
+from ftfc.core.errors import SimulationError
+from ftfc.core.jit import jit
+from ftfc.core.models import LinearModel, zoh
+from ftfc.ftc.closed_loop import ClosedLoopDesign
+from ftfc.loop.outcome import (FAULT_NOISE_SEED_OFFSET, BatchResult, RunSpec, collect, draw_noise,
+                               record_starts, series_from_record)
+from ftfc.loop.step import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR, I_IDEAL, I_M,
+                            I_N, I_P, I_RATE, I_S, O_F, O_INT, RunLimits, StepSpec, decide, pack,
+                            set_run, step)
+from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, actuator_fault, actuator_step
+
+__all__ = ["simulate_linear", "run_batch"]
+
+
+# run states between the calls of the batch functions
+RUNNING, NEEDS_DECISION, DECIDED, DONE = 0, 1, 2, 3
+
+
+@jit(parallel=True)
+def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec,
+              x_rec, light_cols, light, codes):
+    """Advance every run that is not done until its next decision, its end or its divergence,
+    in parallel over runs.
+
+    ``pbs`` (R, 2n + 4S + 1): each run's plant state (x, x next, its actuators, a stuck
+    output held); ``ks``: each run's current sample; ``status``: :data:`RUNNING` (compute
+    sample ``ks``), :data:`DECIDED` (sample ``ks`` was decided: step the plant, go on); set
+    here to :data:`NEEDS_DECISION` or :data:`DONE` (``codes``: why, 0 = flew to the end).
+    ``noise`` (R, N or 1, 2p): scaled sensor noise; ``shared`` (N or 1, q + m): reference and
+    excitation; ``fault_noise`` (R, N or 1); ``act_fault`` (R, 5): the plant actuator fault of
+    each run (code, segment, magnitude, hard-over stop, onset); the plant's actuators have the
+    design's actuator model (the replica's coefficients). ``rec`` (R, N + 1, cr) when
+    recording, else (R, 2, cr) scratch; ``x_rec`` (R, N, n) or (R, 0, n); ``light`` (R, N,
+    len(light_cols)) or (R, 0, ...): the record columns ``light_cols`` of every sample (kept
+    when the whole record is not).
+    """
+    R = bufs.shape[0]
+    N, p, m, S = ip[I_N], ip[I_P], ip[I_M], ip[I_S]
+    n = Ad.shape[0]
+    recording = rec.shape[1] == N + 1
+    inp = ip[O_F + F_INP]
+    c_ueff = inp + 1 + p + 3
+    c_seg = c_ueff + m
+    ch_of = ip[O_INT]
+    seg = ip[O_F + F_SEG]
+    coef = ip[O_F + F_ACT_COEF]
+    ideal, rate_limited = ip[I_IDEAL] != 0, ip[I_RATE] != 0
+    o_act, o_held = 2 * n, 2 * n + 4 * S
+    seg_out = o_act + 3 * S
+    for r in numba.prange(R):
+        if status[r] == DONE:
+            continue
+        b, pb, rr, nr_, fn = bufs[r], pbs[r], rec[r], noise[r], fault_noise[r]
+        a_code, a_seg = int(act_fault[r, 0]), int(act_fault[r, 1])
+        a_mag, a_hard, a_onset = act_fault[r, 2], act_fault[r, 3], int(act_fault[r, 4])
+        k = ks[r]
+        decided = status[r] == DECIDED
+        while True:
+            if decided:
+                decided = False
+                rk = k if recording else k & 1
+            else:
+                for i in range(p):  # y = C x (deviations: the linear plant's trim is zero)
+                    acc = 0.0
+                    for j in range(n):
+                        acc += C[i, j] * pb[j]
+                    b[inp + 1 + i] = acc
+                for i in range(m):
+                    b[c_ueff + i] = 0.0
+                for i in range(S):
+                    b[c_seg + i] = pb[seg_out + i]
+                    b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
+                if recording:
+                    rk, rprev = k, (k - 1 if k > 0 else N)
+                else:
+                    rk, rprev = k & 1, (k - 1) & 1
+                kn = k if nr_.shape[0] > 1 else 0
+                ks_ = k if shared.shape[0] > 1 else 0
+                kf = k if fn.shape[0] > 1 else 0
+                code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev)
+                if code == CODE_DECIDE:
+                    decide(k, b, ip, shared, ks_, rr, rk)
+                    code = CODE_OK
+                if code != CODE_OK or k >= N:
+                    status[r] = DONE
+                    codes[r] = code
+                    break
+            if x_rec.shape[1] > 0:
+                for j in range(n):
+                    x_rec[r, k, j] = pb[j]
+            if light.shape[1] > 0:
+                for j in range(light_cols.size):
+                    light[r, k, j] = rr[rk, light_cols[j]]
+            # the plant's actuators with the run's fault, then the plant
+            actuator_step(b, seg, pb, o_act, b, coef, S, ideal, rate_limited)
+            actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += Ad[i, j] * pb[j]
+                for s in range(S):
+                    acc += Bd[i, ip[ch_of + s]] * pb[seg_out + s]
+                pb[n + i] = acc
+            for i in range(n):
+                pb[i] = pb[n + i]
+            k += 1
+        ks[r] = k
+
+
+@jit(parallel=True)
+def decide_batch(bufs, ip, rows, ks, status, shared, rec):
+    """:func:`ftfc.loop.step.decide` for the runs ``rows`` at their samples ``ks``; their
+    status becomes :data:`DECIDED`."""
+    N = ip[I_N]
+    recording = rec.shape[1] == N + 1
+    for i in numba.prange(rows.size):
+        r = rows[i]
+        k = ks[r]
+        ks_ = k if shared.shape[0] > 1 else 0
+        decide(k, bufs[r], ip, shared, ks_, rec[r], k if recording else k & 1)
+        status[r] = DECIDED
+
+
+def _actuator_fault_table(specs: Sequence[RunSpec], model: LinearModel, design: ClosedLoopDesign,
+                          dt: float, n_steps: int) -> np.ndarray:
+    """(R, 5): code, flat segment, magnitude, hard-over stop, onset of each run's actuator fault."""
+    layout = design.layout
+    lim = layout.segment_limits()
+    out = np.zeros((len(specs), 5))
+    out[:, 4] = n_steps
+    for r, sp in enumerate(specs):
+        f = sp.fault
+        if f is None or f.target != "actuator":
+            continue
+        seg = layout.flat_index(model.index("input", f.component), f.segment)
+        stop = (-1.0 if f.magnitude < 0 else 1.0) * lim[seg]
+        out[r] = (ACTUATOR_FAULT_CODES[f.kind], seg, f.magnitude, stop, int(round(f.onset_s / dt)))
+    return out
+
+
+def simulate_linear(
+    design: ClosedLoopDesign,
+    specs: Sequence[RunSpec],
+    n_steps: int,
+    *,
+    plant: LinearModel | None = None,
+    reference: np.ndarray | None = None,
+    noise_std: np.ndarray | None = None,
+    x0: np.ndarray | None = None,
+    excitation: np.ndarray | None = None,
+    record: bool | str = True,
+    limits: RunLimits | None = None,
+) -> BatchResult:
+    """Fly a batch of runs of the linear closed loop.
+
+    Parameters
+    ----------
+    design : ClosedLoopDesign
+    specs : sequence of RunSpec
+        One per run (seed and fault).
+    n_steps : int
+        Iterations; time of iteration k is ``k * design.dt`` [s].
+    plant : LinearModel, optional
+        The plant flown (default: the design model), continuous time, same names.
+    reference : ndarray (n_steps, q), optional
+        Reference of the controller's tracked outputs (e.g. bank angle [rad]).
+    noise_std : ndarray (p,), optional
+        Sensor noise standard deviations [output units]; None = noise-free.
+    x0 : ndarray (n,), optional
+        Initial state (deviation from trim); default zero.
+    excitation : ndarray (n_steps, m), optional
+        Open-loop inputs added to the channel commands [input units].
+    record : bool or "none"
+        True: keep every time series (for few runs). False: keep only the per-run outcome
+        and, per sample, the tracking integral, the true outputs and the commands
+        (:attr:`BatchResult.light`: what accommodation metrics need). ``"none"``: only the
+        outcome (the tracking integral at the end only).
+    limits : RunLimits, optional
+        When a run stops as diverged (default: an output beyond 1e3 of its unit, or not
+        finite); a run that diverges stops there, its decisions end with it.
+
+    Returns
+    -------
+    BatchResult
+    """
+    plant = plant or design.model
+    if plant.dt:
+        raise SimulationError("the plant must be a continuous-time model")
+    dt, R, N = design.dt, len(specs), int(n_steps)
+    if N < 1 or R < 1:
+        raise SimulationError("need at least one run and one step")
+    n, m, p = plant.n_states, plant.n_inputs, plant.n_outputs
+    if plant.output_names != design.model.output_names or plant.input_names != design.model.input_names:
+        raise SimulationError("the plant must have the design model's outputs and inputs")
+    Ad, Bd = zoh(plant.A, plant.B, dt)
+    limits = limits or RunLimits(state_limit=1e3)
+    ref = None if reference is None else np.asarray(reference, dtype=float).reshape(N, -1)
+    exc = None if excitation is None else np.asarray(excitation, dtype=float).reshape(N, m)
+    std = np.zeros(p) if noise_std is None else np.asarray(noise_std, dtype=float)
+    noisy = bool(np.any(std))
+    spec = StepSpec(N, np.zeros(p), np.zeros(m), limits, noisy=noisy,
+                    has_reference=ref is not None, has_excitation=exc is not None)
+    buf0, ip = pack(design, spec)
+    bufs = np.tile(buf0, (R, 1))
+    for r, sp in enumerate(specs):
+        f = sp.fault
+        onset = N if f is None else int(round(f.onset_s / dt))
+        s_fault = None
+        if f is not None and f.target == "sensor":
+            s_fault = (plant.index("output", f.component), f.kind, float(f.magnitude))
+        set_run(bufs[r], ip, onset, s_fault)
+    # per-sample inputs: scaled noise per run, shared reference and excitation, fault noise
+    noise = np.zeros((R, 1, 2 * p))
+    if noisy:
+        noise = np.ascontiguousarray(draw_noise([sp.seed for sp in specs], N, 2 * p)
+                                     .transpose(1, 0, 2)) * np.concatenate([std, std])
+    q = len(design.controller.reference_names)
+    shared = np.zeros((1, q + m))
+    if ref is not None or exc is not None:
+        shared = np.zeros((N, q + m))
+        if ref is not None:
+            shared[:, :q] = ref
+        if exc is not None:
+            shared[:, q:] = exc
+    rows = [r for r, sp in enumerate(specs) if sp.fault is not None
+            and sp.fault.target == "sensor" and sp.fault.kind == "noise"]
+    fault_noise = np.zeros((R, 1))
+    if rows:
+        fault_noise = np.zeros((R, N))
+        fault_noise[rows] = draw_noise([specs[r].seed + FAULT_NOISE_SEED_OFFSET for r in rows],
+                                       N, 1)[:, :, 0].T
+    cr = int(ip[I_CR])
+    full = record is True
+    q = len(design.controller.reference_names)
+    dims = dict(p=p, m=m, no=design.observers.n_observers, S=design.layout.n_segments, q=q)
+    starts = record_starts(dims)
+    light_cols = np.concatenate([[starts["track"]], starts["y_true"] + np.arange(p),
+                                 starts["u_cmd"] + np.arange(m)]).astype(np.int64)
+    rec = np.zeros((R, N + 1 if full else 2, cr))
+    x_rec = np.zeros((R, N if full else 0, n))
+    light = np.zeros((R, N if record is False else 0, light_cols.size))
+    codes = np.zeros(R, dtype=np.int64)
+    pbs = np.zeros((R, 2 * n + 4 * dims["S"] + 1))
+    if x0 is not None:
+        pbs[:, :n] = np.asarray(x0, dtype=float)
+    ks = np.zeros(R, dtype=np.int64)
+    status = np.full(R, RUNNING, dtype=np.int64)
+    act_fault = _actuator_fault_table(specs, plant, design, dt, N)
+    C = np.ascontiguousarray(plant.C, dtype=float)
+    while True:
+        run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, act_fault,
+                  rec, x_rec, light_cols, light, codes)
+        rows = np.flatnonzero(status == NEEDS_DECISION)
+        if rows.size == 0:
+            break
+        decide_batch(bufs, ip, rows, ks, status, shared, rec)
+    last = ks
+    series, light_series = None, {}
+    if full:
+        series = series_from_record(rec[:, :N], x_rec, last, dims)
+        track = series.pop("track")
+    elif record is False:
+        _hold_after_stop(light, last)
+        track = np.ascontiguousarray(light[:, :, 0].T)
+        light_series = {"y_true": np.ascontiguousarray(np.swapaxes(light[:, :, 1:1 + p], 0, 1)),
+                        "u_cmd": np.ascontiguousarray(np.swapaxes(light[:, :, 1 + p:], 0, 1))}
+    else:
+        # only the integral at the end is known: it stands for every sample
+        track = np.tile(rec[np.arange(R), (last - 1) & 1, starts["track"]], (N, 1))
+    out = collect(list(bufs), ip, dt, N, codes, last, track, series)
+    out.light = light_series
+    return out
+
+
+def _hold_after_stop(light: np.ndarray, last: np.ndarray) -> None:
+    """After a run stopped early its tracking integral stays at its end, the rest is zero."""
+    N = light.shape[1]
+    for r in np.flatnonzero(last < N):
+        k = int(last[r])
+        light[r, k:, 0] = light[r, k - 1, 0] if k > 0 else 0.0
+        light[r, k:, 1:] = 0.0

@@ -1,0 +1,503 @@
+"""The per-sample step of the fault-tolerant closed loop: written once, compiled, any plant.
+
+:func:`step` does, for ONE run and ONE sample, everything the closed loop computes between two
+plant steps, for any numbers of outputs, inputs, actuators and observers:
+
+1. it finishes the previous sample with what the plant reached: the measured actuator
+   positions and effective deflections go into the previous record row, the actuator position
+   monitor compares them with the healthy replica (:mod:`ftfc.ftc.accommodation`), and the
+   divergence limits are checked (bank angle, altitude loss, non-finite or far out of range);
+2. the sensors (:func:`ftfc.plant.sensors.measure`: seeded noise, the sensor fault on the
+   primary), the sensor-pair comparison, the selection of primary or redundant readings;
+3. the controller ``u = u0 - K y + G r (+ excitation)`` on deviations from the trim point;
+4. the segment commands ``a_k u_i`` and the healthy actuator replica
+   (:func:`ftfc.plant.actuators.actuator_step`), summed per channel: the input the observers
+   take as known, so only a deviation from healthy actuator behaviour shows in the residuals;
+5. both observer banks, the residual filter and norms (:func:`ftfc.fdi.residuals.bank_step`);
+6. thresholds and persistence (:func:`ftfc.fdi.evaluation.evaluate`), the residual peaks
+   before and after the fault onset;
+7. the supervisor (:func:`ftfc.ftc.accommodation.supervise`), stepped only when a residual
+   fires or a decision is under way; its reconfiguration acts from the next sample;
+8. the tracking error and the record row.
+
+Drivers decide how many runs and which plant: :mod:`ftfc.loop.batch` advances many runs of the
+linear plant inside compiled code (in parallel over runs); :mod:`ftfc.loop.jsbsim` advances one
+run of the JSBSim plant from Python through :func:`advance`. A run's data live in one flat
+float array (the fields of :data:`FIELDS`, offsets in the shared integer array ``ip``), so the
+design's matrices are plain inputs of the step: a driver may overwrite them between samples
+(scheduled designs). The per-sample functions address vectors by offset into that array
+(``b[o + i]``) rather than by array views: numba reference-counts every view it creates or
+passes, which costs more than the arithmetic of a sample (measured: 1.7 us a sample with views,
+against the arithmetic's few hundred ns). The supervisor, which runs only on the samples where
+something fires, takes views.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftfc.core.jit import jit
+from ftfc.fdi.evaluation import evaluate
+from ftfc.fdi.isolation import RULE_CODES
+from ftfc.fdi.residuals import bank_step, pack_blocks, restart_matrix, work_size
+from ftfc.ftc.accommodation import (SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING, SV_QUIET_UNTIL,
+                                    initial_state, supervise, supervisor_rest)
+from ftfc.ftc.closed_loop import ClosedLoopDesign
+from ftfc.plant.actuators import ActuatorModel, actuator_step
+from ftfc.plant.sensors import SENSOR_FAULT_CODES, measure
+
+__all__ = ["FIELDS", "RunLimits", "StepSpec", "pack", "step", "decide", "conclude", "advance",
+           "decide_sample", "record_columns", "CODE_OK", "CODE_DECIDE", "CODE_STEP_FAILED", "CODE_BANK", "CODE_ALTITUDE", "CODE_NON_FINITE",
+           "CODE_STATE_LIMIT", "DIVERGED_REASONS", "fv"]
+
+# step() return codes
+CODE_OK = 0  # sample k computed
+CODE_DECIDE = 1  # sample k computed up to the evaluation: call decide() before the plant steps
+CODE_STEP_FAILED = 2  # the plant step after sample k - 1 failed (k not computed)
+CODE_BANK = 3  # after sample k - 1: bank angle beyond the limit
+CODE_ALTITUDE = 4  # after sample k - 1: altitude loss beyond the limit
+CODE_NON_FINITE = 5  # after sample k - 1: an output is not finite
+CODE_STATE_LIMIT = 6  # after sample k - 1: an output far beyond any linear range
+#: why a run stopped, by code
+DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angle beyond the limit",
+                    CODE_ALTITUDE: "altitude loss beyond the limit",
+                    CODE_NON_FINITE: "non-finite output",
+                    CODE_STATE_LIMIT: "output beyond the state limit (left any linear range)"}
+
+#: Fields of a run's float array, in order: the plant exchange (``inp``: step ok, outputs,
+#: air data, effective deflections, segment positions; ``cmd``: channel commands), the state
+#: (``act``: the healthy replica's lag input, lag output, rate output and output, S each), the
+#: supervisor's state, the design's (schedulable) constants (``act_coef``: ca, cb, has_lag,
+#: max_step, limit, S each) and the run's own parameters and accumulators (``misc``).
+FIELDS = (
+    "inp", "cmd",
+    "z", "work", "fz", "act", "mism", "smism", "count", "fired", "norms", "peak_before",
+    "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known", "seg", "held", "cos", "sv",
+    "union", "wmax", "handled", "gains", "switched", "misc",
+    "W", "K", "G", "R0", "u0", "thr", "y_trim", "ueff_trim", "act_coef", "sens", "own",
+    "step_peak", "s_thr", "scal",
+)
+(F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_COUNT, F_FIRED, F_NORMS,
+ F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
+ F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_MISC, F_W, F_K, F_G, F_R0,
+ F_U0, F_THR, F_Y_TRIM, F_UEFF_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_STEP_PEAK, F_S_THR,
+ F_SCAL) = range(len(FIELDS))
+
+# "misc": run parameters and accumulators
+(M_FSTART, M_RUNSUM, M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_S_CODE, M_S_J, M_S_ONSET,
+ M_S_MAG, M_ONSET, M_H0) = range(11)
+N_MISC = 11
+# "scal": design and run scalars
+(S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT) = range(7)
+N_SCAL = 7
+
+# ip header: dimensions, switches, then the offsets of FIELDS (len + 1), then integer fields
+(I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N, I_IDEAL, I_RATE, I_FILTER,
+ I_PERSIST, I_RULE, I_WINDOW, I_ISO_PERSIST, I_SETTLE, I_ENABLED, I_USE_SMON, I_RESTART,
+ I_BANK, I_ALT, I_NOISY, I_HAS_REF, I_HAS_EXC, I_CI, I_CR) = range(28)
+N_HEAD = 28
+O_F = N_HEAD  # offset table of FIELDS
+INT_FIELDS = ("ch_of", "tracked", "blocks")
+O_INT = O_F + len(FIELDS) + 1  # offset table of INT_FIELDS
+N_FAULTY_INPUT = 1  # the fault-noise column of an input row
+
+
+def record_columns(p: int, m: int, n_res: int, S: int, q: int) -> dict[str, int]:
+    """The record row's columns in order, with their widths."""
+    return {"y_true": p, "y_used": p, "y_primary": p, "y_redundant": p, "u_cmd": m,
+            "u_known": m, "norms": n_res, "reference": q, "segments": S, "u_eff": m,
+            "air": 3, "bank_abs_rad": 1, "track": 1, "fired_bits": 1, "detected": 1,
+            "label": 1, "gains": S, "switched": p}
+
+
+@dataclass(frozen=True)
+class RunLimits:
+    """When a run stops as diverged (the same rules for every plant).
+
+    Attributes
+    ----------
+    bank_output : int
+        Index of the bank-angle output (-1: no bank limit).
+    max_bank_rad : float
+        Largest absolute bank angle [rad].
+    max_altitude_loss_ft : float
+        Largest altitude loss from the start [ft] (checked where the plant gives air data).
+    state_limit : float
+        Largest absolute output deviation (a linear run beyond it has left any range the
+        model means anything in) [output unit].
+    """
+
+    bank_output: int = -1
+    max_bank_rad: float = np.inf
+    max_altitude_loss_ft: float = np.inf
+    state_limit: float = np.inf
+
+
+@dataclass(frozen=True)
+class StepSpec:
+    """What :func:`pack` needs besides the design: the run's length, inputs and limits."""
+
+    n_steps: int
+    y_trim: np.ndarray
+    ueff_trim: np.ndarray
+    limits: RunLimits
+    noisy: bool = False
+    has_reference: bool = False
+    has_excitation: bool = False
+    has_air_data: bool = False
+
+
+def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarray]:
+    """A run's float array (zeros where the state starts at zero) and the integer array ``ip``.
+
+    Every run of one design shares ``ip``; its float array is copied per run, and a run's own
+    sensor fault and onset are set with :func:`set_run`.
+    """
+    obs = design.observers
+    c = design.controller
+    layout = design.layout
+    sig = design.signature
+    ev, acc = design.evaluation, design.accommodation
+    p, m = obs.My.shape[1], obs.Bu.shape[1]
+    nz, nr, no = obs.Ad.shape[0], obs.My.shape[0], obs.n_observers
+    S = layout.n_segments
+    q = len(c.reference_names)
+    nf = len(sig.faults)
+    n_sens = sum(f.startswith("sensor:") for f in sig.faults)
+    if np.asarray(spec.y_trim).size != p or np.asarray(spec.ueff_trim).size != m:
+        raise ValueError("y_trim needs one value per output, ueff_trim one per input")
+    act = ActuatorModel.from_layout(layout, design.dt)
+    W, blocks = pack_blocks(obs)
+    R0 = restart_matrix(design.model.C, design.sensor_bank.observers + design.actuator_bank.observers)
+    thr = ev.vector(sig.residuals)
+    s_thr = acc.sensor_monitor_threshold
+    dt = design.dt
+    scal = np.zeros(N_SCAL)
+    scal[S_DT] = dt
+    scal[S_F_ALPHA] = 1.0 - np.exp(-dt / ev.filter_tau_s) if ev.filter_tau_s > 0 else 1.0
+    scal[S_M_ALPHA] = 1.0 - np.exp(-dt / acc.monitor_tau_s) if acc.monitor_tau_s > 0 else 1.0
+    scal[S_MON_THR] = acc.monitor_threshold_rad
+    lim = spec.limits
+    scal[S_MAX_BANK], scal[S_MAX_LOSS], scal[S_STATE_LIMIT] = (
+        lim.max_bank_rad, lim.max_altitude_loss_ft, lim.state_limit)
+    misc = np.zeros(N_MISC)
+    misc[[M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT]] = -1.0
+    misc[M_ONSET] = misc[M_S_ONSET] = spec.n_steps
+    work = work_size(blocks)
+    values = {
+        "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S)]), "cmd": m,
+        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "count": no,
+        "fired": no, "norms": no, "peak_before": no, "peak_after": no, "y_true": p, "y_p": p,
+        "y_r": p, "y_u": p, "u": m, "u_known": m, "seg": S, "held": 2, "cos": nf,
+        "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
+        "gains": layout.default_gains(), "switched": p, "misc": misc,
+        "W": W, "K": c.K, "G": c.reference_gain if q else np.zeros(0),
+        "R0": R0 if R0 is not None else np.zeros(0),
+        "u0": np.broadcast_to(np.asarray(c.u0, dtype=float), (m,)), "thr": thr,
+        "y_trim": spec.y_trim, "ueff_trim": spec.ueff_trim,
+        "act_coef": np.concatenate([act.ca, act.cb, act.has_lag, act.max_step, act.limit]),
+        "sens": sig.sensitive.astype(float), "own": sig.own_bank.astype(float),
+        "step_peak": sig.step_peak,
+        "s_thr": np.zeros(p) if s_thr is None else np.asarray(s_thr, dtype=float),
+        "scal": scal,
+    }
+    arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
+              for v in (values[f] for f in FIELDS)]
+    off = np.cumsum([0] + [a.size for a in arrays])
+    buf = np.concatenate(arrays)
+    tracked = [design.model.index("output", n) for n in c.reference_names]
+    ints = [np.asarray(layout.channel_of, dtype=np.int64), np.asarray(tracked, dtype=np.int64),
+            blocks.ravel()]
+    head = np.zeros(N_HEAD, dtype=np.int64)
+    head[[I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N]] = (
+        p, m, no, nz, nr, S, q, nf, n_sens, spec.n_steps)
+    head[I_IDEAL], head[I_RATE] = int(act.ideal), int(act.rate_limited)
+    head[I_FILTER] = int(ev.filter_tau_s > 0)
+    head[I_PERSIST] = int(ev.persistence)
+    head[I_RULE] = RULE_CODES[ev.isolation_rule]
+    head[I_WINDOW] = int(round(ev.isolation_window_s / dt)) if ev.isolation_window_s > 0 else 0
+    head[I_ISO_PERSIST] = int(ev.isolation_persistence)
+    head[I_SETTLE] = int(round(acc.settle_s / dt))
+    head[I_ENABLED] = int(acc.enabled)
+    head[I_USE_SMON] = int(s_thr is not None)
+    head[I_RESTART] = int(R0 is not None)
+    head[I_BANK] = lim.bank_output
+    head[I_ALT] = int(spec.has_air_data)
+    head[I_NOISY], head[I_HAS_REF], head[I_HAS_EXC] = (
+        int(spec.noisy), int(spec.has_reference), int(spec.has_excitation))
+    head[I_CI] = 2 * p + q + m + N_FAULTY_INPUT
+    head[I_CR] = sum(record_columns(p, m, no, S, q).values())
+    int_off = np.cumsum([O_INT + len(INT_FIELDS) + 1] + [a.size for a in ints])
+    ip = np.concatenate([head, off, int_off, *ints]).astype(np.int64)
+    return buf, ip
+
+
+def field(buf: np.ndarray, ip: np.ndarray, name: str) -> np.ndarray:
+    """A view of one field of a run's float array."""
+    i = FIELDS.index(name)
+    return buf[ip[O_F + i]:ip[O_F + i + 1]]
+
+
+def set_run(buf: np.ndarray, ip: np.ndarray, onset: int, sensor_fault=None) -> None:
+    """A run's own fault data: onset sample (splits residual peaks and decisions) and the
+    primary sensor's fault ``(output index, kind, magnitude)`` or None."""
+    misc = field(buf, ip, "misc")
+    misc[M_ONSET] = onset
+    if sensor_fault is not None:
+        j, kind, mag = sensor_fault
+        misc[M_S_CODE], misc[M_S_J], misc[M_S_ONSET], misc[M_S_MAG] = (
+            SENSOR_FAULT_CODES[kind], j, onset, mag)
+
+
+@jit(inline="always")
+def fv(b, ip, f):
+    """Field ``f`` (an ``F_*`` index) of a run's float array, as a view (for the supervisor)."""
+    return b[ip[O_F + f]:ip[O_F + f + 1]]
+
+
+@jit(inline="always")
+def finish(k, b, ip, rec, rprev):
+    """Finish sample ``k - 1`` with what the plant reached (in the ``inp`` field): its record
+    row ``rec[rprev]`` gets the measured segment positions and effective deflections, the
+    actuator position monitor compares them with the healthy replica, and the divergence
+    limits are checked. Returns ``CODE_OK`` or why the run stops."""
+    p, m, no, S, q = ip[I_P], ip[I_M], ip[I_NO], ip[I_S], ip[I_Q]
+    o = O_F
+    inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
+    mism, expected = ip[o + F_MISM], ip[o + F_ACT] + 3 * S
+    y_trim, ueff_trim = ip[o + F_Y_TRIM], ip[o + F_UEFF_TRIM]
+    c_ueff = inp + 1 + p + 3
+    c_seg = c_ueff + m
+    r_seg = 4 * p + 2 * m + no + q
+    r_eff = r_seg + S
+    a = b[scal + S_M_ALPHA]
+    for i in range(S):
+        x = b[c_seg + i]
+        rec[rprev, r_seg + i] = x
+        b[mism + i] += a * (abs(x - b[expected + i]) - b[mism + i])
+    for i in range(m):
+        rec[rprev, r_eff + i] = b[c_ueff + i] - b[ueff_trim + i]
+    if b[inp] == 0.0:
+        return CODE_STEP_FAILED
+    for i in range(p):
+        y = b[inp + 1 + i]
+        if not np.isfinite(y):
+            return CODE_NON_FINITE
+        if abs(y - b[y_trim + i]) > b[scal + S_STATE_LIMIT]:
+            return CODE_STATE_LIMIT
+    bank = ip[I_BANK]
+    if bank >= 0 and abs(b[inp + 1 + bank]) > b[scal + S_MAX_BANK]:
+        return CODE_BANK
+    if ip[I_ALT] != 0 and b[misc + M_H0] - b[inp + 1 + p] > b[scal + S_MAX_LOSS]:
+        return CODE_ALTITUDE
+    return CODE_OK
+
+
+@jit(inline="always")
+def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk):
+    """Sample ``k`` of one run from the plant's reads in the ``inp`` field (see the module
+    docstring): ``noise[kn]`` (2p,) this sample's scaled sensor noise, ``shared[ks]`` (q + m,)
+    its reference and excitation, ``fault_noise`` the standard-normal draw of a noise fault,
+    ``rec[rk]`` its record row. The channel commands are left in the ``cmd`` field."""
+    p, m, no, S, q = ip[I_P], ip[I_M], ip[I_NO], ip[I_S], ip[I_Q]
+    o = O_F
+    inp, scal, misc, sv = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC], ip[o + F_SV]
+    y_true, y_p, y_r, y_u = ip[o + F_Y_TRUE], ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U]
+    dt = b[scal + S_DT]
+    r_yu, r_yp, r_yr, r_u = p, 2 * p, 3 * p, 4 * p
+    r_uk = r_u + m
+    r_norm = r_uk + m
+    r_ref = r_norm + no
+    r_air = r_ref + q + S + m
+    r_bank = r_air + 3
+    ch_of = ip[O_INT]
+    if k == 0 and ip[I_ALT] != 0:
+        b[misc + M_H0] = b[inp + 1 + p]
+    # ---- sensors, sensor-pair comparison, selection
+    y_trim, smism, switched = ip[o + F_Y_TRIM], ip[o + F_SMISM], ip[o + F_SWITCHED]
+    for i in range(p):
+        y = b[inp + 1 + i] - b[y_trim + i]
+        b[y_true + i] = y
+        rec[rk, i] = y
+    onset = int(b[misc + M_ONSET])
+    measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, kn, ip[I_NOISY] != 0,
+            int(b[misc + M_S_CODE]), int(b[misc + M_S_J]), int(b[misc + M_S_ONSET]),
+            b[misc + M_S_MAG], fault_noise, dt)
+    a = b[scal + S_M_ALPHA]
+    for i in range(p):
+        yp, yr = b[y_p + i], b[y_r + i]
+        b[smism + i] += a * (abs(yp - yr) - b[smism + i])
+        yu = yr if b[switched + i] != 0.0 else yp
+        b[y_u + i] = yu
+        rec[rk, r_yu + i] = yu
+        rec[rk, r_yp + i] = yp
+        rec[rk, r_yr + i] = yr
+    # ---- controller: u = u0 - K y + G r (+ excitation)
+    K, G, u, u0, cmd = ip[o + F_K], ip[o + F_G], ip[o + F_U], ip[o + F_U0], ip[o + F_CMD]
+    has_ref = ip[I_HAS_REF] != 0
+    for i in range(m):
+        acc = 0.0
+        for j in range(p):
+            acc += b[y_u + j] * b[K + i * p + j]
+        ui = b[u0 + i] - acc
+        if has_ref and q > 0:
+            g = 0.0
+            for j in range(q):
+                g += shared[ks, j] * b[G + i * q + j]
+            ui = ui + g
+        if ip[I_HAS_EXC] != 0:
+            ui = ui + shared[ks, q + i]
+        b[u + i] = ui
+        b[cmd + i] = ui
+        rec[rk, r_u + i] = ui
+    for j in range(q):
+        rec[rk, r_ref + j] = shared[ks, j] if has_ref else 0.0
+    # ---- segment commands a_k u_i, healthy replica, known channel input
+    seg, gains, act, uk = ip[o + F_SEG], ip[o + F_GAINS], ip[o + F_ACT], ip[o + F_U_KNOWN]
+    for i in range(S):
+        b[seg + i] = b[u + ip[ch_of + i]] * b[gains + i]
+    actuator_step(b, seg, b, act, b, ip[o + F_ACT_COEF], S, ip[I_IDEAL] != 0, ip[I_RATE] != 0)
+    expected = act + 3 * S
+    for i in range(m):
+        b[uk + i] = 0.0
+    for i in range(S):
+        b[uk + ip[ch_of + i]] += b[expected + i]
+    for i in range(m):
+        rec[rk, r_uk + i] = b[uk + i]
+    # ---- both banks: residual norms, observer update. At the first sample and after a
+    # reconfiguration the observers restart from the state that matches the measurements now
+    # in use (z = R0 y, so the residual starts at zero) and the filter from the residual.
+    fresh = k == 0 or b[sv + SV_PENDING] != 0.0
+    norms = ip[o + F_NORMS]
+    bank_step(b, y_u, uk, ip[o + F_Z], ip[o + F_W], ip[o + F_R0], ip[o + F_FZ],
+              ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m,
+              fresh and ip[I_RESTART] != 0, fresh, ip[I_FILTER] != 0, b[scal + S_F_ALPHA])
+    b[sv + SV_PENDING] = 0.0
+    # ---- evaluation: thresholds, persistence, peaks
+    code = evaluate(b, norms, ip[o + F_THR], ip[o + F_COUNT], ip[o + F_FIRED], no,
+                    ip[I_PERSIST])
+    pk = ip[o + F_PEAK_AFTER] if k >= onset else ip[o + F_PEAK_BEFORE]
+    for i in range(no):
+        x = b[norms + i]
+        rec[rk, r_norm + i] = x
+        if x > b[pk + i]:
+            b[pk + i] = x
+    rec[rk, r_bank + 2] = code
+    # ---- the supervisor only when something fires or a decision is under way
+    if (code != 0 or b[sv + SV_IDLE] == 0.0) and k >= b[sv + SV_QUIET_UNTIL]:
+        return CODE_DECIDE
+    rec[rk, r_bank + 3] = 0.0
+    rec[rk, r_bank + 4] = -1.0
+    conclude(k, b, ip, shared, ks, rec, rk)
+    return CODE_OK
+
+
+@jit(inline="always")
+def conclude(k, b, ip, shared, ks, rec, rk):
+    """The end of sample ``k`` (after the supervisor, if it ran): the tracking error (of the
+    tracked outputs, else of every output) and the rest of the record row."""
+    p, m, no, S, q = ip[I_P], ip[I_M], ip[I_NO], ip[I_S], ip[I_Q]
+    o = O_F
+    inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
+    y_true, gains, switched = ip[o + F_Y_TRUE], ip[o + F_GAINS], ip[o + F_SWITCHED]
+    r_air = 4 * p + 2 * m + no + q + S + m
+    r_bank = r_air + 3
+    r_gain = r_bank + 5
+    tracked = ip[O_INT + 1]
+    acc = 0.0
+    if ip[I_HAS_REF] != 0:
+        for j in range(q):
+            e = b[y_true + ip[tracked + j]] - shared[ks, j]
+            acc += e * e
+    else:
+        for j in range(p):
+            acc += b[y_true + j] * b[y_true + j]
+    b[misc + M_RUNSUM] += acc * b[scal + S_DT]
+    for i in range(3):
+        rec[rk, r_air + i] = b[inp + 1 + p + i]
+    bank = ip[I_BANK]
+    rec[rk, r_bank] = b[inp + 1 + bank] if bank >= 0 else 0.0
+    rec[rk, r_bank + 1] = b[misc + M_RUNSUM]
+    for i in range(S):
+        rec[rk, r_gain + i] = b[gains + i]
+    for i in range(p):
+        rec[rk, r_gain + S + i] = b[switched + i]
+
+
+@jit
+def decide(k, b, ip, shared, ks, rec, rk):
+    """The supervisor at sample ``k`` (after :func:`sample` returned :data:`CODE_DECIDE`),
+    then :func:`conclude`. Its own compiled function, called by the drivers outside their
+    per-sample loops: inlined into a loop, its code slows every sample of it (measured: a
+    sample 0.41 -> 1.06 us with the supervisor's call merely present in the loop)."""
+    no = ip[I_NO]
+    sv, misc = fv(b, ip, F_SV), fv(b, ip, F_MISC)
+    code = int(rec[rk, 4 * ip[I_P] + 2 * ip[I_M] + no + ip[I_Q] + ip[I_S] + ip[I_M] + 3 + 2])
+    iso = supervise(k, fv(b, ip, F_FIRED), code, fv(b, ip, F_NORMS), fv(b, ip, F_THR),
+                    fv(b, ip, F_SENS), fv(b, ip, F_OWN), fv(b, ip, F_STEP_PEAK), ip[I_NSENS],
+                    ip[ip[O_INT]:ip[O_INT + 1]], ip[I_RULE], ip[I_WINDOW], ip[I_ISO_PERSIST],
+                    ip[I_SETTLE], ip[I_ENABLED] != 0, b[ip[O_F + F_SCAL] + S_MON_THR],
+                    ip[I_USE_SMON] != 0, fv(b, ip, F_S_THR), sv, fv(b, ip, F_UNION),
+                    fv(b, ip, F_WMAX), fv(b, ip, F_HANDLED), fv(b, ip, F_GAINS),
+                    fv(b, ip, F_SWITCHED), fv(b, ip, F_MISM), fv(b, ip, F_SMISM),
+                    fv(b, ip, F_COUNT), fv(b, ip, F_COS))
+    supervisor_rest(k, sv)
+    if k >= misc[M_ONSET]:
+        if misc[M_DET_AFTER] < 0.0 and sv[SV_DETECTED] != 0.0:
+            misc[M_DET_AFTER] = k
+        if misc[M_ISO_AFTER] < 0.0 and iso >= 0:
+            misc[M_ISO_AFTER] = k
+            misc[M_ISO_AFTER_FAULT] = iso
+    r_bank = 4 * ip[I_P] + 2 * ip[I_M] + no + ip[I_Q] + ip[I_S] + ip[I_M] + 3
+    rec[rk, r_bank + 3] = sv[SV_DETECTED]
+    rec[rk, r_bank + 4] = sv[SV_LABEL]
+    conclude(k, b, ip, shared, ks, rec, rk)
+
+
+@jit(inline="always")
+def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev):
+    """One step of one run: :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row
+    ``rprev``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rk``); returns a
+    ``CODE_*``. After :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant
+    steps."""
+    if k > 0:
+        code = finish(k, b, ip, rec, rprev)
+        if code != CODE_OK:
+            return code
+    if k >= ip[I_N]:
+        return CODE_OK
+    return sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk)
+
+
+@jit
+def advance(k, b, ip, inputs, record):
+    """:func:`step` for a driver in Python (the JSBSim loop): sample ``k`` of the run in ``b``,
+    with its per-sample ``inputs`` (n_steps, ci: the scaled noise of the 2p sensors, the
+    reference, the excitation, the fault noise) and ``record`` (n_steps + 1, cr; the last row
+    is scratch). After :data:`CODE_DECIDE` call :func:`decide_sample`."""
+    p, q, m, N = ip[I_P], ip[I_Q], ip[I_M], ip[I_N]
+    kk = k if k < N else N - 1
+    c = 2 * p + q + m
+    return step(k, b, ip, inputs[:, :2 * p], kk, inputs[:, 2 * p:c], kk, inputs[kk, c], record,
+                k if k < N else N, k - 1 if k > 0 else N)
+
+
+@jit
+def decide_sample(k, b, ip, inputs, record):
+    """:func:`decide` for the run of :func:`advance` at sample ``k``."""
+    p, q, m = ip[I_P], ip[I_Q], ip[I_M]
+    decide(k, b, ip, inputs[:, 2 * p:2 * p + q + m], k, record, k)
+
+
+def warm_up() -> None:
+    """Load the compiled :func:`advance` and :func:`decide_sample` now (from the on-disk cache,
+    or compile them on the first use after an install), e.g. in a new worker process before
+    its first run."""
+    from numba import types
+
+    sig = (types.int64, types.float64[::1], types.int64[::1], types.float64[:, ::1],
+           types.float64[:, ::1])
+    advance.compile(sig)
+    decide_sample.compile(sig)
