@@ -13,7 +13,9 @@ The procedure (after Chen and Patton, *Robust Model-Based Fault Diagnosis for Dy
 Kluwer 1999, section 3.2, which the paper follows):
 
 1. rank(C E) = rank(E), else no UIO exists;
-2. H = E [(C E)^T C E]^-1 (C E)^T, T = I - H C, A1 = T A;
+2. H = E [(C E)^T C E]^-1 (C E)^T, T = I - H C, A1 = T A (eq. 15-16; computed as
+   ``H = E (C E)^+`` from the singular value decomposition of ``C E``, the same matrix in exact
+   arithmetic without squaring the condition number of ``C E``, see :func:`decoupling_gain`);
 3. if (C, A1) is observable, place the poles of F = A1 - K1 C;
 4. otherwise take the observable canonical decomposition
    ``P A1 P^-1 = [[A11, 0], [A12, A22]]``, ``C P^-1 = [C*, 0]``; refuse if A22 has an eigenvalue
@@ -23,6 +25,14 @@ Kluwer 1999, section 3.2, which the paper follows):
 
 The same algebra holds for a discrete-time model ``x[k+1] = A x[k] + ...`` (pass ``dt > 0``);
 then "stable" means inside the unit circle and ``poles`` are z-plane poles.
+
+Dependent rows of C (a variable measured twice) carry no more information than an independent
+set of them, but ``scipy.signal.place_poles`` refuses them: the design runs on an orthonormal
+basis ``C_c = W C`` of the row space of C and the gains are mapped back (``H = H_c W``,
+``K = K_c W``), so the observer still takes the whole output vector.
+
+:func:`design_uio` also takes a python-control ``StateSpace`` in place of A (A, C and the
+sample time are read from it; python-control is not imported by this module).
 """
 
 from __future__ import annotations
@@ -30,24 +40,67 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
+import sys
+
 import numpy as np
 import scipy.linalg
 
 from ftfc.core.errors import DesignError
 
-__all__ = ["UnknownInputObserver", "UIOInfo", "design_uio", "place_observer_gain"]
+__all__ = ["UnknownInputObserver", "UIOInfo", "decoupling_gain", "design_uio", "place_observer_gain"]
 
-# Relative tolerance of the rank decisions: singular values below RANK_RTOL * largest count as
-# zero. 1e-9 is far above round-off of the O(1)-O(10) matrices of flight dynamics (1e-15) and far
-# below any physical coupling a linearisation resolves (1e-6).
+# Relative tolerance of the rank decisions: singular values below RANK_RTOL * scale count as
+# zero, the scale being the matrix's largest singular value (or, for a product such as C E, the
+# product of its factors' norms: a C E that is round-off next to ||C|| ||E|| has rank 0). Purely
+# relative, so units do not decide a rank (an E given in small units is not "zero"). 1e-9 is far
+# above round-off (1e-16 relative) and far below any coupling a linearisation resolves (1e-6).
 RANK_RTOL = 1e-9
 
 
-def _rank(M: np.ndarray) -> int:
-    if M.size == 0:
+def _svals(M: np.ndarray) -> np.ndarray:
+    return np.linalg.svd(M, compute_uv=False) if M.size else np.zeros(0)
+
+
+def _rank(M: np.ndarray, scale: float | None = None) -> int:
+    """Numerical rank: singular values above ``RANK_RTOL * scale`` (default: the largest)."""
+    s = _svals(M)
+    if s.size == 0 or s[0] == 0.0:
         return 0
-    s = np.linalg.svd(M, compute_uv=False)
-    return int(np.sum(s > RANK_RTOL * max(s[0], 1.0)))
+    return int(np.sum(s > RANK_RTOL * (s[0] if scale is None else scale)))
+
+
+def decoupling_gain(C: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, float]:
+    """The decoupling gain ``H = E (C E)^+`` of eq. (15) and the condition number of ``C E``.
+
+    With rank(C E) = rank(E) (step 1) this is the paper's and Chen and Patton's
+    ``H = E [(C E)^T C E]^-1 (C E)^T`` (eq. 15 solved for the minimum-norm H), computed from
+    the singular value decomposition of ``C E`` instead of the normal equations: those square
+    the condition number, and an unknown input that the outputs see weakly (cond(C E) ~ 1e8)
+    would leave ``(H C - I) E`` at O(0.1) instead of O(eps cond(C E)).
+
+    Parameters
+    ----------
+    C : ndarray (p, n)
+    E : ndarray (n, q)
+
+    Returns
+    -------
+    H : ndarray (n, p)
+    condition_CE : float
+        ``s_max / s_min`` of the retained singular values of ``C E`` (inf when E is empty).
+    """
+    n, p = E.shape[0], C.shape[0]
+    CE = C @ E
+    if E.shape[1] == 0:
+        return np.zeros((n, p)), float("inf")
+    U, s, Vt = np.linalg.svd(CE, full_matrices=False)
+    r = _rank(CE, np.linalg.norm(C, 2) * np.linalg.norm(E, 2))
+    if r == 0:
+        return np.zeros((n, p)), float("inf")
+    # E V S^-1 U^T, multiplied in this order: E V first keeps (C E)^+ C E = I on range(E)
+    # exact to round-off (measured 1e-16 against 1e-9 for E @ pinv(C E) at cond 1e8)
+    H = ((E @ Vt[:r].T) / s[:r]) @ U[:, :r].T
+    return H, float(s[0] / s[r - 1])
 
 
 @dataclass(frozen=True)
@@ -106,7 +159,8 @@ class UIOInfo:
     decoupling_residual : float
         ``||(H C - I) E||``, zero up to round-off (eq. 15).
     condition_CE : float
-        Condition number of ``(C E)^T C E`` (inf when E is empty: nothing inverted).
+        Condition number of ``C E`` (inf when E is empty: nothing inverted); the round-off left
+        in eq. (15) grows with it (about eps times it, see :func:`decoupling_gain`).
     notes : tuple of str
         Decisions taken on the user's behalf (poles spread, E reduced to its column space, ...).
     """
@@ -168,8 +222,11 @@ def _spread_poles(poles: np.ndarray, max_mult: int, dt: float) -> tuple[np.ndarr
 
     ``scipy.signal.place_poles`` assigns a pole at most rank(C) times (it builds a diagonalisable
     F). Extra copies of a real pole ``s`` go to ``s (1 + 0.05 k)``, k = 1, 2, ... (in discrete
-    time the radius is scaled the same way), i.e. 5 % faster each: close to what was asked,
-    well conditioned, and said in the info notes.
+    time the radius is scaled by ``1 - 0.05 k``), i.e. 5 % faster each: close to what was asked,
+    well conditioned, and said in the info notes. A pole at 0 cannot be scaled: extra copies of
+    a deadbeat pole (discrete z = 0) go to the radius ``0.05 k`` (a time constant below
+    ``dt / 3``, still nearly deadbeat); in continuous time s = 0 is not stable and its copies
+    go to ``-0.05 k``, where the stability check refuses the design's other copies anyway.
     """
     notes: list[str] = []
     out: list[complex] = []
@@ -179,7 +236,9 @@ def _spread_poles(poles: np.ndarray, max_mult: int, dt: float) -> tuple[np.ndarr
         out.extend([value] * keep)
         extra = []
         for k in range(1, mult - keep + 1):
-            if dt:
+            if value == 0:
+                extra.append(complex(0.05 * k if dt else -0.05 * k))
+            elif dt:
                 extra.append(value * (1.0 - 0.05 * k))
             else:
                 extra.append(value * (1.0 + 0.05 * k))
@@ -251,23 +310,58 @@ def _observability(A: np.ndarray, C: np.ndarray) -> tuple[int, int, np.ndarray]:
     return rank_prev, index, np.vstack(blocks)
 
 
+def _statespace(sys_: object, C: object, dt: float | None) -> tuple[np.ndarray, np.ndarray, float]:
+    """A, C and dt of a python-control ``StateSpace`` given as the model of :func:`design_uio`."""
+    if C is not None:
+        raise DesignError("a python-control StateSpace carries its own C; pass C=None (or pass "
+                          "the matrices A and C instead of the system)")
+    D = np.asarray(sys_.D, dtype=float)
+    if D.size and np.any(D != 0):
+        raise DesignError("the StateSpace has a non-zero D; the observer of eq. (12) has no "
+                          "feedthrough: feed it y - D u and pass the system with D = 0")
+    sys_dt = sys_.dt
+    if sys_dt is None:  # python-control's "unspecified" timebase: continuous unless told
+        sys_dt = 0.0
+    if sys_dt is True:  # discrete with an unspecified period
+        if not dt:
+            raise DesignError("the StateSpace is discrete with an unspecified sample time "
+                              "(dt=True); pass dt=<sample time in s>")
+        sys_dt = dt
+    sys_dt = float(sys_dt)
+    if dt is not None and float(dt) != sys_dt:
+        raise DesignError(f"dt = {dt} s given for a StateSpace with dt = {sys_dt} s; leave dt "
+                          "out (it is read from the system)")
+    return np.asarray(sys_.A, dtype=float), np.asarray(sys_.C, dtype=float), sys_dt
+
+
+def _is_statespace(obj: object) -> bool:
+    # A StateSpace object exists only if python-control was imported by whoever made it, so the
+    # check costs no import (campaign workers never load python-control for it).
+    ct = sys.modules.get("control")
+    return ct is not None and isinstance(obj, ct.StateSpace)
+
+
 def design_uio(
     A: np.ndarray,
-    C: np.ndarray,
+    C: np.ndarray | None,
     E: np.ndarray | None,
     poles: np.ndarray,
     *,
-    dt: float = 0.0,
+    dt: float | None = None,
     state_names: tuple[str, ...] | None = None,
 ) -> tuple[UnknownInputObserver, UIOInfo]:
     """Design a full-order unknown input observer by the paper's procedure 2.2.1.
 
     Parameters
     ----------
-    A : ndarray (n, n)
-        State matrix of the model the observer runs on.
-    C : ndarray (p, n)
-        Output matrix of the outputs the observer is driven by.
+    A : ndarray (n, n) or control.StateSpace
+        State matrix of the model the observer runs on; or a python-control ``StateSpace``
+        (then C must be None: A, C and the sample time are taken from the system, whose D must
+        be zero; B is not needed, the input enters the observer as ``T B u``).
+    C : ndarray (p, n) or None
+        Output matrix of the outputs the observer is driven by. Rows may be dependent (a
+        variable measured twice): the design runs on an orthonormal basis of the row space and
+        the gains are mapped back to all p outputs.
     E : ndarray (n, q) or None
         Unknown input distribution matrix, eq. (11); ``None`` or an empty array gives an ordinary
         (Luenberger) observer, ``H = 0``, ``T = I``.
@@ -275,8 +369,9 @@ def design_uio(
         Wanted eigenvalues of F [1/s] (z-plane values when ``dt > 0``). With the decomposition of
         step 4 only the first ``n1`` (the observable dimension) are used; the unobservable modes
         stay as they are.
-    dt : float
-        0 for continuous time; the sample time [s] of a discrete model.
+    dt : float, optional
+        0 (default) for continuous time; the sample time [s] of a discrete model. For a
+        StateSpace, read from the system (give it only for ``dt=True`` systems).
     state_names : tuple of str, optional
         Used to name the state a refused mode lives in.
 
@@ -291,6 +386,11 @@ def design_uio(
         rank(C E) != rank(E) (no UIO decouples E from these outputs), or an unobservable mode of
         (C, A1) is not stable (eq. step 4), or the poles cannot be placed.
     """
+    if _is_statespace(A):
+        A, C, dt = _statespace(A, C, dt)
+    elif C is None:
+        raise DesignError("C is needed (or pass a python-control StateSpace as A)")
+    dt = 0.0 if dt is None else float(dt)
     A = np.asarray(A, dtype=float)
     C = np.atleast_2d(np.asarray(C, dtype=float))
     n = A.shape[0]
@@ -303,8 +403,21 @@ def design_uio(
     if poles.size != n:
         raise DesignError(f"{poles.size} observer poles given for {n} states; give one per state")
 
+    # Dependent rows of C: design on an orthonormal basis C_c = W C of the row space
+    # (C = U S V^T, C_c = V_r^T, W = S_r^-1 U_r^T) and map the gains back through W at the end.
+    # Full row rank (every shipped design) leaves C as it is, bit for bit.
+    W = None
+    rank_C = _rank(C)
+    if 0 < rank_C < p:
+        U, sv, Vt = np.linalg.svd(C, full_matrices=False)
+        W = U[:, :rank_C].T / sv[:rank_C, None]
+        C_full, C = C, Vt[:rank_C]
+        notes.append(f"C has dependent rows (rank {rank_C} of {p}); designed on an orthonormal "
+                     "basis of its row space, gains mapped back to all outputs")
+
     # Step 1: existence of the decoupling H.
-    rank_E, rank_CE = _rank(E), _rank(C @ E)
+    rank_E = _rank(E)
+    rank_CE = _rank(C @ E, np.linalg.norm(C, 2) * np.linalg.norm(E, 2)) if rank_E else 0
     if rank_E != rank_CE:
         raise DesignError(
             f"no unknown input observer exists: rank(CE) = {rank_CE} < rank(E) = {rank_E}, so "
@@ -317,15 +430,8 @@ def design_uio(
         E = scipy.linalg.orth(E, rcond=RANK_RTOL) if rank_E else np.zeros((n, 0))
         notes.append(f"E has dependent columns; used an orthonormal basis of rank {rank_E}")
 
-    # Step 2: H, T, A1.
-    if E.shape[1]:
-        CE = C @ E
-        G = CE.T @ CE
-        cond = float(np.linalg.cond(G))
-        H = E @ np.linalg.solve(G, CE.T)
-    else:
-        cond = float("inf")
-        H = np.zeros((n, p))
+    # Step 2: H (eq. 15), T (eq. 16), A1.
+    H, cond = decoupling_gain(C, E)
     T = np.eye(n) - H @ C
     A1 = T @ A
 
@@ -364,7 +470,7 @@ def design_uio(
             Kp1, placed_obs, pnotes = place_observer_gain(A11, Cstar, poles[:n1], dt)
             notes += pnotes
         else:
-            Kp1 = np.zeros((0, p))
+            Kp1 = np.zeros((0, C.shape[0]))
         notes.append(
             f"(C, A1) not observable: placed {n1} poles, kept unobservable mode(s) "
             + ", ".join(_fmt(x) for x in unobservable)
@@ -373,12 +479,15 @@ def design_uio(
         placed = np.linalg.eigvals(A1 - K1 @ C)
         placed = placed[np.argsort(placed.real)]
 
-    # Step 5.
+    # Step 5 (eq. 17-19).
     F = A1 - K1 @ C
-    K = K1 + F @ H
     eig_F = np.linalg.eigvals(F)
     if not np.all(_is_stable(eig_F, dt)):
         raise DesignError(f"designed F is not stable (eigenvalues {eig_F}); choose stable poles")
+    if W is not None:
+        # back to all p outputs: H_c y_c = H_c W y, and T = I - H_c C_c = I - (H_c W) C
+        H, K1, C = H @ W, K1 @ W, C_full
+    K = K1 + F @ H
     info = UIOInfo(
         rank_E=rank_E,
         rank_CE=rank_CE,
