@@ -41,7 +41,7 @@ def test_paper_signature_is_the_generalized_observer_scheme():
     expected = np.ones((6, 6), dtype=bool)
     np.fill_diagonal(expected, False)  # each residual blind to exactly its own component
     np.testing.assert_array_equal(sig.sensitive, expected)
-    assert sig.isolable() == []
+    assert sig.not_isolable_pairs() == []
     # exact-match isolation of each row finds its fault
     for f in range(6):
         assert sig.match(expected[f], "strict") == f
@@ -92,3 +92,48 @@ def test_bank_design_error_names_the_observer():
     m = LinearModel(np.array([[-1.0, 0.0], [0.0, -2.0]]), np.eye(2), np.eye(2))
     with pytest.raises(DesignError, match="sensor bank, observer for 'y1'"):
         sensor_bank(m, -5.0, E=np.array([[1.0], [0.0]]))
+
+
+def test_deadbeat_discrete_banks_have_a_step_peak_for_every_sensitive_fault():
+    # Issue 12, defect 4: a discrete design with every pole at z = 0 (deadbeat) made the step
+    # count of the signature 10 / (-log 0) = 0 steps, so step_peak was 0 (the feedthrough only)
+    # for faults the table marks sensitive, and the directional rule could never isolate them.
+    dt = 0.01
+    md = paper_model().discretise(dt)
+    sb, sinfo = sensor_bank(md, 0.0)     # rank(C) = 3 < 4 copies of z = 0: one is spread
+    ab, _ = actuator_bank(md, 0.0)
+    assert all(any("0.05" in n for n in i.notes) for i in sinfo.observers.values())
+    sig = fault_signature([sb, ab])
+    assert sig.sensitive.any()
+    # every sensitive entry has a positive expected peak (the smallest measured is 8e-5: the
+    # aileron's weak coupling into the p sensor residual; 1e-6 is far above round-off), every
+    # insensitive one is exactly 0
+    assert np.all(sig.step_peak[sig.sensitive] > 1e-6)
+    assert np.all(sig.step_peak[~sig.sensitive] == 0)
+    # and the directional rule points at each fault when it sees that fault's own expected
+    # direction (the paper's thresholds, eq. 32): cosine 1, the largest of all faults. Before the
+    # fix the actuator faults' expected direction was the zero vector: cosine 0 for any
+    # observation. (Whether the best beats the second by the rule's margin is a property of the
+    # design: the aileron fault and the p sensor fault point within 0.002 of each other here.)
+    thr = np.array([0.07] * 4 + [0.005] * 2)
+    cos = sig.direction_cosines(sig.step_peak / thr, thr)
+    for f in range(len(sig.faults)):
+        assert cos[f, f] == pytest.approx(1.0, abs=1e-12) and np.argmax(cos[f]) == f, sig.faults[f]
+
+
+def test_not_isolable_pairs_names_the_faults_with_one_signature():
+    # Issue 12, defect 6: the method was called isolable() but returned the pairs that can NOT
+    # be isolated. A table where two faults share a row: exactly that pair is returned.
+    from ftfc.fdi.signature import SignatureTable
+
+    sens = np.array([[1, 0, 1], [0, 1, 1], [1, 0, 1], [1, 1, 0]], dtype=bool)
+    z = np.zeros(sens.shape)
+    sig = SignatureTable(("sensor:a", "sensor:b", "actuator:c", "actuator:d"),
+                         ("sensor:a", "sensor:b", "actuator:c"), sens, z, z, z)
+    assert sig.not_isolable_pairs() == [("sensor:a", "actuator:c")]
+    assert not hasattr(sig, "isolable")
+    # on a real design: two inputs with the same column of B cannot be told apart
+    m = LinearModel(paper_model().A, paper_model().B[:, [0, 0]], np.eye(4),
+                    input_names=("left", "right"))
+    table = fault_signature([sensor_bank(m, -10.0)[0], actuator_bank(m, -10.0)[0]])
+    assert table.not_isolable_pairs() == [("actuator:left", "actuator:right")]

@@ -75,8 +75,8 @@ class SignatureTable:
         Largest gain over frequency (sampled from 1e-3 to 1e3 rad/s) [same units].
     step_peak : ndarray (n_faults, n_residuals)
         Largest residual norm after a unit step fault (over ten time constants of the slowest
-        observer pole): the expected residual *direction* of an abrupt fault, used by the
-        ``"directional"`` isolation rule.
+        observer pole; at least n + 1 samples of a discrete design): the expected residual
+        *direction* of an abrupt fault, used by the ``"directional"`` isolation rule.
     """
 
     faults: tuple[str, ...]
@@ -86,8 +86,10 @@ class SignatureTable:
     peak_gain: np.ndarray
     step_peak: np.ndarray
 
-    def isolable(self) -> list[tuple[str, str]]:
-        """Pairs of faults with the same signature (cannot be told apart); empty if all isolable."""
+    def not_isolable_pairs(self) -> list[tuple[str, str]]:
+        """Pairs of faults with the same structural signature, which no pattern of fired
+        residuals can tell apart (eq. 22 / 27 need distinct rows); empty if every fault has its
+        own row."""
         out = []
         for i in range(len(self.faults)):
             for j in range(i + 1, len(self.faults)):
@@ -227,13 +229,21 @@ def _gains(F, Bf, Cf, Df, dt: float, scale: np.ndarray
 
 
 def _step_peak(F, Bf, Cf, Df, dt: float) -> np.ndarray:
-    """Largest norm of the residual after a unit step on each fault column."""
+    """Largest norm of the residual after a unit step on each fault column.
+
+    Over ten time constants of the slowest pole; in discrete time over at least ``n + 1``
+    samples, so every Markov parameter ``Cf F^k Bf`` (k < n) takes part: a deadbeat design
+    (poles at z = 0, time constant 0) has its whole response in the first n samples.
+    """
     from ftfc.core.models import zoh
 
     ev = np.linalg.eigvals(F)
     if dt:
-        slow = max(-np.log(np.max(np.abs(ev))) / dt, 1e-3)
-        h, n_steps = dt, int(np.ceil(10.0 / slow / dt))
+        rho = float(np.max(np.abs(ev))) if ev.size else 0.0
+        n_steps = F.shape[0] + 1
+        if rho > 0.0:  # log(0): a deadbeat design keeps n + 1
+            slow = max(-np.log(rho) / dt, 1e-3)
+            n_steps = max(n_steps, int(np.ceil(10.0 / slow / dt)))
         Ad, Bd = F, Bf
     else:
         slow = max(-np.max(ev.real), 1e-3)
@@ -260,8 +270,8 @@ def fault_signature(banks: Sequence[ObserverBank]) -> SignatureTable:
     -------
     SignatureTable
         Rows: a fault in each sensor (output) and each actuator channel (input); columns: every
-        residual of every bank. Use :meth:`SignatureTable.isolable` to see whether every fault
-        has its own pattern.
+        residual of every bank. :meth:`SignatureTable.not_isolable_pairs` lists the faults that
+        share a pattern.
     """
     if not banks:
         raise DesignError("no banks given")

@@ -115,7 +115,7 @@ def design_closed_loop(
         "sensor_bank": sinfo.as_dict(),
         "actuator_bank": ainfo.as_dict(),
         "signature": sig.as_dict(),
-        "not_isolable": [list(p) for p in sig.isolable()],
+        "not_isolable": [list(p) for p in sig.not_isolable_pairs()],
         "controller_closed_loop_poles": [[float(p.real), float(p.imag)]
                                          for p in controller.closed_loop_poles],
         "controller": dict(controller.info),

@@ -898,7 +898,7 @@ def _signature(page: _Page, data: CampaignData) -> None:
             same = True
         else:
             same = bool(np.array_equal(pattern, first[1].signature.sensitive.astype(int)))
-        pairs = "; ".join(" / ".join(p) for p in sig.isolable()) or "all isolable"
+        pairs = "; ".join(" / ".join(p) for p in sig.not_isolable_pairs()) or "all isolable"
         rows.append([r["altitude_ft"], r["kcas"], same, pairs])
     if first is not None:
         r0, design = first
