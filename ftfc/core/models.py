@@ -233,6 +233,31 @@ class LinearModel:
             self.state_units, self.input_units, units, self.trim, self.name, self.dt, self.info,
         )
 
+    @classmethod
+    def from_statespace(cls, sys: Any, name: str = "") -> LinearModel:
+        """A model from a python-control ``StateSpace``: its matrices, labels and sample time.
+
+        Labels are python-control's ``state_labels``, ``input_labels`` and ``output_labels``
+        (``x[0]``, ``u[0]``, ... when it was given none); units ``"-"``. ``dt`` is 0 for a
+        continuous system (python-control's unspecified ``None`` counts as continuous); a
+        discrete one with unspecified sample time (``dt=True``) is a :class:`ModelError`.
+        Nothing here imports python-control: a system passed in already has it loaded.
+        """
+        missing = [k for k in ("A", "B", "C", "D", "dt") if not hasattr(sys, k)]
+        if missing:
+            raise ModelError(f"expected a LinearModel or a python-control StateSpace, got "
+                             f"{type(sys).__name__} (no {', '.join(missing)})")
+        dt = sys.dt
+        if dt is True:
+            raise ModelError("the StateSpace is discrete with an unspecified sample time "
+                             "(dt=True); give it one, e.g. control.ss(A, B, C, D, 0.01)")
+        labels = {k: list(getattr(sys, f"{k}_labels", None) or []) or None
+                  for k in ("state", "input", "output")}
+        return cls(sys.A, sys.B, sys.C, sys.D, labels["state"], labels["input"], labels["output"],
+                   name=name or str(getattr(sys, "name", "") or ""),
+                   dt=0.0 if dt is None else float(dt),
+                   info={"source": "python-control StateSpace"})
+
     # -- storage -------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, Any]:
         """The model as a flat dict of arrays (names and units as string arrays)."""

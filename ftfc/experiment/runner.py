@@ -23,11 +23,12 @@ from ftfc import __version__
 from ftfc.core.settings import AccommodationSettings
 from ftfc.core.actuators import SegmentLayout
 from ftfc.ftc.closed_loop import ClosedLoopDesign, design_closed_loop
-from ftfc.ftc.lqr import StateFeedback, lqr_design, state_feedback
+from ftfc.ftc.lqr import OutputFeedback, lqr_design, output_feedback, state_feedback
 from ftfc.core.errors import ScenarioError
 from ftfc.analysis.metrics import RunMetrics
 from ftfc.core.models import PAPER_K_LQR, PAPER_U, LinearModel, paper_model
-from ftfc.experiment.scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
+from ftfc.experiment.scenarios import (DEG, Scenario, excitation_profile, noise_std, reference_profile,
+                                       tracked_outputs)
 from ftfc.loop.linear import BatchResult, RunSpec, simulate_linear
 
 __all__ = [
@@ -140,19 +141,23 @@ def build_layout(scenario: Scenario, model: LinearModel) -> SegmentLayout:
     return SegmentLayout.uniform(model.input_names, n, list(lag), list(rate), list(limit))
 
 
-def build_controller(scenario: Scenario, model: LinearModel) -> StateFeedback:
-    """The state feedback the scenario asks for (paper eq. 31, a given K, or LQR)."""
+def build_controller(scenario: Scenario, model: LinearModel) -> OutputFeedback:
+    """The controller ``u = u0 + G r - K y`` the scenario asks for: paper eq. (31) or LQR (state
+    gains flown on the outputs), or a given output gain K (inputs x outputs). The tracked and
+    held variables are outputs; tracking ``phi`` alone holds ``beta`` at zero (a coordinated
+    turn) unless ``held_zero`` says otherwise."""
     c = scenario.section("controller")
-    tracked = (c["track"],) if c["track"] else ()
+    tracked = tracked_outputs(scenario)
     held = tuple(c["held_zero"]) if c["held_zero"] is not None else (
-        ("beta",) if c["track"] == "phi" and "beta" in model.state_names else ())
+        ("beta",) if "phi" in tracked and "beta" not in tracked and "beta" in model.output_names
+        else ())
     u0 = c["u0"]
     try:
         if c["gain"] == "paper":
             return state_feedback(model, PAPER_K_LQR, PAPER_U if u0 is None else u0, tracked, held,
                                   source="paper eq. (31), as printed")
         if c["gain"] == "given":
-            return state_feedback(model, np.asarray(c["K"], dtype=float), u0, tracked, held)
+            return output_feedback(model, np.asarray(c["K"], dtype=float), u0, tracked, held)
         Q = c["Q"] if c["Q"] is not None else (DEFAULT_LATERAL_Q if model.n_states == 4 else [1.0] * model.n_states)
         R = c["R"] if c["R"] is not None else (DEFAULT_LATERAL_R if model.n_inputs == 2 else [1.0] * model.n_inputs)
         return lqr_design(model, Q, R, u0, tracked, held)

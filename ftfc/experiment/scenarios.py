@@ -28,12 +28,13 @@ from ftfc.core.errors import ScenarioError
 from ftfc.core.faults import ACTUATOR_KINDS, SENSOR_KINDS, FaultSpec
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
-           "excitation_profile", "noise_std", "SCHEMA"]
+           "excitation_profile", "noise_std", "tracked_outputs", "SCHEMA"]
 
 DEG = math.pi / 180.0
 
 # The schema: section -> key -> (type, default). A default of REQUIRED must be given; None means
-# optional (absent). Types: float, int, str, bool, list (of numbers), dict, "table-list".
+# optional (absent). Types: float, int, str, bool, list (of numbers), dict, "table-list",
+# "names" (a string or a list of strings).
 REQUIRED = object()
 SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     "": {
@@ -53,7 +54,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     },
     "controller": {
         "gain": (str, "lqr"), "K": (list, None), "Q": (list, None), "R": (list, None),
-        "u0": (list, None), "track": (str, None), "held_zero": (list, None),
+        "u0": (list, None), "track": ("names", None), "held_zero": (list, None),
         "reference_tau_s": (float, 0.0),
     },
     "observers": {"poles": (list, [-10.0]), "unknown_input": (str, "none"), "E": (list, None)},
@@ -73,7 +74,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     "sensors": {"noise_std": (dict, None), "noise_std_deg": (dict, None)},
     "turbulence": {"kind": (str, "none"), "severity": (int, 3), "windspeed_20ft_kt": (float, 15.0)},
     "reference": {"kind": (str, REQUIRED), "start_s": (float, 0.0), "amplitude_deg": (float, REQUIRED),
-                  "width_s": (float, 5.0)},
+                  "width_s": (float, 5.0), "variable": (str, None)},
     "excitation": {"channel": (str, REQUIRED), "kind": (str, REQUIRED), "start_s": (float, 0.0),
                    "amplitude_deg": (float, REQUIRED), "width_s": (float, 1.0)},
     "faults": {
@@ -315,6 +316,15 @@ def _typed(origin: str, key: str, value: Any, typ: Any) -> Any:
         if not isinstance(value, dict):
             raise ScenarioError(f"{where} must be a table, got {value!r}")
         return value
+    if typ == "names":
+        items = [value] if isinstance(value, str) else value
+        if (not isinstance(items, list) or not items
+                or not all(isinstance(v, str) and v for v in items)):
+            raise ScenarioError(f"{where} = {value!r} must be a name or a list of names "
+                                "(e.g. \"phi\" or [\"phi\", \"beta\"])")
+        if len(set(items)) != len(items):
+            raise ScenarioError(f"{where} = {value!r} names a variable twice")
+        return value
     raise AssertionError(typ)
 
 
@@ -456,6 +466,16 @@ def _check(raw: dict[str, Any], origin: str) -> None:
         raise ScenarioError(f"{origin}: controller.reference_tau_s must be >= 0 (0 = no filter)")
     if raw["reference"] and ctrl["track"] is None:
         raise ScenarioError(f"{origin}: a [[reference]] profile needs controller.track (e.g. 'phi')")
+    tracked = _names(ctrl["track"])
+    for i, ref in enumerate(raw["reference"]):
+        if ref["variable"] is None:
+            if len(tracked) > 1:
+                raise ScenarioError(f"{origin}: reference[{i + 1}].variable: give which tracked "
+                                    f"output this profile commands, one of {tracked}")
+            ref["variable"] = tracked[0]
+        elif ref["variable"] not in tracked:
+            raise ScenarioError(f"{origin}: reference[{i + 1}].variable = {ref['variable']!r} is "
+                                f"not tracked; controller.track is {tracked}")
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
         raise ScenarioError(f"{origin}: give sensors.noise_std (rad) or noise_std_deg, not both")
 
@@ -517,31 +537,46 @@ def excitation_profile(scenario: Scenario, input_names: Sequence[str]) -> np.nda
     return out
 
 
+def _names(value: str | list[str] | None) -> list[str]:
+    return [] if value is None else [value] if isinstance(value, str) else list(value)
+
+
+def tracked_outputs(scenario: Scenario) -> tuple[str, ...]:
+    """The outputs the controller tracks (``controller.track``), in the order of the reference
+    columns of :func:`reference_profile`; empty when nothing is tracked."""
+    return tuple(_names(scenario.raw["controller"]["track"]))
+
+
 def reference_profile(scenario: Scenario) -> np.ndarray | None:
-    """The tracked reference at every iteration (n_steps, 1) [rad], or None without one.
+    """The references at every iteration (n_steps, q) [rad], one column per tracked output
+    (:func:`tracked_outputs`), or None without a ``[[reference]]``.
 
     ``step``: amplitude from ``start_s`` on; ``pulse``: amplitude for ``width_s``; ``doublet``:
-    +amplitude for ``width_s`` then -amplitude for ``width_s``. Segments add up. With
-    ``controller.reference_tau_s > 0`` the sum passes a first-order command filter (exact for
-    the held samples), as a pilot or an autopilot would shape a bank command.
+    +amplitude for ``width_s`` then -amplitude for ``width_s``. Segments of one ``variable``
+    add up (a tracked output without any is held at 0). With ``controller.reference_tau_s > 0``
+    each column passes a first-order command filter (exact for the held samples), as a pilot or
+    an autopilot would shape a bank command.
     """
     refs = scenario.raw["reference"]
     if not refs:
         return None
+    tracked = tracked_outputs(scenario)
     t = np.arange(scenario.n_steps) * scenario.dt_s
-    out = np.zeros_like(t)
+    out = np.zeros((t.size, len(tracked)))
     for r in refs:
-        out += _shape(t, r["kind"], r["start_s"], r["width_s"], r["amplitude_deg"] * DEG)
+        out[:, tracked.index(r["variable"])] += _shape(t, r["kind"], r["start_s"], r["width_s"],
+                                                       r["amplitude_deg"] * DEG)
     tau = scenario.raw["controller"]["reference_tau_s"]
     if tau > 0:
         alpha = 1.0 - math.exp(-scenario.dt_s / tau)
-        vals = out.tolist()  # Python floats: a plain loop over them is quick enough
-        acc = 0.0
-        for i, v in enumerate(vals):
-            acc += alpha * (v - acc)
-            vals[i] = acc
-        out = np.array(vals)
-    return out[:, None]
+        for j in range(out.shape[1]):
+            vals = out[:, j].tolist()  # Python floats: a plain loop over them is quick enough
+            acc = 0.0
+            for i, v in enumerate(vals):
+                acc += alpha * (v - acc)
+                vals[i] = acc
+            out[:, j] = vals
+    return out
 
 
 def noise_std(scenario: Scenario, output_names: Sequence[str]) -> np.ndarray | None:

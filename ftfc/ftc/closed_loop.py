@@ -17,9 +17,10 @@ import numpy as np
 from ftfc.core.settings import AccommodationSettings
 from ftfc.core.actuators import SegmentLayout
 from ftfc.core.settings import EvaluationSettings
+from ftfc.core.errors import DesignError
 from ftfc.core.models import LinearModel, save_arrays
 from ftfc.fdi.banks import ObserverBank, StackedObservers, actuator_bank, sensor_bank, stack_observers
-from ftfc.ftc.lqr import StateFeedback
+from ftfc.ftc.lqr import OutputFeedback
 from ftfc.fdi.signature import SignatureTable, fault_signature
 
 __all__ = ["ClosedLoopDesign", "design_closed_loop", "export_design"]
@@ -33,7 +34,8 @@ class ClosedLoopDesign:
     ----------
     model : LinearModel
         The model everything was designed on (deviations from its trim point).
-    controller : StateFeedback
+    controller : OutputFeedback
+        ``u = u0 + G r - K y`` on the used measurements.
     sensor_bank, actuator_bank : ObserverBank
     signature : SignatureTable
     observers : StackedObservers
@@ -46,7 +48,7 @@ class ClosedLoopDesign:
     """
 
     model: LinearModel
-    controller: StateFeedback
+    controller: OutputFeedback
     sensor_bank: ObserverBank
     actuator_bank: ObserverBank
     signature: SignatureTable
@@ -59,7 +61,7 @@ class ClosedLoopDesign:
 
 def design_closed_loop(
     model: LinearModel,
-    controller: StateFeedback,
+    controller: OutputFeedback,
     poles: Sequence[complex] | float,
     thresholds: Mapping[str, float] | Mapping[str, Sequence[float] | float],
     layout: SegmentLayout,
@@ -72,9 +74,11 @@ def design_closed_loop(
 
     Parameters
     ----------
-    model : LinearModel
-        Continuous-time model; one sensor per output, one channel per input.
-    controller : StateFeedback
+    model : LinearModel or control.StateSpace
+        Continuous-time model; one sensor per output, one channel per input. A python-control
+        system is taken with its labels (:meth:`LinearModel.from_statespace`).
+    controller : OutputFeedback
+        Designed on the same model (its K is inputs x outputs).
     poles : complex or sequence
         Observer poles [1/s] for every observer of both banks (eq. 32).
     thresholds : mapping
@@ -96,6 +100,12 @@ def design_closed_loop(
     info : dict
         The bank design infos, the signature table, isolability, the controller's poles.
     """
+    if not isinstance(model, LinearModel):
+        model = LinearModel.from_statespace(model)
+    if controller.K.shape != (model.n_inputs, model.n_outputs):
+        raise DesignError(f"the controller's K is {controller.K.shape}, the model has "
+                          f"{model.n_inputs} inputs and {model.n_outputs} outputs; design the "
+                          "controller on this model")
     sb, sinfo = sensor_bank(model, poles, E)
     ab, ainfo = actuator_bank(model, poles, E)
     sig = fault_signature([sb, ab])
@@ -116,6 +126,7 @@ def design_closed_loop(
         "actuator_bank": ainfo.as_dict(),
         "signature": sig.as_dict(),
         "not_isolable": [list(p) for p in sig.not_isolable_pairs()],
+        # eig(A - B K C): the loop flown on the measurements
         "controller_closed_loop_poles": [[float(p.real), float(p.imag)]
                                          for p in controller.closed_loop_poles],
         "controller": dict(controller.info),
