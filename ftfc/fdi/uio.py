@@ -37,10 +37,9 @@ sample time are read from it; python-control is not imported by this module).
 
 from __future__ import annotations
 
+import sys
 from collections import Counter
 from dataclasses import dataclass, field
-
-import sys
 
 import numpy as np
 import scipy.linalg
@@ -97,8 +96,8 @@ def decoupling_gain(C: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, float]:
     r = _rank(CE, np.linalg.norm(C, 2) * np.linalg.norm(E, 2))
     if r == 0:
         return np.zeros((n, p)), float("inf")
-    # E V S^-1 U^T, multiplied in this order: E V first keeps (C E)^+ C E = I on range(E)
-    # exact to round-off (measured 1e-16 against 1e-9 for E @ pinv(C E) at cond 1e8)
+    # E V S^-1 U^T, multiplied in this order: E V first keeps H C E = E to round-off (measured
+    # 4e-16 against 1e-9 for E @ pinv(C E) with C = I and an E of condition number 1e8)
     H = ((E @ Vt[:r].T) / s[:r]) @ U[:, :r].T
     return H, float(s[0] / s[r - 1])
 
@@ -224,7 +223,7 @@ def _spread_poles(poles: np.ndarray, max_mult: int, dt: float) -> tuple[np.ndarr
     F). Extra copies of a real pole ``s`` go to ``s (1 + 0.05 k)``, k = 1, 2, ... (in discrete
     time the radius is scaled by ``1 - 0.05 k``), i.e. 5 % faster each: close to what was asked,
     well conditioned, and said in the info notes. A pole at 0 cannot be scaled: extra copies of
-    a deadbeat pole (discrete z = 0) go to the radius ``0.05 k`` (a time constant below
+    a deadbeat pole (discrete z = 0) go to the radius ``0.05 k`` (z = 0.05: a time constant of
     ``dt / 3``, still nearly deadbeat); in continuous time s = 0 is not stable and its copies
     go to ``-0.05 k``, where the stability check refuses the design's other copies anyway.
     """
@@ -425,8 +424,8 @@ def design_uio(
             "fewer inputs"
         )
     if rank_E < E.shape[1]:
-        # Dependent columns of E make (CE)^T CE singular; the decoupling condition (15) depends
-        # only on the column space of E, so use an orthonormal basis of it.
+        # The decoupling condition (15) depends only on the column space of E: use an
+        # orthonormal basis of it (the info then counts the independent unknown inputs).
         E = scipy.linalg.orth(E, rcond=RANK_RTOL) if rank_E else np.zeros((n, 0))
         notes.append(f"E has dependent columns; used an orthonormal basis of rank {rank_E}")
 
