@@ -97,7 +97,7 @@ def decoupling_gain(C: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, float]:
     if r == 0:
         return np.zeros((n, p)), float("inf")
     # E V S^-1 U^T, multiplied in this order: E V first keeps H C E = E to round-off (measured
-    # 4e-16 against 1e-9 for E @ pinv(C E) with C = I and an E of condition number 1e8)
+    # 4e-17 to 7e-16 against 2e-10 to 2e-9 for E @ pinv(C E), C = I, cond(E) = 1e8, seeds 0-4)
     H = ((E @ Vt[:r].T) / s[:r]) @ U[:, :r].T
     return H, float(s[0] / s[r - 1])
 
