@@ -71,6 +71,15 @@ def test_scalar_tracking_feedforward_on_an_output():
     np.testing.assert_allclose(_steady_outputs(m, ctrl, np.array([0.7])), [0.7], rtol=1e-12)
 
 
+def test_discrete_tracking_feedforward_is_the_discrete_steady_state():
+    # x[k+1] = a x[k] + b u[k], y = c x: the steady state is x = a x + b u (not 0 = a x + b u),
+    # so x_s = r / c and u_s = (1 - a) r / (b c).
+    a, b, c = 0.9, 0.5, 2.0
+    m = LinearModel([[a]], [[b]], [[c]], output_names=["y"], dt=0.1)
+    Nx, Nu = tracking_feedforward(m, ["y"])
+    np.testing.assert_allclose([Nx[0, 0], Nu[0, 0]], [1.0 / c, (1.0 - a) / (b * c)], rtol=1e-12)
+
+
 # ---------------------------------------------------------------------- the issue's counter-example
 def _issue_model():
     """Issue 12's counter-example: the paper's A and B (eq. 30), the bank-angle sensor reading
@@ -221,3 +230,18 @@ def test_design_functions_take_a_python_control_statespace():
     assert np.all(np.abs(cd.closed_loop_poles) < 1)
     Kd, _, _ = control.dlqr(d.A, d.B, np.eye(4), np.eye(2))
     np.testing.assert_allclose(cd.K, Kd, atol=1e-12)
+
+
+def test_statespace_conversion_keeps_labels_and_refuses_what_it_cannot_take():
+    control = pytest.importorskip("control")
+    from ftfc.core.errors import ModelError
+
+    sys_ = control.ss(PAPER_A, PAPER_B, np.eye(4), 0, states=list(LATERAL_STATES),
+                      inputs=list(LATERAL_INPUTS), outputs=list(LATERAL_STATES))
+    m = LinearModel.from_statespace(sys_)
+    assert m.state_names == LATERAL_STATES and m.input_names == LATERAL_INPUTS and m.dt == 0.0
+    np.testing.assert_array_equal(m.A, PAPER_A)
+    with pytest.raises(ModelError, match="unspecified sample time"):
+        LinearModel.from_statespace(control.ss(PAPER_A, PAPER_B, np.eye(4), 0, True))
+    with pytest.raises(ModelError, match="expected a LinearModel or a python-control StateSpace"):
+        lqr_design((PAPER_A, PAPER_B), [1.0] * 4, [1.0] * 2)
