@@ -20,7 +20,16 @@ actuator
 ``float``    ``0`` (no output; a floating or disengaged segment) unused
 ``loe``      ``k v``                                             k, effectiveness left [-]
 ``hardover`` runs to its stop and stays: ``+-limit``             sign (-1 or +1; 0 = +1)
+engine
+``out``      thrust lost (fuel cut off, no relight)              unused
+``stuck``    throttle ignored, held where it was at onset        unused
 =========  ====================================================  ==========================
+
+Engine faults (target ``"engine"``, component ``"engine_1"`` .. ``"engine_<n>"``, numbered from
+the left wing tip) act on the nonlinear plant only: the autothrottle drives the remaining
+engines, the asymmetric thrust makes the rudder work. They are not rows of the signature table
+(the banks watch sensors and control surfaces; a failed engine is, for them, an unknown yaw
+moment), and the vectorised classes below carry none.
 """
 
 from __future__ import annotations
@@ -35,6 +44,8 @@ __all__ = [
     "FaultSpec",
     "SENSOR_KINDS",
     "ACTUATOR_KINDS",
+    "ENGINE_KINDS",
+    "FAULT_TARGETS",
     "SensorFaults",
     "ActuatorFaults",
     "KIND_CODES",
@@ -42,6 +53,9 @@ __all__ = [
 
 SENSOR_KINDS = ("bias", "drift", "stuck", "noise")
 ACTUATOR_KINDS = ("bias", "stuck", "float", "loe", "hardover")
+ENGINE_KINDS = ("out", "stuck")
+#: Fault targets and the kinds each takes.
+FAULT_TARGETS = {"sensor": SENSOR_KINDS, "actuator": ACTUATOR_KINDS, "engine": ENGINE_KINDS}
 #: Integer codes of the kinds in the vectorised run-time arrays (0 = no fault).
 KIND_CODES = {"none": 0, "bias": 1, "drift": 2, "stuck": 3, "noise": 4, "float": 5, "loe": 6,
               "hardover": 7}
@@ -53,11 +67,12 @@ class FaultSpec:
 
     Parameters
     ----------
-    target : {"sensor", "actuator"}
+    target : {"sensor", "actuator", "engine"}
     component : str
-        The measured variable (``"beta"``) or the input channel (``"aileron"``).
+        The measured variable (``"beta"``), the input channel (``"aileron"``) or the engine
+        (``"engine_1"``, counted from 1).
     kind : str
-        One of :data:`SENSOR_KINDS` or :data:`ACTUATOR_KINDS`.
+        One of :data:`SENSOR_KINDS`, :data:`ACTUATOR_KINDS` or :data:`ENGINE_KINDS`.
     onset_s : float
         Onset time [s] from the start of the run.
     magnitude : float
@@ -74,9 +89,16 @@ class FaultSpec:
     segment: int = 0
 
     def __post_init__(self) -> None:
-        if self.target not in ("sensor", "actuator"):
-            raise ScenarioError(f"fault target {self.target!r} is neither 'sensor' nor 'actuator'")
-        kinds = SENSOR_KINDS if self.target == "sensor" else ACTUATOR_KINDS
+        if self.target not in FAULT_TARGETS:
+            raise ScenarioError(f"fault target {self.target!r} is unknown; use one of "
+                                f"{list(FAULT_TARGETS)}")
+        kinds = FAULT_TARGETS[self.target]
+        if self.target == "engine":
+            c = self.component
+            num = c[len("engine_"):] if isinstance(c, str) and c.startswith("engine_") else ""
+            if not (num.isdigit() and int(num) >= 1 and num == str(int(num))):
+                raise ScenarioError(f"engine fault component {c!r} must be 'engine_1', "
+                                    "'engine_2', ... (counted from the left wing tip)")
         if self.kind not in kinds:
             raise ScenarioError(f"{self.target} fault kind {self.kind!r} unknown; use one of {kinds}")
         if not np.isfinite(self.onset_s) or self.onset_s < 0:
@@ -91,6 +113,13 @@ class FaultSpec:
             raise ScenarioError("a noise fault needs a positive standard deviation as magnitude")
         if self.segment < 0:
             raise ScenarioError(f"actuator segment {self.segment + 1} must be counted from 1")
+
+    @property
+    def engine_index(self) -> int:
+        """Engine faults: the engine, counted from 0 (``engine_1`` is 0)."""
+        if self.target != "engine":
+            raise ScenarioError(f"{self.name} is not an engine fault")
+        return int(self.component[len("engine_"):]) - 1
 
     @property
     def name(self) -> str:

@@ -212,6 +212,11 @@ class LongitudinalProfile:
         return {"altitude_ft": h, "hdot_fps": hd, "kcas": v, "kcas_rate_kt_s": vd}
 
     @property
+    def lowest_altitude_ft(self) -> float:
+        """The lowest altitude the reference reaches [ft] (the start or a target)."""
+        return min([self.altitude_ft] + [sg.x1 for sg in self._segments[0]])
+
+    @property
     def is_level(self) -> bool:
         """True without any manoeuvre (the references stay at the trim point)."""
         return not self.manoeuvres

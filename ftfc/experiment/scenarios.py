@@ -25,10 +25,11 @@ from typing import Any
 import numpy as np
 
 from ftfc.core.errors import ScenarioError
-from ftfc.core.faults import ACTUATOR_KINDS, SENSOR_KINDS, FaultSpec
+from ftfc.core.faults import FAULT_TARGETS, FaultSpec
+from ftfc.core.manoeuvres import LongitudinalProfile, Manoeuvre, plan_profile
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
-           "excitation_profile", "noise_std", "SCHEMA"]
+           "excitation_profile", "noise_std", "manoeuvres", "longitudinal_profile", "SCHEMA"]
 
 DEG = math.pi / 180.0
 
@@ -76,13 +77,18 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
                   "width_s": (float, 5.0)},
     "excitation": {"channel": (str, REQUIRED), "kind": (str, REQUIRED), "start_s": (float, 0.0),
                    "amplitude_deg": (float, REQUIRED), "width_s": (float, 1.0)},
+    # a change of the longitudinal reference (ftfc.core.manoeuvres): kind "altitude" takes
+    # target_ft and rate_ft_min, kind "airspeed" target_kcas and rate_kt_s
+    "manoeuvre": {"kind": (str, REQUIRED), "start_s": (float, REQUIRED), "target_ft": (float, None),
+                  "rate_ft_min": (float, None), "target_kcas": (float, None),
+                  "rate_kt_s": (float, None), "transition_s": (float, 10.0)},
     "faults": {
         "target": (str, REQUIRED), "component": (str, REQUIRED), "kind": (str, REQUIRED),
         "onset_s": (float, None), "onset_step": (int, None), "magnitude": (float, 0.0),
         "magnitude_deg": (float, None), "segment": (int, 1), "note": (str, ""),
     },
 }
-TABLE_LISTS = ("reference", "excitation", "faults")
+TABLE_LISTS = ("reference", "excitation", "manoeuvre", "faults")
 MODES = ("linear", "jsbsim")
 SOURCES = ("paper", "matrices", "jsbsim")
 
@@ -458,6 +464,63 @@ def _check(raw: dict[str, Any], origin: str) -> None:
         raise ScenarioError(f"{origin}: a [[reference]] profile needs controller.track (e.g. 'phi')")
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
         raise ScenarioError(f"{origin}: give sensors.noise_std (rad) or noise_std_deg, not both")
+    _manoeuvres(raw, origin)
+
+
+#: Keys of each manoeuvre kind: (target, rate, factor from the file's rate unit to per second).
+_MANOEUVRE_KEYS = {"altitude": ("target_ft", "rate_ft_min", 1.0 / 60.0),
+                   "airspeed": ("target_kcas", "rate_kt_s", 1.0)}
+
+
+def _manoeuvres(raw: Mapping[str, Any], origin: str) -> tuple[Manoeuvre, ...]:
+    """The ``[[manoeuvre]]`` tables as :class:`Manoeuvre`, planned from the trim (which checks
+    their order); a one-line :class:`ScenarioError` naming the table and the key otherwise."""
+    out = []
+    duration = raw["simulation"]["duration_s"]
+    for i, m in enumerate(raw["manoeuvre"], start=1):
+        where = f"{origin}: manoeuvre[{i}]"
+        keys = _MANOEUVRE_KEYS.get(m["kind"])
+        if keys is None:
+            raise ScenarioError(f"{where}.kind = {m['kind']!r}; use one of {sorted(_MANOEUVRE_KEYS)}")
+        target, rate, per_s = keys
+        for other, (t2, r2, _) in _MANOEUVRE_KEYS.items():
+            if other != m["kind"]:
+                for key in (t2, r2):
+                    if m[key] is not None:
+                        raise ScenarioError(f"{where}.{key} belongs to kind = {other!r}; a "
+                                            f"{m['kind']} manoeuvre takes {target} and {rate}")
+        for key in (target, rate):
+            if m[key] is None:
+                raise ScenarioError(f"{where} (kind = {m['kind']!r}) needs {key}")
+        if m["start_s"] >= duration:
+            raise ScenarioError(f"{where}.start_s = {m['start_s']:g} is not before the end of the "
+                                f"run ({duration:g} s)")
+        if m["kind"] == "altitude" and raw["flight"]["gamma_deg"] != 0.0:
+            raise ScenarioError(f"{where}: an altitude manoeuvre starts from level trimmed flight; "
+                                "set flight.gamma_deg = 0 (the manoeuvre gives the climb or descent)")
+        try:
+            out.append(Manoeuvre(m["kind"], m["start_s"], m[target], m[rate] * per_s,
+                                 m["transition_s"]))
+        except ScenarioError as exc:
+            raise ScenarioError(f"{where}.{exc}") from None
+    try:
+        plan_profile(out, raw["flight"]["altitude_ft"], raw["flight"]["kcas"])
+    except ScenarioError as exc:
+        raise ScenarioError(f"{origin}: {exc}") from None
+    return tuple(out)
+
+
+def manoeuvres(scenario: Scenario) -> tuple[Manoeuvre, ...]:
+    """The scenario's ``[[manoeuvre]]`` tables as :class:`ftfc.core.manoeuvres.Manoeuvre`, in
+    file order (rates per second: ft/s, kt/s)."""
+    return _manoeuvres(scenario.raw, scenario.path)
+
+
+def longitudinal_profile(scenario: Scenario) -> LongitudinalProfile:
+    """The altitude and airspeed references the JSBSim plant's hold follows, from the trim at
+    ``[flight]`` through the manoeuvres (without any, the trim point held)."""
+    f = scenario.raw["flight"]
+    return plan_profile(manoeuvres(scenario), f["altitude_ft"], f["kcas"])
 
 
 def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
@@ -468,11 +531,13 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
     if onset >= raw["simulation"]["duration_s"]:
         raise ScenarioError(f"{where}: onset {onset} s is not before the end of the run "
                             f"({raw['simulation']['duration_s']} s)")
-    kinds = SENSOR_KINDS if f["target"] == "sensor" else ACTUATOR_KINDS
-    if f["target"] not in ("sensor", "actuator"):
-        raise ScenarioError(f"{where}: target = {f['target']!r}; use 'sensor' or 'actuator'")
+    if f["target"] not in FAULT_TARGETS:
+        raise ScenarioError(f"{where}: target = {f['target']!r}; use one of {list(FAULT_TARGETS)}")
+    kinds = FAULT_TARGETS[f["target"]]
     if f["kind"] not in kinds:
         raise ScenarioError(f"{where}: {f['target']} fault kind {f['kind']!r}; use one of {kinds}")
+    if f["target"] == "engine":
+        _check_engine_fault(raw, f, where)
     mag = f["magnitude"]
     if f["magnitude_deg"] is not None:
         if f["kind"] == "loe":
@@ -485,6 +550,26 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
                          f["segment"] - 1)
     except ScenarioError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
+
+
+def _check_engine_fault(raw: Mapping[str, Any], f: Mapping[str, Any], where: str) -> None:
+    if raw["mode"] != "jsbsim":
+        raise ScenarioError(f"{where}: an engine fault needs mode = 'jsbsim' (the linear model has "
+                            "no engines)")
+    if f["segment"] != 1 or f["magnitude"] != 0.0 or f["magnitude_deg"] is not None:
+        raise ScenarioError(f"{where}: an engine fault takes no segment or magnitude (kind 'out' "
+                            "loses the thrust, 'stuck' holds the throttle at onset)")
+    from ftfc.plant.jsbsim.aircraft import stock_engine_count
+
+    n = stock_engine_count()
+    c = f["component"]
+    if c not in {f"engine_{k}" for k in range(1, n + 1)}:
+        raise ScenarioError(f"{where}: component = {c!r}; the B747 has engine_1 .. engine_{n} "
+                            "(from the left wing tip: 1 and 4 outboard)")
+    if f["onset_s"] is not None and f["onset_s"] <= 0 or f["onset_step"] is not None \
+            and f["onset_step"] < 1:
+        raise ScenarioError(f"{where}: an engine fault needs an onset after the start (JSBSim "
+                            "undoes a cut-off made before the first step after the trim)")
 
 
 def _shape(t: np.ndarray, kind: str, t0: float, w: float, a: float) -> np.ndarray:

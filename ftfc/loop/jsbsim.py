@@ -23,7 +23,8 @@ import numpy as np
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.core.errors import ScenarioError
 from ftfc.core.faults import FaultSpec
-from ftfc.experiment.scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
+from ftfc.experiment.scenarios import (DEG, Scenario, excitation_profile, manoeuvres, noise_std,
+                                       reference_profile)
 from ftfc.loop.linear import BatchResult, draw_noise, fault_arrays, RunSpec
 
 __all__ = ["run_jsbsim_scenario", "fly_jsbsim", "KT_TO_FPS"]
@@ -43,12 +44,14 @@ def _plant(scenario: Scenario, design: ClosedLoopDesign):
     t = scenario.section("turbulence")
     turb = Turbulence(t["kind"], t["severity"], t["windspeed_20ft_kt"] * KT_TO_FPS)
     return JsbsimPlant(aircraft, flight_condition(scenario), dt_s=1.0 / 120.0, seed=scenario.seed,
-                       turbulence=turb)
+                       turbulence=turb, manoeuvres=manoeuvres(scenario))
 
 
 def _inject(plant, fault: FaultSpec) -> None:
     kind = fault.kind
-    if kind == "hardover":
+    if fault.target == "engine":
+        plant.inject_engine_fault(fault.engine_index, kind)
+    elif kind == "hardover":
         plant.inject_actuator_fault(fault.component, fault.segment, "hardover",
                                     -1.0 if fault.magnitude < 0 else 1.0)
     elif kind in ("loe", "bias"):
@@ -80,7 +83,8 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
     div = int(sim["rate_divisor"])
     N, dt = scenario.n_steps, design.dt
     plant = plant if plant is not None else _plant(scenario, design)
-    s_faults, _ = fault_arrays([RunSpec(scenario.seed, fault)], model, design, dt, N)
+    fdi_fault = fault if fault is not None and fault.target != "engine" else None
+    s_faults, _ = fault_arrays([RunSpec(scenario.seed, fdi_fault)], model, design, dt, N)
     std = noise_std(scenario, model.output_names)
     noise = None
     if std is not None and np.any(std):
@@ -89,7 +93,7 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
     ref = reference_profile(scenario)
     exc = excitation_profile(scenario, model.input_names)
     onset = N if fault is None else int(round(fault.onset_s / dt))
-    act_fault = fault if fault is not None and fault.target == "actuator" else None
+    act_fault = fault if fault is not None and fault.target in ("actuator", "engine") else None
     s_fault = None
     if fault is not None and fault.target == "sensor":
         s_fault = (model.index("output", fault.component), fault.kind, float(fault.magnitude),
@@ -97,7 +101,7 @@ def fly_jsbsim(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | 
     x_abs = [0.0] * 4
     plant.lateral_state(x_abs)
     x_trim = tuple(x_abs)
-    h0 = plant.altitude_ft
+    h0 = min(plant.altitude_ft, plant.profile.lowest_altitude_ft)  # a descent is no loss
     max_bank = sim["max_bank_deg"] * DEG
     max_loss = sim["max_altitude_loss_ft"]
     run = KernelRun(design, N, x_trim, noise=noise, reference=ref, excitation=exc,

@@ -67,7 +67,8 @@ __all__ = [
     "RUDDER_CMD_NORM", "YAW_TRIM_CMD_NORM", "LEFT_AILERON_POS", "RIGHT_AILERON_POS",
     "RUDDER_POS", "ELEVATOR_POS", "FLAP_CMD_NORM", "FLAP_POS_DEG", "SPEEDBRAKE_CMD_NORM",
     "SPEEDBRAKE_POS_NORM", "GEAR_CMD_NORM", "GEAR_POS_NORM", "GEAR_WOW", "SET_RUNNING",
-    "THROTTLE_CMD", "N_ENGINES_MAX",
+    "THROTTLE_CMD", "N_ENGINES_MAX", "THROTTLE_POS", "ENGINE_THRUST", "ENGINE_N1", "ENGINE_N2",
+    "ENGINE_FUEL_FLOW", "ENGINE_RUNNING", "ACTIVE_ENGINE", "CUTOFF_CMD",
     "TURB_TYPE", "TURB_SEVERITY", "TURB_WINDSPEED_20FT", "TURB_GUST_NED",
     "FTFC_AILERON_CMD", "FTFC_RUDDER_CMD", "FTFC_ELEVATOR_CMD", "FTFC_YAW_DAMPER_ENGAGE",
     "FTFC_CHANNEL_STOCK", "FTFC_CHANNEL_CMD", "FTFC_CHANNEL_EFFECTIVE",
@@ -194,6 +195,24 @@ GEAR_WOW = PropTemplate("gear/unit[{k}]/WOW", "-", "weight on wheels of gear uni
 SET_RUNNING = Prop("propulsion/set-running", "-", "-1 starts all engines")
 THROTTLE_CMD = PropTemplate("fcs/throttle-cmd-norm[{k}]", "-", "throttle command of engine k, 0..1")
 N_ENGINES_MAX = 16
+# engines (measured on the B747's four GE CF6-80C2 turbines, jsbsim 1.3.3; see plant.py): the
+# FCS copies each throttle command to its position every frame (no FCS component needed), the
+# steady thrust is idle + (max - idle) * throttle^2, reached through the N2 spool (about 4 s
+# from 0.6 to 0.9). Engine k is engine_<k+1> in scenario files, numbered from the left wing tip.
+THROTTLE_POS = PropTemplate("fcs/throttle-pos-norm[{k}]", "-", "throttle position engine k reads")
+ENGINE_THRUST = PropTemplate("propulsion/engine[{k}]/thrust-lbs", "lbf", "thrust of engine k")
+ENGINE_N1 = PropTemplate("propulsion/engine[{k}]/n1", "%", "fan speed of engine k")
+ENGINE_N2 = PropTemplate("propulsion/engine[{k}]/n2", "%", "core speed of engine k")
+ENGINE_FUEL_FLOW = PropTemplate("propulsion/engine[{k}]/fuel-flow-rate-pps", "lbm/s",
+                                "fuel flow of engine k")
+ENGINE_RUNNING = PropTemplate("propulsion/engine[{k}]/set-running", "-",
+                              "reads 1 while engine k runs; writing 0 in flight only skips one "
+                              "frame of thrust (it relights: qbar > 30 psf and N2 > 15 %)")
+ACTIVE_ENGINE = Prop("propulsion/active_engine", "-",
+                     "engine the cutoff and starter commands act on; -1 (default) all of them")
+CUTOFF_CMD = Prop("propulsion/cutoff_cmd", "-",
+                  "1 shuts the fuel of the active engine(s) off: thrust 0 from the next frame, "
+                  "no relight; ignored before the first frame after a trim (JSBSim clears it)")
 # turbulence (atmosphere/turb-type: 0 none, 1 standard, 2 Culp, 3 Milspec, 4 Tustin)
 TURB_TYPE = Prop("atmosphere/turb-type", "-", "turbulence model")
 TURB_SEVERITY = Prop("atmosphere/turbulence/milspec/severity", "-", "3 light, 4 moderate, 6 severe")

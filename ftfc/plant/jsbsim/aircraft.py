@@ -33,6 +33,7 @@ to 0 below 3 psf of dynamic pressure), clipped to +/-0.2, added to the normalise
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -56,6 +57,7 @@ __all__ = [
     "manifest",
     "manifest_path",
     "load_stock",
+    "stock_engine_count",
 ]
 
 #: Lateral channels realised by redundant segments.
@@ -226,6 +228,21 @@ def load_stock(model: str = "B747") -> Any:
         raise AircraftError(f"JSBSim could not load the stock aircraft {model!r}: "
                             f"{' | '.join(msgs[-3:]) or 'no message'}; check the jsbsim installation")
     return fdm
+
+
+@functools.lru_cache(maxsize=4)
+def stock_engine_count(model: str = "B747") -> int:
+    """Number of engines of the installed stock aircraft (its ``<propulsion>``), 4 for the
+    B747; our FCS leaves the engines alone (JSBSim copies each ``fcs/throttle-cmd-norm[k]`` to
+    the engine's throttle position by itself), so the composed aircraft has the same."""
+    path = jsb.stock_aircraft_xml(model)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise AircraftError(f"cannot read the installed stock aircraft {path}: {exc}; "
+                            "check the jsbsim installation") from None
+    prop = re.search(r"<propulsion\b.*?</propulsion>", text, re.S)
+    return len(re.findall(r"<engine\b", prop.group(0))) if prop else 0
 
 
 # -- composition -----------------------------------------------------------------------------

@@ -33,10 +33,13 @@ from ftfc.core.errors import SimulationError
 from ftfc.plant.jsbsim.trim import FlightCondition, TrimPoint, trim
 from ftfc.core.manoeuvres import LongitudinalProfile, Manoeuvre, plan_profile
 
-__all__ = ["Turbulence", "HoldGains", "LongitudinalHold", "JsbsimPlant", "FAULT_KINDS"]
+__all__ = ["Turbulence", "HoldGains", "LongitudinalHold", "JsbsimPlant", "FAULT_KINDS",
+           "ENGINE_FAULT_KINDS"]
 
 #: Actuator fault kinds of :meth:`JsbsimPlant.inject_actuator_fault`.
 FAULT_KINDS = ("stuck", "float", "hardover", "loe", "bias")
+#: Engine fault kinds of :meth:`JsbsimPlant.inject_engine_fault`.
+ENGINE_FAULT_KINDS = ("out", "stuck")
 _TURB_TYPES = {"none": 0, "milspec": 3, "tustin": 4}
 _MAX_SEED = 2**31 - 3
 
@@ -87,10 +90,19 @@ class HoldGains:
     the attitude loop holds a flight path and a speed change does not become an altitude error
     (with the trim attitude instead, a deceleration 300 -> 200 KCAS at 1 kt/s lost 1,040 ft).
 
+    Pitch gains are scheduled on dynamic pressure (x ``qbar_ref_psf / qbar``, at most
+    ``schedule_max``), the elevator power scaling with it; the pitch integrator stops while the
+    elevator is at a stop.
+
     Autothrottle (thrust fraction ``u``, ``throttle = sqrt(u)``)::
 
         u = throttle_trim^2 + k_v e_v + k_vi int(e_v) + k_vdot vdot_ref + k_gamma gamma_ff
-        e_v = kcas_ref - kcas [kt],  vdot_ref [kt/s]
+        e_v = kcas_ref - kcas_f [kt],  vdot_ref [kt/s]
+
+    ``kcas_f`` is the calibrated airspeed through a complementary filter: low-passed over
+    ``kcas_tau_s``, with the inertial acceleration ``udot`` (x KCAS/TAS) filling in the fast
+    part, so gusts do not drive the throttle but a real speed change does without lag (in light
+    turbulence the throttle moved 0.17 RMS on the raw airspeed, 0.05 filtered).
 
     JSBSim's turbine gives a steady thrust idle + (max - idle) throttle^2, so ``u`` is linear in
     thrust. The feedforwards put the thrust of the reference's acceleration and climb angle in
@@ -109,6 +121,7 @@ class HoldGains:
     k_hdot: float = 5.0e-3          # rad/(ft/s)
     theta_cmd_limit: float = 0.1    # rad of flight-path command about the trim's
     alpha_tau_s: float = 1.0        # s
+    kcas_tau_s: float = 5.0         # s
     k_v: float = 0.12               # 1/kt
     k_vi: float = 0.008             # 1/(kt s)
     k_vdot: float = 0.18            # 1/(kt/s)
@@ -122,7 +135,7 @@ class HoldGains:
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise SimulationError(f"hold gain {f.name}={v!r} must be a finite number >= 0")
-        for name in ("alpha_tau_s", "qbar_ref_psf", "schedule_max"):
+        for name in ("alpha_tau_s", "kcas_tau_s", "qbar_ref_psf", "schedule_max"):
             if getattr(self, name) <= 0:
                 raise SimulationError(f"hold gain {name}={getattr(self, name)!r} must be positive")
 
@@ -162,7 +175,7 @@ class LongitudinalHold:
         g = lambda p: jsb.getter(fdm, p)  # noqa: E731
         self._h, self._hdot, self._vc = g(jsb.ALTITUDE), g(jsb.HDOT), g(jsb.VC)
         self._theta, self._q, self._vt, self._alpha = g(jsb.THETA), g(jsb.Q), g(jsb.VT), g(jsb.ALPHA)
-        self._qbar = g(jsb.QBAR)
+        self._qbar, self._udot = g(jsb.QBAR), g(jsb.UDOT)
         self._de = jsb.setter(fdm, jsb.FTFC_ELEVATOR_CMD)
         self._sb = jsb.setter(fdm, jsb.SPEEDBRAKE_CMD_NORM)
         thr = [jsb.THROTTLE_CMD.format(k=k) for k in range(jsb.N_ENGINES_MAX)]
@@ -221,6 +234,7 @@ class LongitudinalHold:
         k_v, k_vi, k_vdot, k_gamma = k.k_v, k.k_vi, k.k_vdot, k.k_gamma
         qbar_0, sch_max = k.qbar_ref_psf, k.schedule_max
         a_f = 1.0 - math.exp(-dt / k.alpha_tau_s)
+        a_v = 1.0 - math.exp(-dt / k.kcas_tau_s)
         de_lo, de_hi = self.elevator_range_rad
         # The autothrottle commands u = throttle^2: the steady thrust of JSBSim's turbine is
         # idle + (max - idle) * throttle^2 (FGTurbine::Run via N2), so the loop is linear in
@@ -229,6 +243,7 @@ class LongitudinalHold:
         inv_u_sb = 1.0 / k.u_speedbrake if k.u_speedbrake > 0 else 0.0
         get_h, get_hdot, get_vc, get_vt = self._h, self._hdot, self._vc, self._vt
         get_theta, get_q, get_alpha, get_qbar = self._theta, self._q, self._alpha, self._qbar
+        get_udot = self._udot
         set_de, set_thr, set_sb = self._de, self._set_thr, self._sb
         R = self._ref
         n = len(R)
@@ -236,18 +251,19 @@ class LongitudinalHold:
         i = 0
         h_r, hd_r, v_r, vd_r = R[0]
         int_h = int_v = int_th = de = sb = 0.0
-        alpha_f, thr = self.alpha_trim, self.thr_ref
+        alpha_f, thr, vc_f = self.alpha_trim, self.thr_ref, self.profile.kcas
 
         def step() -> None:
             """One update of elevator, throttle and speedbrake from the current state."""
-            nonlocal i, h_r, hd_r, v_r, vd_r, alpha_f, int_h, int_v, int_th, de, thr, sb
+            nonlocal i, h_r, hd_r, v_r, vd_r, alpha_f, vc_f, int_h, int_v, int_th, de, thr, sb
             if i < n:
                 h_r, hd_r, v_r, vd_r = R[i]
                 i += 1
             # pitch: flight-path command from the altitude error, then the attitude loop
             alpha_f += a_f * (get_alpha() - alpha_f)
             e_h = h_r - get_h()
-            gamma_ff = hd_r / get_vt()
+            inv_vt = 1.0 / get_vt()
+            gamma_ff = hd_r * inv_vt
             raw = gamma_ff + k_h * e_h + k_hi * int_h + k_hdot * (hd_r - get_hdot())
             dth = lim if raw > lim else -lim if raw < -lim else raw
             if dth == raw:
@@ -263,7 +279,9 @@ class LongitudinalHold:
                 de = de_hi if de >= de_hi else de_lo
             set_de(de)
             # autothrottle, and the speedbrake for what idle cannot do
-            e_v = v_r - get_vc()
+            vc = get_vc()
+            vc_f += a_v * (vc - vc_f) + vc * inv_vt * get_udot() * dt
+            e_v = v_r - vc_f
             u = u_ref + k_v * e_v + k_vi * int_v + k_vdot * vd_r + k_gamma * gamma_ff
             if u > 0.0:
                 if u < 1.0:
@@ -366,6 +384,8 @@ class JsbsimPlant:
         self._set_ail, self._set_rud = self._cmd["aileron"], self._cmd["rudder"]
         self._eff = {"aileron": g(f, jsb.LEFT_AILERON_POS), "rudder": g(f, jsb.RUDDER_POS)}
         self._eff_ail, self._eff_rud = self._eff["aileron"], self._eff["rudder"]
+        thrust = [jsb.ENGINE_THRUST.format(k=k) for k in range(jsb.N_ENGINES_MAX)]
+        self._thrust = tuple(g(f, p) for p in thrust if jsb.has_property(f, p))
         self._seg_out = {ch.name: tuple(g(f, sg.output) for sg in ch.segments)
                          for ch in self.aircraft.channels}
         self._seg_set = {ch.name: tuple({
@@ -402,6 +422,8 @@ class JsbsimPlant:
                      if self._use_hold else None)
         self._hold_step = self.hold.step if self.hold is not None else None
         self.failure_reason = ""
+        self.engine_faults: dict[int, str] = {}  # the reload above cleared JSBSim's
+        self._t_start = self._t()
         self._step = self._make_step()
         return self.trim_point
 
@@ -491,6 +513,64 @@ class JsbsimPlant:
                 sg["hardover"](0.0)
                 sg["bias"](0.0)
                 sg["effectiveness"](1.0)
+
+    # -- engines -----------------------------------------------------------------------------
+    @property
+    def n_engines(self) -> int:
+        """Number of engines of the model (4 for the B747)."""
+        return len(self._thrust)
+
+    def engine_thrust_lbs(self, k: int) -> float:
+        """Thrust of engine ``k`` (from 0, left wing tip first) [lbf]."""
+        return self._thrust[self._engine_index(k)]()
+
+    def throttle_position(self, k: int) -> float:
+        """Throttle position engine ``k`` reads [0..1]."""
+        return jsb.get(self.fdm, jsb.THROTTLE_POS.format(k=self._engine_index(k)))
+
+    def _engine_index(self, k: int) -> int:
+        if isinstance(k, bool) or not (isinstance(k, (int, np.integer)) and 0 <= k < self.n_engines):
+            raise SimulationError(f"engine {k!r} does not exist; the model has engines "
+                                  f"0..{self.n_engines - 1} (engine_1..engine_{self.n_engines} in files)")
+        return int(k)
+
+    def inject_engine_fault(self, k: int, kind: str) -> None:
+        """Fail engine ``k`` (from 0, left wing tip first; ``engine_{k+1}`` in files).
+
+        Parameters
+        ----------
+        k : int
+            Engine index.
+        kind : {"out", "stuck"}
+            ``"out"``: thrust lost (fuel cut off, the engine spools down to windmilling and does
+            not relight; JSBSim models no windmill drag, so its thrust is 0). ``"stuck"``: the
+            engine ignores its throttle and stays at the position it has now (its thrust then
+            changes only with Mach and altitude, as the engine tables say: at a steady flight
+            condition it is the thrust at onset). Either way the autothrottle drives the other
+            engines from now on.
+
+        Raises
+        ------
+        SimulationError
+            Unknown engine or kind, or a cut-off asked before the first step after the trim
+            (JSBSim's end-of-trim logic would silently clear it).
+        """
+        k = self._engine_index(k)
+        if kind not in ENGINE_FAULT_KINDS:
+            raise SimulationError(f"engine fault kind {kind!r} is unknown; use one of "
+                                  f"{list(ENGINE_FAULT_KINDS)}")
+        if kind == "out":
+            if not self._t() > self._t_start:
+                raise SimulationError("an engine cut-off before the first step after the trim is "
+                                      "undone by JSBSim; step the plant once first (onset > 0)")
+            # the cutoff command acts on the active engine only; -1 afterwards is "all" again,
+            # which reads back as the AND over the engines (0) and writes nothing
+            jsb.put(self.fdm, jsb.ACTIVE_ENGINE, k)
+            jsb.put(self.fdm, jsb.CUTOFF_CMD, 1)
+            jsb.put(self.fdm, jsb.ACTIVE_ENGINE, -1)
+        if self.hold is not None:
+            self.hold.release_engine(k)
+        self.engine_faults[k] = kind
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self) -> bool:
