@@ -628,6 +628,12 @@ class JsbsimPlant:
         return self._t()
 
     @property
+    def start_time_s(self) -> float:
+        """Simulation time of the trimmed start [s]: the profile's time 0 (its sample k is the
+        reference of the step from ``start_time_s + k dt_s``)."""
+        return self._t_start
+
+    @property
     def altitude_ft(self) -> float:
         """Altitude above sea level [ft]."""
         return self._h()
