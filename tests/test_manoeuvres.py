@@ -20,8 +20,9 @@ from ftfc.core.errors import ScenarioError, SimulationError
 from ftfc.core.faults import FaultSpec
 from ftfc.core.manoeuvres import Manoeuvre, plan_profile
 from ftfc.experiment.scenarios import load_scenario, longitudinal_profile
+from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.aircraft import compose_aircraft
-from ftfc.plant.jsbsim.plant import JsbsimPlant
+from ftfc.plant.jsbsim.plant import HoldGains, JsbsimPlant
 from ftfc.plant.jsbsim.trim import FlightCondition
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -239,6 +240,10 @@ def test_engine_out_yaws_and_the_autothrottle_drives_the_others(aircraft):
     the aircraft settles in a sideslip toward the dead engine (beta > 0, measured 1.2 deg)."""
     plant, _, after, thrust0 = _engine_out(aircraft, 0, "out")
     assert plant.engine_thrust_lbs(0) == 0.0 and plant.n_engines == 4
+    # really out, not idling: no fuel, the core windmills (measured N2 19 %, from 84 %)
+    assert jsb.get(plant.fdm, jsb.ENGINE_FUEL_FLOW.format(k=0)) == 0.0
+    assert jsb.get(plant.fdm, jsb.ENGINE_N2.format(k=0)) < 25.0
+    assert jsb.get(plant.fdm, jsb.ENGINE_RUNNING.format(k=0)) == 0.0
     others = [plant.engine_thrust_lbs(j) for j in (1, 2, 3)]
     assert min(others) > 1.2 * thrust0[1]
     assert np.abs(after[:, 3] - 300.0).max() < 2.0
@@ -258,6 +263,20 @@ def test_engine_stuck_ignores_the_autothrottle(aircraft):
     assert plant.throttle_position(1) == held
     assert plant.throttle_position(0) < held - 0.05
     assert plant.throttle_position(0) == plant.throttle_position(2) == plant.throttle_position(3)
+
+
+def test_hold_gains_and_state(aircraft):
+    for bad in ({"k_h": -1e-4}, {"kcas_tau_s": 0.0}, {"k_v": float("nan")}, {"qbar_ref_psf": 0.0}):
+        with pytest.raises(SimulationError):
+            HoldGains(**bad)
+    plant = JsbsimPlant(aircraft, FlightCondition(20000, 300),
+                        manoeuvres=[Manoeuvre("altitude", 0.0, 20100.0, 10.0, 0.0)])
+    assert plant.hold.state()["altitude_ref_ft"] == 20000.0
+    for _ in range(121):
+        plant.step()
+    st = plant.hold.state()  # the reference of the step from 1 s: 20,010 ft climbing at 10 ft/s
+    assert st["altitude_ref_ft"] == pytest.approx(20010.0) and st["hdot_ref_fps"] == 10.0
+    assert st["throttle"] == plant.hold.throttle == plant.throttle_position(2)
 
 
 def test_engine_fault_refusals(aircraft):

@@ -197,8 +197,9 @@ THROTTLE_CMD = PropTemplate("fcs/throttle-cmd-norm[{k}]", "-", "throttle command
 N_ENGINES_MAX = 16
 # engines (measured on the B747's four GE CF6-80C2 turbines, jsbsim 1.3.3; see plant.py): the
 # FCS copies each throttle command to its position every frame (no FCS component needed), the
-# steady thrust is idle + (max - idle) * throttle^2, reached through the N2 spool (about 4 s
-# from 0.6 to 0.9). Engine k is engine_<k+1> in scenario files, numbered from the left wing tip.
+# steady thrust is idle + (max - idle) * throttle^2 (0.6 -> 0.9 at 20,000 ft / 300 KCAS: 11,336
+# -> 25,627 lbf, x 2.26), reached through a rate-limited N2 spool (90 % in 1.5 s). Engine k is
+# engine_<k+1> in scenario files, numbered from the left wing tip.
 THROTTLE_POS = PropTemplate("fcs/throttle-pos-norm[{k}]", "-", "throttle position engine k reads")
 ENGINE_THRUST = PropTemplate("propulsion/engine[{k}]/thrust-lbs", "lbf", "thrust of engine k")
 ENGINE_N1 = PropTemplate("propulsion/engine[{k}]/n1", "%", "fan speed of engine k")
