@@ -294,10 +294,10 @@ def test_engine_fault_refusals(aircraft):
 
 def test_engine_out_makes_the_lateral_lqr_use_the_rudder():
     """The shipped engine-out scenario, shortened (onset at 5 s, 35 s, calm air, no sensor
-    noise), with the lateral LQR and both banks flying: a steady rudder of about -0.95 deg and
-    aileron of about +0.95 deg (measured 2026-12-13; coordinated flight uses under 0.01 deg of
-    rudder), the mirror image for engine 4, and no detection (the banks see an unknown yaw
-    moment well under their thresholds). Bounds: 0.6 and 1.3 deg."""
+    noise), with the lateral LQR and both banks flying: a steady rudder of -0.97 deg and aileron
+    of +0.97 deg over the last 5 s (measured 2026-12-15; before the failure both are 0.000 deg),
+    the mirror image for engine 4, and no detection (the largest residual reaches 0.52 of its
+    threshold: the banks see an unknown yaw moment). Bounds 0.6 and 1.3 deg: a third either side."""
     from ftfc.experiment.runner import cached_design
     from ftfc.loop.jsbsim import fly_jsbsim
 
