@@ -17,9 +17,9 @@ import pytest
 
 from ftfc.bench.benchmarks import BenchError, baseline_run, random_fault_specs, run_benchmarks
 from ftfc.cli.main import main
-from ftfc.experiment.runner import build_design
+from ftfc.experiment.build import build_design
 from ftfc.experiment.scenarios import load_scenario
-from ftfc.loop.linear import simulate_linear
+from ftfc.loop.batch import simulate_linear
 
 ROOT = Path(__file__).resolve().parents[1]
 SC = ROOT / "scenarios"
@@ -47,9 +47,10 @@ def test_in_process_benchmarks_on_tiny_sizes_write_valid_json(tmp_path):
     on_disk = json.loads(out.read_text())  # strict JSON: no NaN
     assert on_disk["results"] == result["results"]
     _check_results(on_disk, {"nonlinear loop / bare fdm.run()", "linear batch throughput",
-                             "linear batch / per-run baseline"})
+                             "linear batch / python-control per-run loop"})
     lin = next(r for r in on_disk["results"] if r["name"] == "linear batch throughput")
-    assert lin["details"]["baseline_decisions_agree"] == "3/3"
+    assert lin["details"]["baseline_first_detections_agree"] == "3/3"
+    assert lin["details"]["ceiling_runs_per_s"] > 0 and lin["details"]["flops_per_run_step"] > 0
     assert "target" in on_disk["table"] and "met" in on_disk["table"]
 
 
@@ -57,7 +58,7 @@ def test_campaign_benchmarks_in_child_processes(tmp_path):
     result = run_benchmarks(scenarios=SC, only=["scaling", "memory"], scaling_runs=2,
                             scaling_duration_s=0.5, scaling_repeats=1, ceiling_steps=2000,
                             memory_runs=24, memory_chunk_size=8, output=tmp_path / "b.json")
-    _check_results(result, {"JSBSim campaign speed-up, 2 vs 1 workers", "peak RSS, linear campaign"})
+    _check_results(result, {"JSBSim campaign 2/1-worker speed-up / machine's 2-process ceiling", "peak RSS, linear campaign"})
     scal = next(r for r in result["results"] if r["name"].startswith("JSBSim campaign"))
     assert scal["details"]["bare_jsbsim_steps"] == 2000
     assert scal["details"]["bare_jsbsim_2_process_speedup"] > 0
@@ -65,16 +66,17 @@ def test_campaign_benchmarks_in_child_processes(tmp_path):
     assert mem["details"]["runs"] >= 24 and mem["unit"] == "MiB"
 
 
-def test_baseline_decides_as_the_batch():
-    # The baseline is a fair comparison only if it does the same maths: the same decisions,
-    # run by run, as simulate_linear on the paper's model with random faults.
+def test_baseline_detects_as_the_batch():
+    # The python-control loop is a fair comparison for what it computes: the first detection of
+    # additive sensor faults (and of none) on the paper's model is the batch's, run by run.
     design, _ = build_design(load_scenario(SC / "paper_sensor_fault.toml").without_faults())
-    specs = random_fault_specs(design, 16, 4.0, seed=3)
-    batch = simulate_linear(design, specs, 400, record=False)
-    assert np.sum(batch.accommodation_step >= 0) >= 3  # the sample reconfigures some runs
+    specs = [s for s in random_fault_specs(design, 40, 4.0, seed=3) if s.fault is None or (
+        s.fault.target == "sensor" and s.fault.kind in ("bias", "drift"))]
+    assert len(specs) >= 8
+    batch = simulate_linear(design, specs, 400, record="none")
+    assert np.sum(batch.first_detection_step >= 0) >= 4
     for i, spec in enumerate(specs):
-        b = baseline_run(design, spec, 400)
-        assert {k: b[k] for k in DECISIONS} == {k: int(getattr(batch, k)[i]) for k in DECISIONS}
+        assert baseline_run(design, spec, 400) == batch.first_detection_step[i], spec
 
 
 def test_unknown_benchmark_and_missing_scenarios_are_errors(tmp_path):
@@ -90,7 +92,7 @@ def test_cli_bench_prints_the_table(tmp_path, capsys):
     assert main(["bench", "--only", "linear", "--linear-runs", "6", "--linear-steps", "60",
                  "--baseline-runs", "2", "--quiet", "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "linear batch throughput" in text and ">= 2,000 runs/s" in text and "machine:" in text
+    assert "linear batch throughput" in text and ">= 10,000 runs/s" in text and "machine:" in text
     assert json.loads(out.read_text())["results"][0]["unit"] == "runs/s"
     with pytest.raises(SystemExit):
         main(["bench", "--help"])

@@ -34,7 +34,7 @@ def test_cache_off(tmp_path, monkeypatch):
 
 
 def test_b747_design_from_the_cache_equals_a_fresh_one(tmp_path, monkeypatch):
-    from ftfc.experiment import runner
+    from ftfc.experiment import build as runner
 
     monkeypatch.setenv("FTFC_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(runner, "_DESIGN_CACHE", {})

@@ -1,16 +1,26 @@
-"""Evaluation: thresholds, persistence, filter, isolation rules; accommodation logic."""
+"""Evaluation, isolation and accommodation: the compiled functions of the per-sample step.
+
+Each test calls the compiled function itself (the one code path of both plants) on a state it
+sets up, so the defining behaviour is checked without flying anything: persistence, the paper's
+isolation rules (eq. 22, 27), the directional rule and its monitors, redistribution (section
+3.1), no chattering, and the two supervisor defects of issue 12 (a handled fault masked before
+the choice; no healthy actuator switched off when no position monitor flags one).
+"""
 
 import numpy as np
 import pytest
 
-from ftfc.core.settings import AccommodationSettings, EvaluationSettings
-from ftfc.ftc.accommodation import Supervisor, redistribute
 from ftfc.core.actuators import SegmentLayout
-from ftfc.fdi.banks import actuator_bank, sensor_bank
-from ftfc.fdi.signature import fault_signature
 from ftfc.core.errors import ScenarioError
-from ftfc.fdi.evaluation import ResidualEvaluator, ResidualFilter
 from ftfc.core.models import paper_model
+from ftfc.core.settings import EvaluationSettings
+from ftfc.fdi.banks import actuator_bank, sensor_bank
+from ftfc.fdi.evaluation import evaluate
+from ftfc.fdi.isolation import RULE_CODES, decide_direction, match_pattern
+from ftfc.fdi.signature import fault_signature
+from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_ISOLATED_FAULT,
+                                    SV_ISOLATION_STEP, SV_N_RECONF, SV_UNACCOMMODATED,
+                                    initial_state, redistribute, supervise)
 
 
 @pytest.fixture(scope="module")
@@ -19,46 +29,87 @@ def sig():
     return fault_signature([sensor_bank(m, -10.0)[0], actuator_bank(m, -10.0)[0]])
 
 
-def _settings(sig, **kw):
-    return EvaluationSettings({n: 1.0 for n in sig.residuals}, **kw)
+def _flat(sig):
+    return (sig.sensitive.astype(float).ravel(), sig.own_bank.astype(float).ravel(),
+            sig.step_peak.ravel())
 
 
-def test_persistence_counts_consecutive_samples(sig):
-    ev = ResidualEvaluator(_settings(sig, persistence=3), sig, 0.01)
-    seq = [2, 2, 0, 2, 2, 2, 2]
-    fired = [bool(ev.step(np.full((1, 6), v, dtype=float))[0, 0]) for v in seq]
+class Sup:
+    """One run's supervisor state and its compiled step, as the per-sample step holds them."""
+
+    def __init__(self, sig, rule="bankwise", window=0, iso_persistence=1, settle=50,
+                 enabled=True, monitor_threshold=0.0035, sensor_threshold=None, n_per=2):
+        self.sig = sig
+        self.sens, self.own, self.peak = _flat(sig)
+        self.layout = SegmentLayout.uniform(("aileron", "rudder"), n_per)
+        self.ch_of = self.layout.channel_of.astype(np.int64)
+        n_r, n_f, S = len(sig.residuals), len(sig.faults), self.layout.n_segments
+        self.thr = np.ones(n_r)
+        self.sv = initial_state()
+        self.union, self.wmax = np.zeros(n_r), np.zeros(n_r)
+        self.handled = np.zeros(n_f)
+        self.gains = self.layout.default_gains()
+        self.switched = np.zeros(4)
+        self.mismatch, self.sensor_mismatch = np.zeros(S), np.zeros(4)
+        self.count, self.cos = np.zeros(n_r), np.zeros(n_f)
+        self.rule, self.window, self.iso_p, self.settle = RULE_CODES[rule], window, iso_persistence, settle
+        self.enabled, self.mon = enabled, monitor_threshold
+        self.use_smon = sensor_threshold is not None
+        self.s_thr = np.zeros(4) if sensor_threshold is None else np.asarray(sensor_threshold, float)
+
+    def step(self, k, fired, norms=None):
+        fired = np.asarray(fired, dtype=float)
+        norms = fired * 2.0 if norms is None else np.asarray(norms, dtype=float)
+        code = int(sum(1 << i for i in range(fired.size) if fired[i]))
+        return supervise(k, fired, code, norms, self.thr, self.sens, self.own, self.peak, 4,
+                         self.ch_of, self.rule, self.window, self.iso_p, self.settle,
+                         self.enabled, self.mon, self.use_smon, self.s_thr, self.sv, self.union,
+                         self.wmax, self.handled, self.gains, self.switched, self.mismatch,
+                         self.sensor_mismatch, self.count, self.cos)
+
+
+def test_persistence_counts_consecutive_samples():
+    b = np.zeros(4 * 6)  # norms, thresholds, counts, fired (6 each)
+    b[6:12] = 1.0
+    fired = []
+    for v in [2, 2, 0, 2, 2, 2, 2]:
+        b[0:6] = v
+        fired.append(evaluate(b, 0, 6, 12, 18, 6, 3) != 0)
     assert fired == [False, False, False, False, False, True, True]
-
-
-def test_filter_is_exact_first_order():
-    f = ResidualFilter(0.1, 0.01, (1, 1))
-    f.step(np.zeros((1, 1)))
-    out = [float(f.step(np.ones((1, 1)))[0, 0]) for _ in range(10)]
-    alpha = 1 - np.exp(-0.1)
-    np.testing.assert_allclose(out, [1 - (1 - alpha) ** k for k in range(1, 11)], rtol=1e-12)
+    assert evaluate(b, 0, 6, 12, 18, 6, 1) == 0b111111  # the fired pattern's bits
 
 
 def test_bankwise_rule_reads_each_bank_against_its_own_rows(sig):
     # The paper's actuator case: the actuator bank shows eq. (27) for the aileron while the sensor
     # residuals stay below their (larger) threshold. Strict matching finds nothing; bankwise
     # finds the aileron.
-    pattern = np.array([[0, 0, 0, 0, 0, 1]], dtype=bool)
-    assert sig.match(pattern, "strict")[0] == -1
-    assert sig.faults[sig.match(pattern, "bankwise")[0]] == "actuator:aileron"
-    # a residual insensitive to the fault fired: not that fault
-    assert sig.match(np.array([[1, 1, 1, 1, 1, 1]], dtype=bool), "bankwise")[0] == -1
+    sens, own, _ = _flat(sig)
+    none = np.zeros(6)
+    pattern = np.array([0, 0, 0, 0, 0, 1.0])
+    assert match_pattern(pattern, sens, own, True, none) == -1
+    assert sig.faults[match_pattern(pattern, sens, own, False, none)] == "actuator:aileron"
+    # a residual insensitive to the fault fired: not that fault; a quiet pattern names nothing
+    assert match_pattern(np.ones(6), sens, own, False, none) == -1
+    assert match_pattern(np.zeros(6), sens, own, False, none) == -1
 
 
 def test_directional_rule_picks_the_aligned_fault(sig):
-    thr = np.ones(6)
+    sens, _, peak = _flat(sig)
+    thr, cos, none = np.ones(6), np.zeros(6), np.zeros(6)
+    ch_of = np.array([0, 0, 1, 1])
+    healthy = np.zeros(4)  # no actuator monitor flags: the sensor hypotheses compete
+
+    def decide(ratio):
+        return decide_direction(ratio, peak, thr, sens, 4, ch_of, healthy, 0.5, np.zeros(4),
+                                np.zeros(4), False, none, cos)
+
     f = sig.faults.index("sensor:r")
-    ratio = 3.0 * sig.step_peak[f][None, :]
-    assert sig.match_direction(ratio, thr)[0] == f
+    assert decide(3.0 * sig.step_peak[f]) == f
     # a direction half-way between two faults is not isolated
-    g = sig.faults.index("sensor:p")
+    g = sig.faults.index("sensor:beta")
     mixed = (sig.step_peak[f] / np.linalg.norm(sig.step_peak[f])
-             + sig.step_peak[g] / np.linalg.norm(sig.step_peak[g]))[None, :] * 0.4
-    assert sig.match_direction(mixed, thr)[0] == -1
+             + sig.step_peak[g] / np.linalg.norm(sig.step_peak[g])) * 0.4
+    assert decide(mixed) == -1
 
 
 @pytest.mark.parametrize("n, failed, expected", [
@@ -69,7 +120,7 @@ def test_redistribution_is_one_over_n_minus_one(n, failed, expected):
     lay = SegmentLayout.uniform(("aileron", "rudder"), n)
     g = lay.default_gains()
     np.testing.assert_allclose(g[:n], 1.0 / n)
-    redistribute(g, lay, failed)
+    redistribute(g, lay.channel_of, failed)
     np.testing.assert_allclose(g[:n], expected)
     np.testing.assert_allclose(g[n:], 1.0 / n)  # the other channel is untouched
 
@@ -77,44 +128,72 @@ def test_redistribution_is_one_over_n_minus_one(n, failed, expected):
 def test_second_failure_in_a_channel_goes_to_one_over_n_minus_two():
     lay = SegmentLayout.uniform(("aileron", "rudder"), 3)
     g = lay.default_gains()
-    redistribute(g, lay, 0)
-    redistribute(g, lay, 2)
+    redistribute(g, lay.channel_of, 0)
+    redistribute(g, lay.channel_of, 2)
     np.testing.assert_allclose(g[:3], [0.0, 1.0, 0.0])
 
 
 def test_supervisor_switches_once_and_does_not_chatter(sig):
-    ev = ResidualEvaluator(_settings(sig), sig, 0.01)
-    lay = SegmentLayout.uniform(("aileron", "rudder"), 2)
-    sup = Supervisor(sig, ev, lay, AccommodationSettings(settle_s=0.05), 0.01)
-    beta = np.array([[0, 1, 1, 1, 1, 1]], dtype=bool)
-    quiet = np.zeros((1, 6), dtype=bool)
-    iso = sup.step(0, beta)
-    assert iso.tolist() == [0] and sup.sensor_switched[0, 0]
-    assert sup.accommodation_step[0] == 1 and sup.isolation_step[0] == 0
-    # during the settling time nothing counts; afterwards the same pattern again changes nothing
+    sup = Sup(sig, settle=5)
+    beta = [0, 1, 1, 1, 1, 1]
+    assert sup.step(0, beta) == 0 and sup.switched[0] == 1.0
+    assert sup.sv[SV_ACCOMMODATION_STEP] == 1 and sup.sv[SV_ISOLATION_STEP] == 0
+    # during the settling time nothing counts; afterwards the same pattern changes nothing
     for k in range(1, 30):
-        sup.step(k, beta if k % 2 else quiet)
-    assert sup.n_reconfigurations[0] == 1 and sup.sensor_switched[0].tolist() == [True, False, False, False]
+        sup.step(k, beta if k % 2 else [0] * 6)
+    assert sup.sv[SV_N_RECONF] == 1 and sup.switched.tolist() == [1, 0, 0, 0]
 
 
 def test_supervisor_names_the_actuator_by_position_monitoring(sig):
-    ev = ResidualEvaluator(_settings(sig), sig, 0.01)
-    lay = SegmentLayout.uniform(("aileron", "rudder"), 2)
-    sup = Supervisor(sig, ev, lay, AccommodationSettings(monitor_tau_s=0.0), 0.01)
-    expected = np.array([[0.1, 0.1, 0.0, 0.0]])
-    sup.monitor(expected, np.array([[0.1, 0.0, 0.0, 0.0]]))  # segment 2 of the aileron is at 0
-    sup.step(0, np.array([[1, 1, 1, 1, 0, 1]], dtype=bool))
-    assert sup.failed_segment[0] == 1
-    np.testing.assert_allclose(sup.gains[0], [1.0, 0.0, 0.5, 0.5])
+    sup = Sup(sig)
+    sup.mismatch[:] = [0.0, 0.1, 0.0, 0.0]  # segment 2 of the aileron misbehaves
+    sup.step(0, [1, 1, 1, 1, 0, 1])
+    assert sup.sv[SV_FAILED_SEGMENT] == 1
+    np.testing.assert_allclose(sup.gains, [1.0, 0.0, 0.5, 0.5])
+
+
+def test_no_healthy_actuator_is_switched_off_without_a_flag(sig):
+    # Issue 12, defect 5: the aileron channel isolated while no position monitor exceeds its
+    # threshold (a false isolation, or an actuator fault the monitor cannot see): no actuator is
+    # declared failed, nothing is redistributed, the run says so. Before the fix the arg-max
+    # of the (sub-threshold) mismatches switched a healthy actuator off.
+    sup = Sup(sig)
+    sup.mismatch[:] = [0.001, 0.002, 0.0, 0.0]  # below the 0.0035 rad monitor threshold
+    assert sup.step(0, [1, 1, 1, 1, 0, 1]) == 4  # the aileron channel is isolated
+    assert sup.sv[SV_FAILED_SEGMENT] == -1 and sup.sv[SV_UNACCOMMODATED] == 4
+    np.testing.assert_allclose(sup.gains, [0.5, 0.5, 0.5, 0.5])
+    assert sup.sv[SV_ACCOMMODATION_STEP] == -1
+
+
+def test_a_handled_fault_no_longer_wins_the_choice(sig):
+    # Issue 12, defect 5: after the beta sensor was isolated and switched its pair still
+    # disagrees and its direction may still win; a second fault (roll-rate sensor) must be
+    # isolated all the same. Directional rule with the sensor comparison on, window 2 samples.
+    sup = Sup(sig, rule="directional", window=2, settle=0, sensor_threshold=[0.01] * 4)
+    f_beta, f_p = sig.faults.index("sensor:beta"), sig.faults.index("sensor:p")
+    beta_dir = 3.0 * sig.step_peak[f_beta] / np.max(sig.step_peak[f_beta])
+    sup.sensor_mismatch[:] = [0.05, 0.0, 0.0, 0.0]
+    for k in range(3):
+        sup.step(k, beta_dir >= 1.0, beta_dir)
+    assert sup.sv[SV_ISOLATED_FAULT] == f_beta and sup.switched[0] == 1.0
+    # now the p sensor also disagrees and the residuals point half-way between beta's and p's
+    # directions (neither one's blind residual fires: both hypotheses stay allowed, a tie).
+    # beta is handled, so p, the only candidate left, is taken; before the fix beta stayed a
+    # candidate, the tie isolated nothing and the p fault was dropped.
+    sup.sensor_mismatch[:] = [0.05, 0.05, 0.0, 0.0]
+    b, p = sig.step_peak[f_beta], sig.step_peak[f_p]
+    mixed = b / np.linalg.norm(b) + p / np.linalg.norm(p)
+    mixed *= 1.8 / mixed.max()
+    assert mixed[f_beta] < 1.0 and mixed[f_p] < 1.0  # the two blind residuals stay quiet
+    new = [sup.step(k, mixed >= 1.0, mixed) for k in range(3, 8)]
+    assert f_p in new and sup.switched[1] == 1.0 and sup.sv[SV_N_RECONF] == 2
 
 
 def test_disabled_accommodation_isolates_without_reconfiguring(sig):
-    ev = ResidualEvaluator(_settings(sig), sig, 0.01)
-    lay = SegmentLayout.uniform(("aileron", "rudder"), 2)
-    sup = Supervisor(sig, ev, lay, AccommodationSettings(enabled=False), 0.01)
-    sup.step(0, np.array([[0, 1, 1, 1, 1, 1]], dtype=bool))
-    assert sup.isolated_fault[0] == 0 and sup.accommodation_step[0] == -1
-    assert not sup.sensor_switched.any()
+    sup = Sup(sig, enabled=False)
+    sup.step(0, [0, 1, 1, 1, 1, 1])
+    assert sup.sv[SV_ISOLATED_FAULT] == 0 and sup.sv[SV_ACCOMMODATION_STEP] == -1
+    assert not sup.switched.any()
 
 
 @pytest.mark.parametrize("kw, words", [
@@ -137,47 +216,36 @@ def test_directional_rule_needs_the_monitor_to_confirm_an_actuator(sig):
     # only if the aileron position monitor flags an actuator; with healthy-looking actuators the
     # actuator hypothesis is out (a sensor fault leaves the actuators healthy) and the best
     # remaining one, the roll-rate sensor (cosine 0.97 on the paper's design), is taken.
-    lay = SegmentLayout.uniform(("aileron", "rudder"), 2)
     f = sig.faults.index("actuator:aileron")
-    norms = (3.0 * sig.step_peak[f] / np.max(sig.step_peak[f]))[None, :]
-    fired = norms >= 1.0
+    norms = 3.0 * sig.step_peak[f] / np.max(sig.step_peak[f])
     for flagged, expected in ((True, f), (False, sig.faults.index("sensor:p"))):
-        ev = ResidualEvaluator(_settings(sig, isolation_rule="directional", isolation_window_s=0.02),
-                               sig, 0.01)
-        sup = Supervisor(sig, ev, lay, AccommodationSettings(monitor_tau_s=0.0), 0.01)
-        mismatch = np.array([[0.01 if flagged else 0.0, 0.0, 0.0, 0.0]])
-        sup.monitor(np.zeros((1, 4)), mismatch)
+        sup = Sup(sig, rule="directional", window=2)
+        sup.mismatch[:] = [0.01 if flagged else 0.0, 0.0, 0.0, 0.0]
         for k in range(4):
-            sup.step(k, fired, norms)
-        assert sup.isolated_fault[0] == expected
+            sup.step(k, norms >= 1.0, norms)
+        assert sup.sv[SV_ISOLATED_FAULT] == expected
 
 
 def test_directional_rule_with_the_sensor_comparison(sig):
     # Norms along the aileron's direction, actuators healthy: without the sensor comparison the
     # roll-rate sensor is taken (see above); with it, only while the p pair disagrees, and if no
     # pair disagrees nothing is isolated.
-    lay = SegmentLayout.uniform(("aileron", "rudder"), 2)
     f = sig.faults.index("actuator:aileron")
     p_idx = sig.faults.index("sensor:p")
-    norms = (3.0 * sig.step_peak[f] / np.max(sig.step_peak[f]))[None, :]
-    fired = norms >= 1.0
+    norms = 3.0 * sig.step_peak[f] / np.max(sig.step_peak[f])
     for p_disagrees, expected in ((False, -1), (True, p_idx)):
-        ev = ResidualEvaluator(_settings(sig, isolation_rule="directional", isolation_window_s=0.02),
-                               sig, 0.01)
-        acc = AccommodationSettings(monitor_tau_s=0.0, sensor_monitor_threshold=(0.01,) * 4)
-        sup = Supervisor(sig, ev, lay, acc, 0.01)
-        primary = np.array([[0.0, 0.05 if p_disagrees else 0.005, 0.0, 0.0]])
-        sup.monitor_sensors(primary, np.zeros((1, 4)))
+        sup = Sup(sig, rule="directional", window=2, sensor_threshold=[0.01] * 4)
+        sup.sensor_mismatch[:] = [0.0, 0.05 if p_disagrees else 0.005, 0.0, 0.0]
         for k in range(4):
-            sup.step(k, fired, norms)
-        assert sup.isolated_fault[0] == expected
-        assert sup.sensor_switched[0].tolist() == [False, p_disagrees, False, False]
+            sup.step(k, norms >= 1.0, norms)
+        assert sup.sv[SV_ISOLATED_FAULT] == expected
+        assert sup.switched.tolist() == [0, float(p_disagrees), 0, 0]
 
 
 def test_sensor_comparison_threshold_follows_the_noise():
     from pathlib import Path
 
-    from ftfc.experiment.runner import _sensor_monitor_threshold, build_model
+    from ftfc.experiment.build import _sensor_monitor_threshold, build_model
     from ftfc.experiment.scenarios import DEG, load_scenario
 
     root = Path(__file__).resolve().parents[1]

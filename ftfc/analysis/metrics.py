@@ -46,6 +46,7 @@ from ftfc.core.errors import CampaignError, FtfcError, ScenarioError
 __all__ = [
     "RunMetrics",
     "summarise_decisions",
+    "run_metrics",
     "tracking_ratio",
     "REQUIRED_COLUMNS",
     "FAULT_KINDS",
@@ -70,7 +71,7 @@ __all__ = [
 NO_COMPONENT = "none"
 
 #: Fault kinds a run can carry; ``"none"`` is a fault-free run.
-FAULT_KINDS = ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover")
+FAULT_KINDS = ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover", "out")
 
 #: Final states of a run; only ``"ok"`` runs enter the rates.
 RUN_STATUSES = ("ok", "diverged", "error")
@@ -182,6 +183,48 @@ def _optional_time(name: str, value: float | None, what: str) -> float:
     return v
 
 
+def run_metrics(dt: float, onset_step: int | None, true_component: str,
+                first_detection_step: int, detected_after_onset_step: int,
+                isolated_after_onset_step: int, isolated_after_onset: str,
+                first_isolated: str, first_isolation_step: int,
+                accommodation_step: int) -> RunMetrics:
+    """:class:`RunMetrics` from one run's decision steps (-1 where none): THE definition of
+    every per-run metric, used for both plants and by :func:`summarise_decisions`.
+
+    ``onset_step`` None: a fault-free run (any detection is a false alarm, an isolation a
+    wrong one). ``true_component`` is the component the banks should name; an engine failure
+    is not a sensor or actuator fault of the banks, so its runs count like fault-free ones
+    after the onset too (``true_component`` "none").
+    """
+    nan = math.nan
+    t = lambda s: nan if s is None or s < 0 else s * dt  # noqa: E731
+    faulty = onset_step is not None
+    if faulty:
+        fa = 0 <= first_detection_step < onset_step
+        det = detected_after_onset_step >= 0
+        iso_comp, iso_step = (isolated_after_onset, isolated_after_onset_step) if \
+            isolated_after_onset_step >= 0 else ("", -1)
+    else:
+        fa = first_detection_step >= 0
+        det = False
+        iso_comp = first_isolated
+        iso_step = first_isolation_step
+    return RunMetrics(
+        first_detection_time_s=t(first_detection_step),
+        detected=bool(det),
+        detected_time_s=t(detected_after_onset_step) if faulty else nan,
+        detection_delay_s=(detected_after_onset_step - onset_step) * dt if faulty and det else nan,
+        isolated_component=iso_comp,
+        isolated_time_s=t(iso_step),
+        isolation_delay_s=(iso_step - onset_step) * dt if faulty and iso_step >= 0 else nan,
+        isolation_correct=(iso_comp == true_component) if faulty else iso_comp == "",
+        false_alarm=bool(fa),
+        false_alarm_time_s=t(first_detection_step) if fa else nan,
+        missed_detection=bool(faulty and not det),
+        accommodated_time_s=t(accommodation_step),
+    )
+
+
 def summarise_decisions(
     t_s: Any,
     detected: Any,
@@ -256,49 +299,42 @@ def summarise_decisions(
         )
     accommodated = _optional_time("accommodated_time_s", accommodated_time_s, what)
 
-    nan = math.nan
-    det_idx = np.flatnonzero(det)
-    first_detection = float(t[det_idx[0]]) if det_idx.size else nan
+    # the decision steps of the time series, then the one definition (run_metrics)
     named = np.array([bool(v) for v in iso], dtype=bool)
-
+    det_idx = np.flatnonzero(det)
+    iso_idx = np.flatnonzero(named)
     if fault_free:
-        iso_idx = np.flatnonzero(named)
-        isolated_component = str(iso[iso_idx[0]]) if iso_idx.size else ""
-        return RunMetrics(
-            first_detection_time_s=first_detection,
-            detected=False,
-            detected_time_s=nan,
-            detection_delay_s=nan,
-            isolated_component=isolated_component,
-            isolated_time_s=float(t[iso_idx[0]]) if iso_idx.size else nan,
-            isolation_delay_s=nan,
-            isolation_correct=isolated_component == "",
-            false_alarm=bool(det_idx.size),
-            false_alarm_time_s=first_detection,
-            missed_detection=False,
-            accommodated_time_s=accommodated,
-        )
-
-    after = t >= onset - _TIME_TOL_S
-    post_det = np.flatnonzero(det & after)
-    pre_det = np.flatnonzero(det & ~after)
-    post_iso = np.flatnonzero(named & after)
-    detected_time = float(t[post_det[0]]) if post_det.size else nan
-    isolated_time = float(t[post_iso[0]]) if post_iso.size else nan
-    isolated_component = str(iso[post_iso[0]]) if post_iso.size else ""
+        onset_step = None
+        det_after = iso_after = -1
+    else:
+        after = t >= onset - _TIME_TOL_S
+        onset_step = int(np.argmax(after)) if after.any() else n
+        post_det = np.flatnonzero(det & after)
+        post_iso = np.flatnonzero(named & after)
+        det_after = int(post_det[0]) if post_det.size else -1
+        iso_after = int(post_iso[0]) if post_iso.size else -1
+    m = run_metrics(1.0, onset_step, true_component, int(det_idx[0]) if det_idx.size else -1,
+                    det_after, iso_after, str(iso[iso_after]) if iso_after >= 0 else "",
+                    str(iso[iso_idx[0]]) if iso_idx.size else "",
+                    int(iso_idx[0]) if iso_idx.size else -1, -1)
+    # steps to the series' own times (they need not be evenly spaced)
+    at = lambda s: float(t[s]) if s >= 0 else math.nan  # noqa: E731
+    first = int(det_idx[0]) if det_idx.size else -1
+    iso_step = iso_after if not fault_free else (int(iso_idx[0]) if iso_idx.size else -1)
     return RunMetrics(
-        first_detection_time_s=first_detection,
-        detected=bool(post_det.size),
-        detected_time_s=detected_time,
+        first_detection_time_s=at(first),
+        detected=m.detected,
+        detected_time_s=at(det_after) if not fault_free else math.nan,
         # max(0, .) only absorbs the round-off tolerance above
-        detection_delay_s=max(0.0, detected_time - onset) if post_det.size else nan,
-        isolated_component=isolated_component,
-        isolated_time_s=isolated_time,
-        isolation_delay_s=max(0.0, isolated_time - onset) if post_iso.size else nan,
-        isolation_correct=isolated_component == true_component,
-        false_alarm=bool(pre_det.size),
-        false_alarm_time_s=float(t[pre_det[0]]) if pre_det.size else nan,
-        missed_detection=not post_det.size,
+        detection_delay_s=max(0.0, at(det_after) - onset) if m.detected else math.nan,
+        isolated_component=m.isolated_component,
+        isolated_time_s=at(iso_step),
+        isolation_delay_s=(max(0.0, at(iso_step) - onset) if not fault_free and iso_step >= 0
+                           else math.nan),
+        isolation_correct=m.isolation_correct,
+        false_alarm=m.false_alarm,
+        false_alarm_time_s=at(first) if m.false_alarm else math.nan,
+        missed_detection=m.missed_detection,
         accommodated_time_s=accommodated,
     )
 

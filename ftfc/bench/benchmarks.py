@@ -119,8 +119,8 @@ def _load(scenarios: Path, name: str, overrides: dict[str, Any] | None = None):
 def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
                     scenario: str = "b747_aileron_stuck") -> BenchLine:
     """Closed-loop over bare JSBSim steps per second (see the module docstring)."""
-    from ftfc.experiment.runner import build_design
-    from ftfc.loop import jsbsim as jsbsim_loop
+    from ftfc.experiment.build import build_design, build_jsbsim_run, build_plant
+    from ftfc.loop.jsbsim import fly_jsbsim
 
     over: dict[str, Any] = {"simulation.duration_s": float(duration_s)}
     sc = _load(scenarios, scenario)
@@ -138,24 +138,25 @@ def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
     # a compilation on the first run after an install), a once-per-process cost like imports.
     t0 = time.perf_counter()
     short = sc.with_overrides({"simulation.duration_s": 1.0, "faults": []})
-    jsbsim_loop.fly_jsbsim(short, design, None, plant=jsbsim_loop._plant(short, design))
+    fly_jsbsim(build_jsbsim_run(short, design, None), build_plant(short, design))
     warm_up_s = time.perf_counter() - t0
+    run_spec = build_jsbsim_run(sc, design, fault)
     for _ in range(max(1, repeats)):
-        plant = jsbsim_loop._plant(sc, design)
+        plant = build_plant(sc, design)
         run = plant.fdm.run
         t0 = time.perf_counter()
         for _ in range(n * div):
             run()
         bare_rates.append(n * div / (time.perf_counter() - t0))
-        plant = jsbsim_loop._plant(sc, design)
+        plant = build_plant(sc, design)
         t0 = time.perf_counter()
-        _, extra, reason = jsbsim_loop.fly_jsbsim(sc, design, fault, plant=plant)
+        _, extra, reason = fly_jsbsim(run_spec, plant)
         dt_loop = time.perf_counter() - t0
         steps_flown = int(extra["steps_flown"])
         loop_rates.append(steps_flown * div / dt_loop)
     bare, loop = max(bare_rates), max(loop_rates)
     return BenchLine(
-        "nonlinear loop / bare fdm.run()", loop / bare, "ratio", 0.5, ">=",
+        "nonlinear loop / bare fdm.run()", loop / bare, "ratio", 0.6, ">=",
         {"scenario": sc.name, "fault": None if fault is None else fault.name,
          "duration_s": duration_s, "jsbsim_steps": steps_flown * div,
          "closed_loop_steps_per_s": loop, "bare_steps_per_s": bare,
@@ -209,180 +210,88 @@ def random_fault_specs(design, n_runs: int, duration_s: float, seed: int = 6,
     return specs
 
 
-def baseline_run(design, spec, n_steps: int, *, noise_std: np.ndarray | None = None,
-                 reference: np.ndarray | None = None, excitation: np.ndarray | None = None
-                 ) -> dict[str, int]:
-    """THE BASELINE: one linear closed-loop run, a plain Python loop over its steps.
+def baseline_run(design, spec, n_steps: int) -> int:
+    """THE BASELINE: what a user would write with python-control to get one run's detection.
 
-    The same maths as :func:`ftfc.loop.linear.simulate_linear` (plant, seeded sensor noise,
-    sensor and actuator faults, controller, segment allocation, actuator dynamics, the stacked
-    observers, filter, norms, persistence, isolation against the signature table, sensor
-    switching and gain redistribution with observer restart and settling), written the
-    straightforward way: one run at a time, 1-D numpy vectors, no batching. It supports the
-    paper's evaluation (no decision window). Returns the run's decision steps.
+    The plant and every observer of both banks as python-control state-space systems
+    discretised with ``control.c2d`` (zero-order hold), the paper's controller ``u = u0 - K y``,
+    a sensor fault added to the measurements (bias or drift), a straightforward Python loop
+    over the samples with 1-D numpy products, the residual norms against their thresholds.
+    Not ftfc's code path: ideal actuators, no faults of other kinds, no isolation or
+    reconfiguration, the first detection only. Returns the first detection step (-1: none).
     """
-    from ftfc.core.models import zoh
-    from ftfc.loop.linear import draw_noise
+    import control as ct
 
-    ev, acc, sig = design.evaluation, design.accommodation, design.signature
-    if ev.isolation_window_s > 0:
-        raise BenchError("the per-run baseline flies the paper's evaluation (no decision window)")
     model, dt, N = design.model, design.dt, int(n_steps)
-    Ad, Bd = zoh(model.A, model.B, dt)
-    C = model.C
-    p, n = C.shape
-    obs = design.observers
-    ctrl = design.controller
-    layout = design.layout
-    ch = layout.channel_of
-    S = layout.n_segments
-    Ssum = layout.summing_matrix()
-    thr = ev.vector(sig.residuals)
-    n_res, n_f = len(sig.residuals), len(sig.faults)
-    n_sens = sum(f.startswith("sensor:") for f in sig.faults)
-    std = np.zeros(p) if noise_std is None else np.asarray(noise_std, dtype=float)
-    noise = draw_noise([spec.seed], N, 2 * p)[:, 0, :] if np.any(std) else None
+    plant = ct.c2d(ct.ss(model.A, model.B, model.C, model.D), dt, method="zoh")
+    obs = []
+    for o in design.sensor_bank.observers + design.actuator_bank.observers:
+        sys = ct.c2d(ct.ss(o.observer.F, np.hstack([o.Gu, o.Gy]), -o.Cz,
+                           np.hstack([np.zeros((o.n_residuals, model.n_inputs)), o.My])),
+                     dt, method="zoh")
+        obs.append((np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D)))
+    thr = design.evaluation.vector(design.signature.residuals)
+    K, u0 = design.controller.K, np.broadcast_to(design.controller.u0, (model.n_inputs,))
+    Ad, Bd, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
     f = spec.fault
+    j = -1 if f is None else model.index("output", f.component)
     onset = N if f is None else int(round(f.onset_s / dt))
-    f_noise = None
-    if f is not None and f.target == "sensor":
-        s_j = model.index("output", f.component)
-        if f.kind == "noise":
-            f_noise = draw_noise([spec.seed + 1_000_003], N, 1)[:, 0, 0]
-    elif f is not None:
-        a_s = layout.flat_index(model.index("input", f.component), f.segment)
-    seg_lim = layout.segment_limits()
-    # Observer restart: z = R0 y (as FdiRuntime, C of full column rank).
-    R0 = None
-    if np.linalg.matrix_rank(C) == C.shape[1]:
-        Cp = np.linalg.pinv(C)
-        R0 = np.vstack([Cp - o.observer.H @ np.eye(p)[list(o.outputs), :]
-                        for o in design.sensor_bank.observers + design.actuator_bank.observers])
-    # actuator dynamics of every segment (FGActuator form, see ActuatorDynamics)
-    n_per = np.asarray(layout.per_channel, dtype=float)[ch]
-    lag = np.asarray(layout.lag_s)[ch]
-    w = np.where(lag > 0, 1.0 / np.where(lag > 0, lag, 1.0), 0.0)
-    ca = np.where(lag > 0, dt * w / (2.0 + dt * w), 0.0)
-    cb = np.where(lag > 0, (2.0 - dt * w) / (2.0 + dt * w), 0.0)
-    max_step = np.asarray(layout.rate_limit)[ch] / n_per * dt
-    lag_in, lag_out, rate_out = np.zeros(S), np.zeros(S), np.zeros(S)
-    f_alpha = 1.0 - math.exp(-dt / ev.filter_tau_s) if ev.filter_tau_s > 0 else 1.0
-    m_alpha = 1.0 - math.exp(-dt / acc.monitor_tau_s) if acc.monitor_tau_s > 0 else 1.0
-    settle = int(round(acc.settle_s / dt))
-
-    x, z = np.zeros(n), np.zeros(obs.n_states)
-    rf = np.zeros(obs.My.shape[0])
-    gains = layout.default_gains()
-    switched = np.zeros(p, dtype=bool)
-    count = np.zeros(n_res, dtype=int)
-    mismatch = np.zeros(S)
-    handled = np.zeros(n_f, dtype=bool)
-    held = 0.0
-    candidate, cand_count, blank_until, pending = -1, 0, 0, False
-    out = {"first_detection_step": -1, "isolation_step": -1, "isolated_fault": -1,
-           "accommodation_step": -1, "failed_segment": -1, "n_reconfigurations": 0,
-           "detected_after_onset_step": -1, "isolated_after_onset_step": -1}
+    x = np.zeros(model.n_states)
+    zs = [np.zeros(a.shape[0]) for a, _, _, _ in obs]
     for k in range(N):
-        y_true = C @ x
-        if noise is None:
-            y_p, y_r = y_true.copy(), y_true.copy()
-        else:
-            y_p = noise[k, :p] * std + y_true
-            y_r = noise[k, p:] * std + y_true
-        if f is not None and f.target == "sensor" and k >= onset:
-            if k == onset:
-                held = y_p[s_j]
-            t = (k - onset) * dt
-            y_p[s_j] = {"bias": y_p[s_j] + f.magnitude, "drift": y_p[s_j] + f.magnitude * t,
-                        "stuck": held}.get(f.kind, y_p[s_j])
-            if f.kind == "noise":
-                y_p[s_j] = y_p[s_j] + f.magnitude * f_noise[k]
-        y = np.where(switched, y_r, y_p)
-        u = ctrl.u0 - ctrl.K @ y
-        if reference is not None and ctrl.reference_gain.size:
-            u = u + ctrl.reference_gain @ reference[k]
-        if excitation is not None:
-            u = u + excitation[k]
-        seg_cmd = u[ch] * gains
-        lagged = np.where(lag > 0, ca * (seg_cmd + lag_in) + cb * lag_out, seg_cmd)
-        lag_in, lag_out = seg_cmd, lagged
-        rate_out = rate_out + np.clip(lagged - rate_out, -max_step, max_step)
-        healthy = np.clip(rate_out, -seg_lim, seg_lim)
-        seg = healthy.copy()
-        if f is not None and f.target == "actuator" and k >= onset:
-            if k == onset:
-                held = seg[a_s]
-            hard = (-1.0 if f.magnitude < 0 else 1.0) * seg_lim[a_s]
-            seg[a_s] = {"bias": seg[a_s] + f.magnitude, "stuck": held, "float": 0.0,
-                        "loe": f.magnitude * seg[a_s], "hardover": hard}[f.kind]
-        u_eff, u_known = seg @ Ssum, healthy @ Ssum
-        # the observers: restart after a reconfiguration, residuals, evaluation, decisions
-        if pending and R0 is not None:
-            z = R0 @ y
-        r = obs.My @ y - obs.Cz @ z
-        if f_alpha != 1.0:
-            rf = r.copy() if k == 0 or (pending and R0 is not None) else rf + f_alpha * (r - rf)
-            r = rf
-        norms = np.sqrt((r * r) @ obs.groups)
-        mismatch = mismatch + m_alpha * (np.abs(seg - healthy) - mismatch)
-        over = norms >= thr
-        count = np.where(over, count + 1, 0)
-        fired = count >= ev.persistence
-        active = k >= blank_until
-        pending = False
-        detected = bool(fired.any()) and active
-        if detected and out["first_detection_step"] < 0:
-            out["first_detection_step"] = k
-        if detected and k >= onset and out["detected_after_onset_step"] < 0:
-            out["detected_after_onset_step"] = k
-        idx = int(sig.match(fired, ev.isolation_rule)) if active else -1
-        cand_count = cand_count + 1 if idx == candidate and idx >= 0 else int(idx >= 0)
-        candidate = idx
-        if cand_count >= ev.isolation_persistence and not handled[idx]:
-            if out["isolated_fault"] < 0:
-                out["isolated_fault"], out["isolation_step"] = idx, k
-            if k >= onset and out["isolated_after_onset_step"] < 0:
-                out["isolated_after_onset_step"] = k
-            handled[idx] = True
-            done = False
-            if acc.enabled and idx < n_sens and not switched[idx]:
-                switched[idx] = done = True
-            elif acc.enabled and idx >= n_sens:
-                segs = np.nonzero((ch == idx - n_sens) & (gains > 0))[0]
-                if segs.size > 1:
-                    bad = int(segs[np.argmax(mismatch[segs])])
-                    gains[bad] = 0.0
-                    left = segs[segs != bad]
-                    gains[left] = 1.0 / left.size
-                    if out["failed_segment"] < 0:
-                        out["failed_segment"] = bad
-                    done = True
-            if done:
-                if out["accommodation_step"] < 0:
-                    out["accommodation_step"] = k + 1
-                out["n_reconfigurations"] += 1
-                blank_until = k + 1 + settle
-                count[:] = 0
-                pending = True
-        z = obs.Ad @ z + obs.Bu @ u_known + obs.By @ y
-        x = Ad @ x + Bd @ u_eff
-        if not (np.all(np.isfinite(x)) and np.max(np.abs(x)) <= 1e3):
-            break  # diverged: the batch freezes such a run; its decisions end here too
-    return out
+        y = C @ x
+        if k >= onset:
+            y[j] += f.magnitude * ((k - onset) * dt if f.kind == "drift" else 1.0)
+        u = u0 - K @ y
+        uy = np.concatenate([u, y])
+        fired = False
+        for i, (a, b, c, d) in enumerate(obs):
+            r = c @ zs[i] + d @ uy
+            fired |= np.linalg.norm(r) >= thr[i]
+            zs[i] = a @ zs[i] + b @ uy
+        if fired:
+            return k
+        x = Ad @ x + Bd @ u
+    return -1
 
 
-_DECISIONS = ("first_detection_step", "isolation_step", "isolated_fault", "accommodation_step",
-              "failed_segment", "n_reconfigurations", "detected_after_onset_step",
-              "isolated_after_onset_step")
+def flops_per_run_step(design, plant_states: int) -> int:
+    """Floating-point operations of one sample of one run of the batch driver: the observer
+    tiles, the controller, the plant and its outputs, the replica and the evaluation (a
+    multiply-add counts 2)."""
+    from ftfc.fdi.residuals import pack_blocks
+
+    W, _ = pack_blocks(design.observers)
+    p, m = design.model.n_outputs, design.model.n_inputs
+    n, S = plant_states, design.layout.n_segments
+    no = design.observers.n_observers
+    nr = design.observers.My.shape[0]
+    return int(2 * W.size + 2 * m * p + 2 * p * n + 2 * n * (n + S) + 12 * S + 3 * nr + 6 * no
+               + 6 * p)
+
+
+def core_flop_rate(size: int = 256, repeats: int = 5) -> float:
+    """The machine's floating-point rate on one core: a float64 matrix product of ``size``
+    (numpy's BLAS), best of ``repeats`` [flop/s]. Set the BLAS to one thread to read one core."""
+    a = np.random.default_rng(0).standard_normal((size, size))
+    b = a.T.copy()
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * size ** 3 / best
 
 
 def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
                  scenario: str = "paper_sensor_fault", repeats: int = 3
                  ) -> tuple[BenchLine, BenchLine]:
-    """Vectorised runs per second, and their ratio to the per-run baseline."""
-    from ftfc.experiment.runner import build_design
+    """Runs per second of the batch driver, against the physical ceiling and against a
+    python-control per-run loop (:func:`baseline_run`)."""
+    from ftfc.experiment.build import build_design
     from ftfc.experiment.scenarios import excitation_profile, noise_std, reference_profile
-    from ftfc.loop.linear import simulate_linear
+    from ftfc.loop.batch import simulate_linear
+    from ftfc.loop.outcome import RunSpec
 
     sc = _load(scenarios, scenario).without_faults()
     design, _ = build_design(sc)
@@ -390,43 +299,57 @@ def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
     duration = n_steps * design.dt
     specs = random_fault_specs(design, n_runs, duration)
     kw = {"noise_std": noise_std(sc, m.output_names)}
-    ref = reference_profile(sc)
-    exc = excitation_profile(sc, m.input_names)
-    if ref is not None or exc is not None:
+    if reference_profile(sc) is not None or excitation_profile(sc, m.input_names) is not None:
         raise BenchError(f"{sc.path}: the linear benchmark flies a scenario without reference or "
                          "excitation profile (the paper's)")
-    # baseline on an evenly spread subset, scaled to runs/s; batch and baseline alternated
-    # ``repeats`` times, best of each (a noisy neighbour slows both rather than one)
-    sub = sorted(set(np.linspace(0, n_runs - 1, max(1, min(baseline_runs, n_runs))).astype(int)))
+    if kw["noise_std"] is not None:
+        raise BenchError(f"{sc.path}: the linear benchmark flies a noise-free scenario")
+    # the baseline flies additive sensor faults only (and fault-free runs): an evenly spread
+    # subset of such runs, its rate scaled; batch and baseline alternated, best of each
+    simple = [i for i, s in enumerate(specs) if s.fault is None or (
+        s.fault.target == "sensor" and s.fault.kind in ("bias", "drift"))]
+    sub = [simple[i] for i in sorted(set(np.linspace(0, len(simple) - 1, max(1, min(
+        baseline_runs, len(simple)))).astype(int)))]
+    simulate_linear(design, specs[:2], n_steps, record="none", **kw)  # load the compiled driver
     t_batch = c_batch = t_base = math.inf
     with np.errstate(all="ignore"):
         for _ in range(max(1, repeats)):
             t0, c0 = time.perf_counter(), time.process_time()
-            batch = simulate_linear(design, specs, n_steps, record=False, **kw)
+            batch = simulate_linear(design, specs, n_steps, record="none", **kw)
             t, c = time.perf_counter() - t0, time.process_time() - c0
             if t < t_batch:
                 t_batch, c_batch = t, c
             t0 = time.perf_counter()
-            base = [baseline_run(design, specs[i], n_steps, **kw) for i in sub]
+            base = [baseline_run(design, specs[i], n_steps) for i in sub]
             t_base = min(t_base, time.perf_counter() - t0)
-    agree = sum(all(int(getattr(batch, key)[i]) == b[key] for key in _DECISIONS)
-                for i, b in zip(sub, base))
+    agree = sum(int(batch.first_detection_step[i]) == b for i, b in zip(sub, base))
     rate = n_runs / t_batch
     base_rate = len(sub) / t_base
+    flops = flops_per_run_step(design, m.n_states)
+    core = core_flop_rate()
+    import numba
+
+    threads = numba.get_num_threads()
+    ceiling = threads * core / (flops * n_steps)
     n_faulty = sum(s.fault is not None for s in specs)
     common = {"scenario": sc.name, "runs": n_runs, "iterations": n_steps,
               "faulty_runs": n_faulty, "batch_time_s": t_batch, "batch_cpu_s": c_batch,
               "runs_per_cpu_s": n_runs / c_batch if c_batch > 0 else None,
-              "batch_us_per_step": t_batch / n_steps * 1e6,
+              "ns_per_run_step": t_batch / (n_runs * n_steps) * 1e9,
+              "threads": threads, "flops_per_run_step": flops,
+              "core_flop_rate_gflop_s": core / 1e9,
+              "ceiling_runs_per_s": ceiling, "fraction_of_ceiling": rate / ceiling,
               "detected_runs": int(np.sum(batch.first_detection_step >= 0)),
               "accommodated_runs": int(np.sum(batch.accommodation_step >= 0)),
               "diverged_runs": int(np.sum(batch.diverged)),
+              "baseline": "python-control per-run loop (c2d, 1-D numpy products), first "
+                          "detection of additive sensor faults",
               "baseline_runs": len(sub), "baseline_time_s": t_base,
               "baseline_runs_per_s": base_rate,
-              "baseline_decisions_agree": f"{agree}/{len(sub)}", "repeats": repeats}
-    return (BenchLine("linear batch throughput", rate, "runs/s", 2000.0, ">=", common),
-            BenchLine("linear batch / per-run baseline", rate / base_rate, "x", 50.0, ">=",
-                      common))
+              "baseline_first_detections_agree": f"{agree}/{len(sub)}", "repeats": repeats}
+    return (BenchLine("linear batch throughput", rate, "runs/s", 10000.0, ">=", common),
+            BenchLine("linear batch / python-control per-run loop", rate / base_rate, "x", 50.0,
+                      ">=", common))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -538,9 +461,9 @@ def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str
     and memory)."""
     base = Path(scenarios) / "b747_nominal.toml"
     code = ("import sys, time; from ftfc.experiment.scenarios import load_scenario; "
-            "from ftfc.experiment.runner import cached_design; from ftfc.loop import jsbsim as jsbsim_loop; "
+            "from ftfc.experiment.build import cached_design, build_plant; "
             f"sc = load_scenario({str(base)!r}); d, _ = cached_design(sc); "
-            "run = jsbsim_loop._plant(sc, d).fdm.run; "
+            "run = build_plant(sc, d).fdm.run; "
             "print('ready', flush=True); sys.stdin.readline(); t = time.perf_counter(); "
             f"[run() for _ in range({int(steps)})]; print(time.perf_counter() - t)")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", **env_extra)
@@ -592,10 +515,11 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
     one = min(ones, key=lambda d: d["wall_process"])
     two = min(twos, key=lambda d: d["wall_process"])
     ceiling = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps, repeats)
+    speedup = one["wall_process"] / two["wall_process"]
     return BenchLine(
-        "JSBSim campaign speed-up, 2 vs 1 workers", one["wall_process"] / two["wall_process"],
-        "x", 1.7, ">=",
-        {"runs": runs, "duration_s": duration_s, "repeats": repeats,
+        "JSBSim campaign 2/1-worker speed-up / machine's 2-process ceiling",
+        speedup / ceiling["bare_jsbsim_2_process_speedup"], "ratio", 0.95, ">=",
+        {"speedup_2_vs_1": speedup, "runs": runs, "duration_s": duration_s, "repeats": repeats,
          "design_cache": "warm (made by an untimed one-run campaign first)",
          "primer_wall_s": prime["wall_process"],
          "wall_1_worker_s": one["wall_process"], "wall_2_workers_s": two["wall_process"],
@@ -628,7 +552,7 @@ def format_table(lines: Sequence[BenchLine]) -> str:
     rows = [("measurement", "value", "target", "met")]
     for ln in lines:
         v = f"{ln.value:,.3f}" if abs(ln.value) < 100 else f"{ln.value:,.0f}"
-        t = f"{ln.direction} {ln.target:,.4g}"
+        t = f"{ln.direction} {ln.target:,.0f}" if ln.target >= 100 else f"{ln.direction} {ln.target:g}"
         rows.append((ln.name, f"{v} {ln.unit}", f"{t} {ln.unit}", "yes" if ln.met else "NO"))
     w = [max(len(r[i]) for r in rows) for i in range(4)]
     out = []
@@ -643,7 +567,7 @@ def format_table(lines: Sequence[BenchLine]) -> str:
 def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[str] | None = None,
                    jsbsim_duration_s: float = 60.0, repeats: int = 5,
                    linear_runs: int = 1000, linear_steps: int = 1000, baseline_runs: int = 10,
-                   scaling_runs: int = 96, scaling_duration_s: float = 120.0,
+                   scaling_runs: int = 500, scaling_duration_s: float = 30.0,
                    scaling_repeats: int = 2, ceiling_steps: int = 300_000,
                    memory_runs: int = 10_000, memory_chunk_size: int = 1000,
                    output: str | Path | None = None, stream: TextIO | None = None,

@@ -53,7 +53,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ftfc.ftc.closed_loop import export_design
-    from ftfc.experiment.runner import build_design
+    from ftfc.experiment.build import build_design
     from ftfc.experiment.scenarios import load_scenario
 
     sc = load_scenario(args.scenario)

@@ -33,6 +33,7 @@ JIT_SOURCES = (
     "core/jit.py",
     "plant/actuators.py",
     "plant/sensors.py",
+    "plant/linear.py",
     "fdi/evaluation.py",
     "fdi/isolation.py",
     "ftc/accommodation.py",

@@ -33,9 +33,9 @@ class EvaluationSettings:
     isolation_persistence : int
         Consecutive samples the same signature must match before the fault counts as isolated.
     isolation_rule : {"bankwise", "strict", "directional"}
-        How a pattern is matched against the signature table (:meth:`SignatureTable.match`),
+        How a pattern is matched against the signature table (:func:`ftfc.fdi.isolation.match_pattern`),
         or, ``"directional"``, the residual direction over the decision window against each
-        fault's expected one (:meth:`SignatureTable.match_direction`).
+        fault's expected one (:func:`ftfc.fdi.isolation.decide_direction`).
     isolation_window_s : float
         0 (default, the paper): isolate on the pattern of one sample (held for
         ``isolation_persistence`` samples). > 0: the first detection opens a decision window of

@@ -3,7 +3,7 @@
 A JSBSim design costs a trim, a linearisation, two bank designs and the import of the design
 tools (scipy.signal, python-control): about 2 s, paid again by every ``ftfc run``, every
 campaign and every ``--resume``. :func:`load` and :func:`store` keep designs as pickles under
-:func:`cache_dir`, keyed by what the design depends on (:func:`ftfc.experiment.runner.design_key`: the
+:func:`cache_dir`, keyed by what the design depends on (:func:`ftfc.experiment.build.design_key`: the
 scenario without its faults and seed, and the thresholds file's bytes) and by
 :func:`fingerprint`: the source of the whole ``ftfc`` package, the ``aircraft/`` files and the
 versions of Python, numpy, scipy, control and jsbsim. Any change to the code or the

@@ -25,15 +25,18 @@ from typing import Any
 import numpy as np
 
 from ftfc.core.errors import ScenarioError
-from ftfc.core.faults import ACTUATOR_KINDS, SENSOR_KINDS, FaultSpec
+from ftfc.core.faults import FAULT_TARGETS, FaultSpec
+from ftfc.core.manoeuvres import LongitudinalProfile, Manoeuvre, plan_profile
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
-           "excitation_profile", "noise_std", "SCHEMA"]
+           "excitation_profile", "noise_std", "tracked_outputs", "manoeuvres",
+           "longitudinal_profile", "SCHEMA"]
 
 DEG = math.pi / 180.0
 
 # The schema: section -> key -> (type, default). A default of REQUIRED must be given; None means
-# optional (absent). Types: float, int, str, bool, list (of numbers), dict, "table-list".
+# optional (absent). Types: float, int, str, bool, list (of numbers), dict, "table-list",
+# "names" (a string or a list of strings).
 REQUIRED = object()
 SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     "": {
@@ -53,7 +56,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     },
     "controller": {
         "gain": (str, "lqr"), "K": (list, None), "Q": (list, None), "R": (list, None),
-        "u0": (list, None), "track": (str, None), "held_zero": (list, None),
+        "u0": (list, None), "track": ("names", None), "held_zero": (list, None),
         "reference_tau_s": (float, 0.0),
     },
     "observers": {"poles": (list, [-10.0]), "unknown_input": (str, "none"), "E": (list, None)},
@@ -73,16 +76,21 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     "sensors": {"noise_std": (dict, None), "noise_std_deg": (dict, None)},
     "turbulence": {"kind": (str, "none"), "severity": (int, 3), "windspeed_20ft_kt": (float, 15.0)},
     "reference": {"kind": (str, REQUIRED), "start_s": (float, 0.0), "amplitude_deg": (float, REQUIRED),
-                  "width_s": (float, 5.0)},
+                  "width_s": (float, 5.0), "variable": (str, None)},
     "excitation": {"channel": (str, REQUIRED), "kind": (str, REQUIRED), "start_s": (float, 0.0),
                    "amplitude_deg": (float, REQUIRED), "width_s": (float, 1.0)},
+    # a change of the longitudinal reference (ftfc.core.manoeuvres): kind "altitude" takes
+    # target_ft and rate_ft_min, kind "airspeed" target_kcas and rate_kt_s
+    "manoeuvre": {"kind": (str, REQUIRED), "start_s": (float, REQUIRED), "target_ft": (float, None),
+                  "rate_ft_min": (float, None), "target_kcas": (float, None),
+                  "rate_kt_s": (float, None), "transition_s": (float, 10.0)},
     "faults": {
         "target": (str, REQUIRED), "component": (str, REQUIRED), "kind": (str, REQUIRED),
         "onset_s": (float, None), "onset_step": (int, None), "magnitude": (float, 0.0),
         "magnitude_deg": (float, None), "segment": (int, 1), "note": (str, ""),
     },
 }
-TABLE_LISTS = ("reference", "excitation", "faults")
+TABLE_LISTS = ("reference", "excitation", "manoeuvre", "faults")
 MODES = ("linear", "jsbsim")
 SOURCES = ("paper", "matrices", "jsbsim")
 
@@ -315,6 +323,15 @@ def _typed(origin: str, key: str, value: Any, typ: Any) -> Any:
         if not isinstance(value, dict):
             raise ScenarioError(f"{where} must be a table, got {value!r}")
         return value
+    if typ == "names":
+        items = [value] if isinstance(value, str) else value
+        if (not isinstance(items, list) or not items
+                or not all(isinstance(v, str) and v for v in items)):
+            raise ScenarioError(f"{where} = {value!r} must be a name or a list of names "
+                                "(e.g. \"phi\" or [\"phi\", \"beta\"])")
+        if len(set(items)) != len(items):
+            raise ScenarioError(f"{where} = {value!r} names a variable twice")
+        return value
     raise AssertionError(typ)
 
 
@@ -456,8 +473,75 @@ def _check(raw: dict[str, Any], origin: str) -> None:
         raise ScenarioError(f"{origin}: controller.reference_tau_s must be >= 0 (0 = no filter)")
     if raw["reference"] and ctrl["track"] is None:
         raise ScenarioError(f"{origin}: a [[reference]] profile needs controller.track (e.g. 'phi')")
+    tracked = _names(ctrl["track"])
+    for i, ref in enumerate(raw["reference"]):
+        if ref["variable"] is None:
+            if len(tracked) > 1:
+                raise ScenarioError(f"{origin}: reference[{i + 1}].variable: give which tracked "
+                                    f"output this profile commands, one of {tracked}")
+            ref["variable"] = tracked[0]
+        elif ref["variable"] not in tracked:
+            raise ScenarioError(f"{origin}: reference[{i + 1}].variable = {ref['variable']!r} is "
+                                f"not tracked; controller.track is {tracked}")
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
         raise ScenarioError(f"{origin}: give sensors.noise_std (rad) or noise_std_deg, not both")
+    _manoeuvres(raw, origin)
+
+
+#: Keys of each manoeuvre kind: (target, rate, factor from the file's rate unit to per second).
+_MANOEUVRE_KEYS = {"altitude": ("target_ft", "rate_ft_min", 1.0 / 60.0),
+                   "airspeed": ("target_kcas", "rate_kt_s", 1.0)}
+
+
+def _manoeuvres(raw: Mapping[str, Any], origin: str) -> tuple[Manoeuvre, ...]:
+    """The ``[[manoeuvre]]`` tables as :class:`Manoeuvre`, planned from the trim (which checks
+    their order); a one-line :class:`ScenarioError` naming the table and the key otherwise."""
+    out = []
+    duration = raw["simulation"]["duration_s"]
+    for i, m in enumerate(raw["manoeuvre"], start=1):
+        where = f"{origin}: manoeuvre[{i}]"
+        keys = _MANOEUVRE_KEYS.get(m["kind"])
+        if keys is None:
+            raise ScenarioError(f"{where}.kind = {m['kind']!r}; use one of {sorted(_MANOEUVRE_KEYS)}")
+        target, rate, per_s = keys
+        for other, (t2, r2, _) in _MANOEUVRE_KEYS.items():
+            if other != m["kind"]:
+                for key in (t2, r2):
+                    if m[key] is not None:
+                        raise ScenarioError(f"{where}.{key} belongs to kind = {other!r}; a "
+                                            f"{m['kind']} manoeuvre takes {target} and {rate}")
+        for key in (target, rate):
+            if m[key] is None:
+                raise ScenarioError(f"{where} (kind = {m['kind']!r}) needs {key}")
+        if m["start_s"] >= duration:
+            raise ScenarioError(f"{where}.start_s = {m['start_s']:g} is not before the end of the "
+                                f"run ({duration:g} s)")
+        if m["kind"] == "altitude" and raw["flight"]["gamma_deg"] != 0.0:
+            raise ScenarioError(f"{where}: an altitude manoeuvre starts from level trimmed flight; "
+                                "set flight.gamma_deg = 0 (the manoeuvre gives the climb or descent)")
+        try:
+            out.append(Manoeuvre(m["kind"], m["start_s"], m[target], m[rate] * per_s,
+                                 m["transition_s"]))
+        except ScenarioError as exc:
+            raise ScenarioError(f"{where}.{exc}") from None
+    try:
+        plan_profile(out, raw["flight"]["altitude_ft"], raw["flight"]["kcas"])
+    except ScenarioError as exc:
+        raise ScenarioError(f"{origin}: {exc}") from None
+    return tuple(out)
+
+
+def manoeuvres(scenario: Scenario) -> tuple[Manoeuvre, ...]:
+    """The scenario's ``[[manoeuvre]]`` tables as :class:`ftfc.core.manoeuvres.Manoeuvre`, in
+    file order (rates per second: ft/s, kt/s)."""
+    return _manoeuvres(scenario.raw, scenario.path)
+
+
+def longitudinal_profile(scenario: Scenario) -> LongitudinalProfile:
+    """The altitude and airspeed references the JSBSim plant's hold follows, from the trim at
+    ``[flight]`` through the manoeuvres (without any, the trim point held)."""
+    f = scenario.raw["flight"]
+    return plan_profile(manoeuvres(scenario), f["altitude_ft"], f["kcas"])
 
 
 def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
@@ -468,11 +552,13 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
     if onset >= raw["simulation"]["duration_s"]:
         raise ScenarioError(f"{where}: onset {onset} s is not before the end of the run "
                             f"({raw['simulation']['duration_s']} s)")
-    kinds = SENSOR_KINDS if f["target"] == "sensor" else ACTUATOR_KINDS
-    if f["target"] not in ("sensor", "actuator"):
-        raise ScenarioError(f"{where}: target = {f['target']!r}; use 'sensor' or 'actuator'")
+    if f["target"] not in FAULT_TARGETS:
+        raise ScenarioError(f"{where}: target = {f['target']!r}; use one of {list(FAULT_TARGETS)}")
+    kinds = FAULT_TARGETS[f["target"]]
     if f["kind"] not in kinds:
         raise ScenarioError(f"{where}: {f['target']} fault kind {f['kind']!r}; use one of {kinds}")
+    if f["target"] == "engine":
+        _check_engine_fault(raw, f, where)
     mag = f["magnitude"]
     if f["magnitude_deg"] is not None:
         if f["kind"] == "loe":
@@ -485,6 +571,26 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
                          f["segment"] - 1)
     except ScenarioError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
+
+
+def _check_engine_fault(raw: Mapping[str, Any], f: Mapping[str, Any], where: str) -> None:
+    if raw["mode"] != "jsbsim":
+        raise ScenarioError(f"{where}: an engine fault needs mode = 'jsbsim' (the linear model has "
+                            "no engines)")
+    if f["segment"] != 1 or f["magnitude"] != 0.0 or f["magnitude_deg"] is not None:
+        raise ScenarioError(f"{where}: an engine fault takes no segment or magnitude (kind 'out' "
+                            "loses the thrust, 'stuck' holds the throttle at onset)")
+    from ftfc.plant.jsbsim.aircraft import stock_engine_count
+
+    n = stock_engine_count()
+    c = f["component"]
+    if c not in {f"engine_{k}" for k in range(1, n + 1)}:
+        raise ScenarioError(f"{where}: component = {c!r}; the B747 has engine_1 .. engine_{n} "
+                            "(from the left wing tip: 1 and 4 outboard)")
+    if f["onset_s"] is not None and f["onset_s"] <= 0 or f["onset_step"] is not None \
+            and f["onset_step"] < 1:
+        raise ScenarioError(f"{where}: an engine fault needs an onset after the start (JSBSim "
+                            "undoes a cut-off made before the first step after the trim)")
 
 
 def _shape(t: np.ndarray, kind: str, t0: float, w: float, a: float) -> np.ndarray:
@@ -517,31 +623,46 @@ def excitation_profile(scenario: Scenario, input_names: Sequence[str]) -> np.nda
     return out
 
 
+def _names(value: str | list[str] | None) -> list[str]:
+    return [] if value is None else [value] if isinstance(value, str) else list(value)
+
+
+def tracked_outputs(scenario: Scenario) -> tuple[str, ...]:
+    """The outputs the controller tracks (``controller.track``), in the order of the reference
+    columns of :func:`reference_profile`; empty when nothing is tracked."""
+    return tuple(_names(scenario.raw["controller"]["track"]))
+
+
 def reference_profile(scenario: Scenario) -> np.ndarray | None:
-    """The tracked reference at every iteration (n_steps, 1) [rad], or None without one.
+    """The references at every iteration (n_steps, q) [rad], one column per tracked output
+    (:func:`tracked_outputs`), or None without a ``[[reference]]``.
 
     ``step``: amplitude from ``start_s`` on; ``pulse``: amplitude for ``width_s``; ``doublet``:
-    +amplitude for ``width_s`` then -amplitude for ``width_s``. Segments add up. With
-    ``controller.reference_tau_s > 0`` the sum passes a first-order command filter (exact for
-    the held samples), as a pilot or an autopilot would shape a bank command.
+    +amplitude for ``width_s`` then -amplitude for ``width_s``. Segments of one ``variable``
+    add up (a tracked output without any is held at 0). With ``controller.reference_tau_s > 0``
+    each column passes a first-order command filter (exact for the held samples), as a pilot or
+    an autopilot would shape a bank command.
     """
     refs = scenario.raw["reference"]
     if not refs:
         return None
+    tracked = tracked_outputs(scenario)
     t = np.arange(scenario.n_steps) * scenario.dt_s
-    out = np.zeros_like(t)
+    out = np.zeros((t.size, len(tracked)))
     for r in refs:
-        out += _shape(t, r["kind"], r["start_s"], r["width_s"], r["amplitude_deg"] * DEG)
+        out[:, tracked.index(r["variable"])] += _shape(t, r["kind"], r["start_s"], r["width_s"],
+                                                       r["amplitude_deg"] * DEG)
     tau = scenario.raw["controller"]["reference_tau_s"]
     if tau > 0:
         alpha = 1.0 - math.exp(-scenario.dt_s / tau)
-        vals = out.tolist()  # Python floats: a plain loop over them is quick enough
-        acc = 0.0
-        for i, v in enumerate(vals):
-            acc += alpha * (v - acc)
-            vals[i] = acc
-        out = np.array(vals)
-    return out[:, None]
+        for j in range(out.shape[1]):
+            vals = out[:, j].tolist()  # Python floats: a plain loop over them is quick enough
+            acc = 0.0
+            for i, v in enumerate(vals):
+                acc += alpha * (v - acc)
+                vals[i] = acc
+            out[:, j] = vals
+    return out
 
 
 def noise_std(scenario: Scenario, output_names: Sequence[str]) -> np.ndarray | None:

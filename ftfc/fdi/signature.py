@@ -24,17 +24,8 @@ import numpy as np
 from ftfc.core.errors import DesignError
 from ftfc.fdi.banks import BankObserver, ObserverBank
 
-__all__ = ["SignatureTable", "fault_signature", "fault_to_residual", "pick_direction"]
+__all__ = ["SignatureTable", "fault_signature", "fault_to_residual"]
 
-
-def pick_direction(cos: np.ndarray, min_cosine: float = 0.9, margin: float = 0.02) -> np.ndarray:
-    """Index of the best fault per run when it is clear (>= min_cosine, ahead by margin), else -1."""
-    order = np.argsort(-cos, axis=1)
-    rows = np.arange(cos.shape[0])
-    c1 = cos[rows, order[:, 0]]
-    c2 = cos[rows, order[:, 1]] if cos.shape[1] > 1 else np.full(len(rows), -np.inf)
-    with np.errstate(invalid="ignore"):  # -inf - -inf: no candidate at all, c1 fails anyway
-        return np.where((c1 >= min_cosine) & ((c1 - c2) >= margin), order[:, 0], -1)
 
 # A Markov parameter counts as zero below this fraction of the scale of the product of norms it
 # is made of: exact zeros come out at 1e-16 relative, real couplings of flight models above 1e-8.
@@ -75,8 +66,8 @@ class SignatureTable:
         Largest gain over frequency (sampled from 1e-3 to 1e3 rad/s) [same units].
     step_peak : ndarray (n_faults, n_residuals)
         Largest residual norm after a unit step fault (over ten time constants of the slowest
-        observer pole): the expected residual *direction* of an abrupt fault, used by the
-        ``"directional"`` isolation rule.
+        observer pole; at least n + 1 samples of a discrete design): the expected residual
+        *direction* of an abrupt fault, used by the ``"directional"`` isolation rule.
     """
 
     faults: tuple[str, ...]
@@ -86,8 +77,10 @@ class SignatureTable:
     peak_gain: np.ndarray
     step_peak: np.ndarray
 
-    def isolable(self) -> list[tuple[str, str]]:
-        """Pairs of faults with the same signature (cannot be told apart); empty if all isolable."""
+    def not_isolable_pairs(self) -> list[tuple[str, str]]:
+        """Pairs of faults with the same structural signature, which no pattern of fired
+        residuals can tell apart (eq. 22 / 27 need distinct rows); empty if every fault has its
+        own row."""
         out = []
         for i in range(len(self.faults)):
             for j in range(i + 1, len(self.faults)):
@@ -101,72 +94,6 @@ class SignatureTable:
         fc = np.array([f.split(":", 1)[0] for f in self.faults])
         rb = np.array([r.split(":", 1)[0] for r in self.residuals])
         return fc[:, None] == rb[None, :]
-
-    def direction_cosines(self, ratio: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
-        """Cosine between observed and expected residual directions, per run and fault.
-
-        Parameters
-        ----------
-        ratio : ndarray (n_runs, n_residuals)
-            Observed residual norms divided by their thresholds (e.g. the largest over a
-            decision window).
-        thresholds : ndarray (n_residuals,)
-
-        Returns
-        -------
-        ndarray (n_runs, n_faults)
-            ``-inf`` where the fault is excluded by the hard structure: a residual structurally
-            insensitive to it fired (ratio >= 1), against eq. (22) / (27). Elsewhere the cosine
-            of the angle between ``ratio`` and the fault's expected direction
-            ``step_peak[f] / thresholds``.
-        """
-        ratio = np.atleast_2d(np.asarray(ratio, dtype=float))
-        expected = self.step_peak / thresholds
-        norm_e = np.linalg.norm(expected, axis=1)
-        norm_e[norm_e == 0] = 1.0
-        norm_r = np.linalg.norm(ratio, axis=1, keepdims=True)
-        norm_r[norm_r == 0] = 1.0
-        cos = (ratio @ expected.T) / norm_r / norm_e
-        allowed = ~np.any((ratio[:, None, :] >= 1.0) & ~self.sensitive[None, :, :], axis=-1)
-        return np.where(allowed, cos, -np.inf)
-
-    def match_direction(self, ratio: np.ndarray, thresholds: np.ndarray, min_cosine: float = 0.9,
-                        margin: float = 0.02) -> np.ndarray:
-        """Isolate by residual direction: the fault whose expected response points the same way.
-
-        The best fault's cosine (:meth:`direction_cosines`) must reach ``min_cosine`` and beat
-        the second best by ``margin``; otherwise nothing is isolated (-1). This tells a sensor
-        fault from an actuator fault where the pattern of fired residuals alone is consistent
-        with both (a weakly coupled residual that stays below its threshold).
-        """
-        cos = self.direction_cosines(ratio, thresholds)
-        return pick_direction(cos, min_cosine, margin)
-
-    def match(self, fired: np.ndarray, rule: str = "bankwise") -> np.ndarray:
-        """Index of the one fault consistent with each fired pattern, -1 where none or several are.
-
-        Parameters
-        ----------
-        fired : ndarray of bool (..., n_residuals)
-        rule : {"bankwise", "strict"}
-            ``"strict"``: the whole pattern must equal the fault's row. ``"bankwise"`` (default):
-            the residuals of the fault's own bank must equal its row (eq. 22 for a sensor fault,
-            eq. 27 for an actuator fault), and the other bank's residuals that are insensitive to
-            the fault must be quiet; the other bank's sensitive residuals may stay below their
-            thresholds (the banks' thresholds differ by an order of magnitude in the paper).
-            A pattern consistent with two faults isolates neither.
-        """
-        fired = np.asarray(fired, dtype=bool)
-        f = fired[..., None, :]
-        if rule == "strict":
-            ok = np.all(f == self.sensitive, axis=-1)
-        elif rule == "bankwise":
-            own = self.own_bank
-            ok = np.all(np.where(own, f == self.sensitive, ~(f & ~self.sensitive)), axis=-1)
-        else:
-            raise ValueError(f"unknown isolation rule {rule!r}; use 'bankwise' or 'strict'")
-        one = ok.sum(axis=-1) == 1
-        return np.where(one, np.argmax(ok, axis=-1), -1)
 
     def as_frame(self):
         """The table as a pandas DataFrame of 0/1 (faults as rows, residuals as columns)."""
@@ -227,13 +154,21 @@ def _gains(F, Bf, Cf, Df, dt: float, scale: np.ndarray
 
 
 def _step_peak(F, Bf, Cf, Df, dt: float) -> np.ndarray:
-    """Largest norm of the residual after a unit step on each fault column."""
+    """Largest norm of the residual after a unit step on each fault column.
+
+    Over ten time constants of the slowest pole; in discrete time over at least ``n + 1``
+    samples, so every Markov parameter ``Cf F^k Bf`` (k < n) takes part: a deadbeat design
+    (poles at z = 0, time constant 0) has its whole response in the first n samples.
+    """
     from ftfc.core.models import zoh
 
     ev = np.linalg.eigvals(F)
     if dt:
-        slow = max(-np.log(np.max(np.abs(ev))) / dt, 1e-3)
-        h, n_steps = dt, int(np.ceil(10.0 / slow / dt))
+        rho = float(np.max(np.abs(ev))) if ev.size else 0.0
+        n_steps = F.shape[0] + 1
+        if rho > 0.0:  # log(0): a deadbeat design keeps n + 1
+            slow = max(-np.log(rho) / dt, 1e-3)
+            n_steps = max(n_steps, int(np.ceil(10.0 / slow / dt)))
         Ad, Bd = F, Bf
     else:
         slow = max(-np.max(ev.real), 1e-3)
@@ -260,8 +195,8 @@ def fault_signature(banks: Sequence[ObserverBank]) -> SignatureTable:
     -------
     SignatureTable
         Rows: a fault in each sensor (output) and each actuator channel (input); columns: every
-        residual of every bank. Use :meth:`SignatureTable.isolable` to see whether every fault
-        has its own pattern.
+        residual of every bank. :meth:`SignatureTable.not_isolable_pairs` lists the faults that
+        share a pattern.
     """
     if not banks:
         raise DesignError("no banks given")

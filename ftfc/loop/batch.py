@@ -26,6 +26,7 @@ from ftfc.loop.step import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR
                             I_N, I_P, I_RATE, I_S, O_F, O_INT, RunLimits, StepSpec, decide, pack,
                             set_run, step)
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, actuator_fault, actuator_step
+from ftfc.plant.linear import plant_outputs, plant_update
 
 __all__ = ["simulate_linear", "run_batch"]
 
@@ -78,11 +79,7 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
                 decided = False
                 rk = k if recording else k & 1
             else:
-                for i in range(p):  # y = C x (deviations: the linear plant's trim is zero)
-                    acc = 0.0
-                    for j in range(n):
-                        acc += C[i, j] * pb[j]
-                    b[inp + 1 + i] = acc
+                plant_outputs(C, pb, 0, b, inp + 1)  # deviations: the linear plant's trim is zero
                 for i in range(m):
                     b[c_ueff + i] = 0.0
                 for i in range(S):
@@ -112,15 +109,7 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
             # the plant's actuators with the run's fault, then the plant
             actuator_step(b, seg, pb, o_act, b, coef, S, ideal, rate_limited)
             actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
-            for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    acc += Ad[i, j] * pb[j]
-                for s in range(S):
-                    acc += Bd[i, ip[ch_of + s]] * pb[seg_out + s]
-                pb[n + i] = acc
-            for i in range(n):
-                pb[i] = pb[n + i]
+            plant_update(Ad, Bd, pb, 0, n, pb, seg_out, ip, ch_of, S)
             k += 1
         ks[r] = k
 

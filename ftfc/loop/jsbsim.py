@@ -47,6 +47,9 @@ class JsbsimRun:
     seed : int
         Sensor noise (and the plant's turbulence, set when the plant was built).
     fault : FaultSpec or None
+        The sensor or actuator fault (the banks' business).
+    engine_faults : tuple of FaultSpec
+        Engine failures, each injected at its onset (conditions flown through).
     noise_std : ndarray (p,) or None
         Sensor noise standard deviations [output units].
     reference : ndarray (n_steps, q) or None
@@ -66,6 +69,7 @@ class JsbsimRun:
     n_steps: int
     seed: int
     fault: FaultSpec | None
+    engine_faults: tuple[FaultSpec, ...]
     noise_std: np.ndarray | None
     reference: np.ndarray | None
     excitation: np.ndarray | None
@@ -134,7 +138,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     s_fault = None
     if fault is not None and fault.target == "sensor":
         s_fault = (model.index("output", fault.component), fault.kind, float(fault.magnitude))
-    set_run(buf, ip, onset, s_fault)
+    set_run(buf, ip, onset, s_fault, h0)
     inputs = np.zeros((N, 2 * p + q + m + 1))
     if noisy:
         inputs[:, :2 * p] = draw_noise([run.seed], N, 2 * p)[:, 0, :] * np.concatenate([std, std])
@@ -145,7 +149,10 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     if s_fault is not None and fault.kind == "noise":
         inputs[:, -1] = draw_noise([run.seed + FAULT_NOISE_SEED_OFFSET], N, 1)[:, 0, 0]
     record = np.zeros((N + 1, int(ip[I_CR])))
-    act_fault = fault if fault is not None and fault.target in ("actuator", "engine") else None
+    injections: dict[int, list[FaultSpec]] = {}
+    for f in ((fault,) if fault is not None and fault.target == "actuator" else ()) + tuple(
+            run.engine_faults):
+        injections.setdefault(int(round(f.onset_s / dt)), []).append(f)
     inp, cmd = field(buf, ip, "inp"), field(buf, ip, "cmd")
     sv, gains = field(buf, ip, "sv"), field(buf, ip, "gains")
     channels = layout.channels
@@ -171,8 +178,9 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
             break
         set_ail(cmd[0])
         set_rud(cmd[1])
-        if k == onset and act_fault is not None:
-            _inject(plant, act_fault)
+        if k in injections:
+            for f in injections[k]:
+                _inject(plant, f)
         ok = True
         for _ in range(div):
             if not step():

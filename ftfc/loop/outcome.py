@@ -20,7 +20,7 @@ from ftfc.loop.step import (M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_ONSET
                             field as step_field, record_columns)
 
 __all__ = ["RunSpec", "BatchResult", "draw_noise", "collect", "split_record", "record_starts",
-           "series_from_record",
+           "series_from_record", "concat",
            "FAULT_NOISE_SEED_OFFSET"]
 
 #: A noise fault draws its own stream from the run's seed plus this offset, apart from the
@@ -186,3 +186,18 @@ def series_from_record(rec: np.ndarray, x_rec: np.ndarray | None, last: np.ndarr
             else:
                 v[k:, r] = 0
     return series
+
+
+def concat(a: BatchResult, b: BatchResult) -> BatchResult:
+    """Two batches as one (a's runs first), e.g. a JSBSim run and its fault-free twin."""
+    out = {}
+    for name in ("first_detection_step", "isolation_step", "isolated_fault", "accommodation_step",
+                 "failed_segment", "unaccommodated_fault", "n_reconfigurations", "diverged",
+                 "diverged_step", "diverged_code", "onset_step", "detected_after_onset_step",
+                 "isolated_after_onset_step", "isolated_after_onset_fault", "peak_before",
+                 "peak_after"):
+        out[name] = np.concatenate([getattr(a, name), getattr(b, name)])
+    out["track_sq_cumsum"] = np.concatenate([a.track_sq_cumsum, b.track_sq_cumsum], axis=1)
+    out["series"] = {k: np.concatenate([a.series[k], b.series[k]], axis=1) for k in a.series
+                     if k in b.series}
+    return BatchResult(dt=a.dt, n_steps=a.n_steps, **out)

@@ -63,7 +63,7 @@ CODE_STATE_LIMIT = 6  # after sample k - 1: an output far beyond any linear rang
 #: why a run stopped, by code
 DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angle beyond the limit",
                     CODE_ALTITUDE: "altitude loss beyond the limit",
-                    CODE_NON_FINITE: "non-finite output",
+                    CODE_NON_FINITE: "non-finite output (left any linear range)",
                     CODE_STATE_LIMIT: "output beyond the state limit (left any linear range)"}
 
 #: Fields of a run's float array, in order: the plant exchange (``inp``: step ok, outputs,
@@ -240,11 +240,14 @@ def field(buf: np.ndarray, ip: np.ndarray, name: str) -> np.ndarray:
     return buf[ip[O_F + i]:ip[O_F + i + 1]]
 
 
-def set_run(buf: np.ndarray, ip: np.ndarray, onset: int, sensor_fault=None) -> None:
-    """A run's own fault data: onset sample (splits residual peaks and decisions) and the
-    primary sensor's fault ``(output index, kind, magnitude)`` or None."""
+def set_run(buf: np.ndarray, ip: np.ndarray, onset: int, sensor_fault=None,
+            altitude_reference_ft: float = 0.0) -> None:
+    """A run's own data: the fault onset sample (splits residual peaks and decisions), the
+    primary sensor's fault ``(output index, kind, magnitude)`` or None, and the altitude the
+    altitude-loss limit counts from [ft] (where the plant gives air data)."""
     misc = field(buf, ip, "misc")
     misc[M_ONSET] = onset
+    misc[M_H0] = altitude_reference_ft
     if sensor_fault is not None:
         j, kind, mag = sensor_fault
         misc[M_S_CODE], misc[M_S_J], misc[M_S_ONSET], misc[M_S_MAG] = (
@@ -313,8 +316,6 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk):
     r_air = r_ref + q + S + m
     r_bank = r_air + 3
     ch_of = ip[O_INT]
-    if k == 0 and ip[I_ALT] != 0:
-        b[misc + M_H0] = b[inp + 1 + p]
     # ---- sensors, sensor-pair comparison, selection
     y_trim, smism, switched = ip[o + F_Y_TRIM], ip[o + F_SMISM], ip[o + F_SWITCHED]
     for i in range(p):

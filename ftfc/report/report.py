@@ -203,7 +203,7 @@ def magnitude_for_display(fault_class: str, fault_kind: str, component: str,
 def _fault_label(f: Mapping[str, Any] | None) -> str:
     if not f:
         return "no fault"
-    mag, unit = magnitude_for_display(f["target"], f["kind"], f["component"], f.get("magnitude"))
+    mag, unit = magnitude_for_display(f["target"], f["kind"], f["component"], f.get("magnitude_si", f.get("magnitude")))
     size = "" if mag is None else f" {format_cell(mag)} {unit}"
     return f"{f['target']} {f['component']} {f['kind']}{size} at {format_cell(f.get('onset_s'))} s"
 
@@ -863,7 +863,7 @@ def _scenario_of(data: CampaignData, row: pd.Series):
 
 
 def _signature(page: _Page, data: CampaignData) -> None:
-    from ftfc.experiment.runner import build_design
+    from ftfc.experiment.build import build_design
     from ftfc.experiment.scenarios import DEG
 
     page.section("signature", "Fault signature of the banks")
@@ -898,7 +898,7 @@ def _signature(page: _Page, data: CampaignData) -> None:
             same = True
         else:
             same = bool(np.array_equal(pattern, first[1].signature.sensitive.astype(int)))
-        pairs = "; ".join(" / ".join(p) for p in sig.isolable()) or "all isolable"
+        pairs = "; ".join(" / ".join(p) for p in sig.not_isolable_pairs()) or "all isolable"
         rows.append([r["altitude_ft"], r["kcas"], same, pairs])
     if first is not None:
         r0, design = first
