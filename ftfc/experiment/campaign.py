@@ -53,6 +53,7 @@ import pandas as pd
 
 from ftfc import __version__
 from ftfc.core.errors import CampaignError, ScenarioError
+from ftfc.experiment.records import campaign_designs
 from ftfc.experiment.scenarios import SCHEMA, TABLE_LISTS, Scenario, read_toml, strip_absent
 
 __all__ = [
@@ -123,7 +124,7 @@ RUN_COLUMNS = (
     "false_alarm", "false_alarm_time_s", "missed_detection", "accommodated_time_s",
     "accommodation", "tracking_window_start_s", "tracking_rms_rad", "tracking_fault_free_rms_rad",
     "tracking_ratio", "thresholds", "residual_peak_before_fault", "residual_peak_after_fault",
-    "extra",
+    "extra", "design_id",
 )
 _JSON_COLUMNS = ("overrides", "thresholds", "residual_peak_before_fault",
                  "residual_peak_after_fault", "extra")
@@ -1313,6 +1314,7 @@ def run_campaign(campaign: str | Path | CampaignSpec, output: str | Path, *,
 
     def on_rows(task: Task, rows: list[dict]) -> None:
         nonlocal flown
+        rows = campaign_designs(out, task.runs[0].scenario, rows)  # designs/<id>.json, row design_id
         new = [row for row in rows if row["run_id"] in missing and row["run_id"] not in done]
         for row in new:
             log.write(row)

@@ -20,7 +20,7 @@ import pandas as pd
 from ftfc.core.errors import ReportError
 from ftfc.report.figures import write_run_figures
 
-__all__ = ["write_run", "read_run", "json_ready", "write_json"]
+__all__ = ["write_run", "write_run_record", "read_run", "json_ready", "write_json", "RUN_RECORD_NAME"]
 
 
 def json_ready(obj: Any) -> Any:
@@ -62,9 +62,33 @@ def write_run(result, folder: str | Path, figures: bool = True) -> Path:
     write_json(folder / "design.json", result.design_info)
     write_json(folder / "scenario.json", {"path": result.scenario.path, "hash": result.scenario.digest(),
                                           "scenario": result.scenario.raw})
+    write_run_record(result, folder)
     if figures:
         write_run_figures(folder, result.timeseries, result.summary, result.twin, result.unaccommodated)
     return folder
+
+
+#: The design record of a run folder (:mod:`ftfc.experiment.records`), read by its report.
+RUN_RECORD_NAME = "design_record.json"
+
+
+def write_run_record(result, folder: str | Path) -> Path:
+    """Write the design record of a run into its folder (``design_record.json``).
+
+    What the run report needs beyond the summary and the time series: the signature table,
+    thresholds and their origin, settings (persistence, decision window, monitor thresholds),
+    the actuator layout (segment limits, for saturation), trim point and linear model modes.
+    The design is the one the run flew (the process's design cache,
+    :func:`ftfc.experiment.runner.cached_design`, holds it).
+    """
+    from ftfc.experiment.records import design_id, design_record, thresholds_origin, write_design_record
+    from ftfc.experiment.runner import cached_design
+
+    design, info = cached_design(result.scenario)
+    rec = design_record(design, info)
+    rec["design_id"] = design_id(result.scenario)
+    rec["thresholds_origin"] = thresholds_origin(result.scenario)
+    return write_design_record(Path(folder) / RUN_RECORD_NAME, rec)
 
 
 def read_run(folder: str | Path) -> tuple[dict, pd.DataFrame, pd.DataFrame | None]:
