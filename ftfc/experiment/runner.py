@@ -388,8 +388,19 @@ def summarise_batch_run(scenario: Scenario, design: ClosedLoopDesign, batch: Bat
                             if batch.diverged[r] else None),
         "metrics": metrics.as_dict(),
     }
-    # Tracking error (of the tracked reference, or of all outputs when nothing is tracked),
-    # from accommodation (or the onset, when never accommodated) to the end.
+    # Accommodation quality over a fixed window after the onset (ftfc.analysis.accommodation)
+    q = summary["accommodation_quality"] = _accommodation_quality(scenario, design, batch, r, twin_r)
+    if q is not None:
+        summary["tracking"] = {
+            "variable": ",".join(design.controller.reference_names) or "all outputs (deviation from 0)",
+            "window_start_s": q["window_start_s"], "window_end_s": q["window_end_s"],
+            "rms_rad": q["tracking_rms_rad"], "fault_free_rms_rad": q["fault_free_tracking_rms_rad"],
+            "ratio_to_fault_free": q["tracking_ratio_to_fault_free"],
+            "rms_over_amplitude": q["tracking_rms_over_amplitude"],
+            "excess_rms_over_amplitude": q["tracking_excess_rms_over_amplitude"]}
+        return summary
+    # Fault-free: tracking error (of the tracked reference, or of all outputs when nothing is
+    # tracked) from a (false) accommodation, or the start, to the end.
     start = acc_step if acc_step >= 0 else (onset if onset is not None else 0)
     start = min(start, N - 1)
     cs = batch.track_sq_cumsum[:, r]
@@ -407,6 +418,40 @@ def summarise_batch_run(scenario: Scenario, design: ClosedLoopDesign, batch: Bat
         summary["tracking"]["ratio_to_fault_free"] = rms / rms_t if rms_t > 0 else (
             1.0 if rms == 0 else math.inf)
     return summary
+
+
+def _accommodation_quality(scenario: Scenario, design: ClosedLoopDesign, batch: BatchResult,
+                           r: int, twin_r: int | None) -> dict | None:
+    """:func:`ftfc.analysis.accommodation.accommodation_quality` of run ``r`` of a batch.
+
+    The tracking errors come from the running integral both loops keep; bank angle, side-slip
+    and surface positions from the recorded series (absent, so None, in unrecorded batches such
+    as a campaign's linear chunks). The amplitude is the largest ``amplitude_deg`` of the
+    scenario's ``[[reference]]`` entries.
+    """
+    from ftfc.analysis.accommodation import accommodation_quality, tracking_error_from_integral
+
+    if not scenario.faults:
+        return None
+    dt, s, m = batch.dt, batch.series, design.model
+
+    def col(key: str, name: str, run: int | None):
+        names = m.state_names
+        return None if not s or run is None or name not in names else s[key][:, run, names.index(name)]
+
+    def end(run: int | None):
+        return None if run is None or not batch.diverged[run] else int(batch.diverged_step[run])
+
+    amp = max((abs(x["amplitude_deg"]) for x in scenario.raw["reference"] or []), default=0.0) * DEG
+    seg = design.layout.segment_names()
+    return accommodation_quality(
+        dt, int(batch.onset_step[r]), tracking_error_from_integral(batch.track_sq_cumsum[:, r], dt),
+        None if twin_r is None else tracking_error_from_integral(batch.track_sq_cumsum[:, twin_r], dt),
+        accommodation_step=int(batch.accommodation_step[r]), end_step=end(r), twin_end_step=end(twin_r),
+        amplitude_rad=amp or None, bank_rad=col("x", "phi", r), twin_bank_rad=col("x", "phi", twin_r),
+        sideslip_rad=col("x", "beta", r), twin_sideslip_rad=col("x", "beta", twin_r),
+        surfaces_rad={nm: s["segments"][:, r, i] for i, nm in enumerate(seg)} if s else None,
+        surface_limits_rad=dict(zip(seg, design.layout.segment_limits().tolist())))
 
 
 # ---------------------------------------------------------------------------------------------
