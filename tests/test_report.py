@@ -164,8 +164,11 @@ def shown_equals(cell: str, value) -> bool:
     if isinstance(value, (int, float)):
         if math.isinf(value):
             return cell == ("inf" if value > 0 else "-inf")
+        # numbers for people: no exponent between 1e-4 and 1e7, thousands separated
+        if 1e-4 <= abs(value) < 1e7 and "e" in cell:
+            return False
         # 4 significant digits: the printed number is within half a unit of the 4th digit
-        return math.isclose(float(cell), value, rel_tol=5e-4, abs_tol=1e-300)
+        return math.isclose(float(cell.replace(",", "")), value, rel_tol=5e-4, abs_tol=1e-300)
     return cell == str(value)
 
 
@@ -249,14 +252,16 @@ def test_campaign_report_numbers_are_the_stored_ones(tiny, tiny_report):
     assert cm.drop(columns="true \\ isolated").to_numpy().sum() == len(ok)
     # detectability: counted here from the rows, per magnitude
     det = table(s, "detectability")
+    mcol = "fault_magnitude_si" if "fault_magnitude_si" in ok else "fault_magnitude"
     for mag_rad in (0.002, 0.05):
-        rows = ok[(ok["fault_class"] == "sensor") & (ok["fault_kind"] == "bias")
-                  & np.isclose(ok["fault_magnitude"], mag_rad)]
-        missed = int(rows["missed_detection"].astype(bool).sum())
-        r = det[(det["class"] == "sensor") & (det["kind"] == "bias")
-                & np.isclose(det["magnitude"], math.degrees(mag_rad))]
-        assert len(r) == 1 and int(r["runs"].iloc[0]) == len(rows) == 8
-        assert int(r["missed"].iloc[0]) == missed
+        for comp in ("beta", "p"):  # per component, never pooled
+            rows = ok[(ok["fault_class"] == "sensor") & (ok["fault_kind"] == "bias")
+                      & (ok["fault_component"] == comp) & np.isclose(ok[mcol], mag_rad)]
+            missed = int(rows["missed_detection"].astype(bool).sum())
+            r = det[(det["class"] == "sensor") & (det["kind"] == "bias") & (det["component"] == comp)
+                    & np.isclose(det["magnitude"], math.degrees(mag_rad))]
+            assert len(r) == 1 and int(r["runs"].iloc[0]) == len(rows) == 4
+            assert int(r["missed"].iloc[0]) == missed
     # a bias of 0.05 rad is never missed; the detectability curve falls with magnitude
     big = det[np.isclose(det["magnitude"], math.degrees(0.05))]
     small = det[np.isclose(det["magnitude"], math.degrees(0.002))]
@@ -288,7 +293,9 @@ def test_signature_and_thresholds_sections(tiny_report):
     # the paper scenario gives its thresholds in the file: sensor 0.07, actuator 0.005
     used = dict(zip(th["residual"], th["threshold used"]))
     assert used["sensor:beta"] == pytest.approx(0.07) and used["actuator:aileron"] == pytest.approx(0.005)
-    assert s["thresholds_origin"]["given_in_scenario"] == {"sensor": 0.07, "actuator": 0.005}
+    # where they came from: the design records stored with the campaign
+    assert s["thresholds_origin"] and all(o["given_in_scenario"] == {"sensor": 0.07, "actuator": 0.005}
+                                          for o in s["thresholds_origin"])
     assert (th["largest fault-free peak here"] < th["threshold used"]).all()
 
 

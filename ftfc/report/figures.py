@@ -1,7 +1,9 @@
 """Figures of one run, drawn from its stored time series (never from a simulation).
 
-The paper's figures: outputs (Fig. 4 / 7), residual norms with thresholds (Fig. 5 / 8) and the
-reconfiguration (Fig. 6 / 9). Angles in degrees on every axis, labelled with units.
+The paper's figures: outputs (Fig. 4 / 7), residual norms with thresholds (Fig. 5 / 8, on a log
+axis so that a threshold of 0.005 stays visible under a peak of 0.1) and the reconfiguration
+(Fig. 6 / 9). Angles in degrees on every axis, labelled with units; every run against time,
+linear runs also with the iteration on a second axis (the paper counts iterations).
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-__all__ = ["plot_outputs", "plot_residuals", "plot_reconfiguration", "write_run_figures", "to_display"]
+__all__ = ["plot_outputs", "plot_residuals", "plot_reconfiguration", "write_run_figures", "to_display",
+           "iteration_axis", "RAD2DEG"]
 
 RAD2DEG = 180.0 / np.pi
 
@@ -37,17 +40,24 @@ def _name_of(col: str, prefix: str) -> str:
     return base
 
 
+def iteration_axis(ax, dt_s: float) -> None:
+    """A second x axis on top of ``ax`` counting iterations (time / dt), for linear runs."""
+    sec = ax.secondary_xaxis("top", functions=(lambda t: t / dt_s, lambda k: k * dt_s))
+    sec.set_xlabel("iteration [-]", fontsize=8)
+    sec.tick_params(labelsize=7)
+
+
 def _xaxis(ts: pd.DataFrame, by_iteration: bool) -> tuple[np.ndarray, str]:
-    return (ts["iteration"].values, "iteration") if by_iteration else (ts["time_s"].values, "time [s]")
+    # always time; ``by_iteration`` adds the iteration axis on top (iteration_axis)
+    return ts["time_s"].values, "time [s]"
 
 
 def _onset(ax, summary: dict, by_iteration: bool) -> None:
-    key = "fault_onset_step" if by_iteration else "fault_onset_time_s"
-    if summary.get(key) is not None:
-        ax.axvline(summary[key], color="0.4", ls=":", lw=1.0, label="fault onset")
-    key = "accommodated_step" if by_iteration else "accommodated_time_s"
-    if summary.get(key) is not None:
-        ax.axvline(summary[key], color="tab:green", ls="--", lw=0.8, label="accommodated")
+    if summary.get("fault_onset_time_s") is not None:
+        ax.axvline(summary["fault_onset_time_s"], color="0.4", ls=":", lw=1.0, label="fault onset")
+    if summary.get("accommodated_time_s") is not None:
+        ax.axvline(summary["accommodated_time_s"], color="tab:green", ls="--", lw=0.8,
+                   label="accommodated")
 
 
 def plot_outputs(ts: pd.DataFrame, summary: dict, path: Path, twin: pd.DataFrame | None = None,
@@ -68,6 +78,8 @@ def plot_outputs(ts: pd.DataFrame, summary: dict, path: Path, twin: pd.DataFrame
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel(xl)
+    if by_iteration:
+        iteration_axis(axes[0], summary["dt_s"])
     fig.suptitle(title or f"{summary['scenario']}: measured outputs")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -88,6 +100,11 @@ def plot_residuals(ts: pd.DataFrame, summary: dict, bank: str, path: Path, by_it
         ax.plot(x, ts[c].values, lw=1.1, color="tab:blue")
         if name in thr:
             ax.axhline(thr[name], color="tab:red", lw=1.0, ls="--", label=f"threshold {thr[name]:.3g}")
+            # log axis: the threshold stays visible under a peak 20 x larger (paper Fig. 8)
+            v = ts[c].values
+            if np.any(v > 0):
+                ax.set_yscale("log")
+                ax.set_ylim(bottom=max(min(thr[name] / 30, float(np.percentile(v[v > 0], 5))), 1e-9))
         ax.set_ylabel(f"||r{i + 1}|| [-]")
         ax.set_title(f"r{i + 1}: {name} (insensitive to a {name.split(':')[1]} {bank} fault)",
                      fontsize=8, loc="left")
@@ -95,7 +112,9 @@ def plot_residuals(ts: pd.DataFrame, summary: dict, bank: str, path: Path, by_it
         ax.legend(loc="upper left", fontsize=7)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel(xl)
-    fig.suptitle(title or f"{summary['scenario']}: {bank} bank residual norms (Euclidean)")
+    if by_iteration:
+        iteration_axis(axes[0], summary["dt_s"])
+    fig.suptitle(title or f"{summary['scenario']}: {bank} bank residual norms (Euclidean, log axis)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -149,6 +168,8 @@ def plot_reconfiguration(ts: pd.DataFrame, summary: dict, path: Path, twin: pd.D
         ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     ax.set_xlabel(xl)
+    if by_iteration:
+        iteration_axis(axes[0], summary["dt_s"])
     fig.suptitle(f"{summary['scenario']}: reconfiguration")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -158,7 +179,7 @@ def plot_reconfiguration(ts: pd.DataFrame, summary: dict, path: Path, twin: pd.D
 
 def write_run_figures(folder: Path, ts: pd.DataFrame, summary: dict, twin: pd.DataFrame | None = None,
                       unaccommodated: pd.DataFrame | None = None) -> list[Path]:
-    """All figures of a run into ``folder``; linear runs by iteration (as the paper), JSBSim by time."""
+    """All figures of a run into ``folder``; against time, linear runs also by iteration (top axis)."""
     folder = Path(folder)
     by_it = summary.get("mode") == "linear"
     out = [
