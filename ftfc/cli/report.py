@@ -1,5 +1,8 @@
 """Command-line pieces of the reports (``ftfc report``, ``ftfc compare``): see :mod:`ftfc.report.report`.
 
+``ftfc compare`` is the one report command that flies (a scenario and its linear twin, through
+:func:`ftfc.report.compare_report.compare_scenario`); ``ftfc report`` only reads.
+
 :func:`register_report` and :func:`register_compare` each add a sub-parser to the ``ftfc``
 command's ``subparsers`` (``ftfc.cli.main.build_parser`` calls every ``register_*`` of this module)
 and set ``func`` to a handler ``handler(args) -> int``. User errors are
@@ -21,29 +24,31 @@ __all__ = ["register_report", "register_compare", "report_command", "compare_com
 
 
 def register_report(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``ftfc report``: the report of a stored campaign (or comparison) folder."""
+    """Add ``ftfc report``: the report of a stored campaign, comparison or run folder."""
     p = subparsers.add_parser(
-        "report", help="write the HTML report of a campaign folder (never flies)",
-        description="Read a campaign folder (ftfc campaign FILE -o DIR) and write DIR/report/: "
-                    "report.html (self-contained, figures embedded, opens offline), report.json "
-                    "(the tables of the HTML, cell for cell) and figures/*.png. It shows the "
-                    "confusion matrix, detection-delay distributions per fault kind, false "
-                    "alarms per flight hour with their exact interval, detectability curves, "
-                    "envelope maps over altitude x airspeed, the banks' fault signature table, "
-                    "the thresholds and where they came from, where the linear twins' verdicts "
-                    "differ from the JSBSim runs', and the failed or diverged runs. Given a "
-                    "folder written by `ftfc compare`, it rebuilds that comparison's report. "
-                    "Reads stored results only; the signature table rebuilds the designs "
-                    "(trim and linearisation, no simulation).",
+        "report", help="write the HTML report of a campaign, comparison or run folder (never flies)",
+        description="Read a stored result folder and write DIR/report/: report.html "
+                    "(self-contained, figures embedded, opens offline), report.json (the tables "
+                    "of the HTML, cell for cell) and figures/*.png. A campaign folder (ftfc "
+                    "campaign FILE -o DIR): a summary, the confusion matrix, detection delays "
+                    "per fault class and kind, false alarms per flight hour with their exact "
+                    "interval, detectability per component, envelope maps per fault kind, "
+                    "accommodation per component, the banks' fault signature table, the "
+                    "thresholds and where they came from, the linear twins' verdicts, the failed "
+                    "runs. A run folder (ftfc run SCENARIO -o DIR): states and outputs, every "
+                    "actuator segment commanded against actual, the monitors, the residuals "
+                    "zoomed on the decisions, the decision timeline, accommodation. A folder of "
+                    "ftfc compare: that comparison's report. Reads stored results only: no "
+                    "design, trim or flight (JSBSim need not be installed).",
         epilog="examples:\n  ftfc campaign scenarios/campaigns/quick.toml -o out/quick && "
-               "ftfc report out/quick\n  ftfc report out/quick -o /tmp/quick-report --no-signature",
+               "ftfc report out/quick\n  ftfc run scenarios/b747_aileron_stuck.toml -o out/ail && "
+               "ftfc report out/ail\n  ftfc report out/quick -o /tmp/quick-report --no-signature",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("folder", metavar="DIR", help="campaign folder (or a folder of ftfc compare)")
+    p.add_argument("folder", metavar="DIR", help="campaign, run or ftfc compare folder")
     p.add_argument("-o", "--output", default=None, metavar="OUT",
                    help="report folder (default DIR/report)")
     p.add_argument("--no-signature", action="store_true",
-                   help="leave out the fault signature table (skips rebuilding the designs, "
-                        "about 2 s for the first B747 flight condition)")
+                   help="leave out the fault signature table of a campaign report")
     p.set_defaults(func=report_command)
     return p
 
@@ -85,7 +90,7 @@ def report_command(args: argparse.Namespace) -> int:
 
 def compare_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc compare``."""
-    from ftfc.report.report import compare_scenario
+    from ftfc.report.compare_report import compare_scenario
     from ftfc.experiment.scenarios import load_scenario
 
     sc = load_scenario(args.scenario)
@@ -105,7 +110,9 @@ def compare_command(args: argparse.Namespace) -> int:
 
 def _print(rep, seconds: float) -> None:
     s = rep.summary
-    if rep.summary.get("kind") == "campaign":
+    if rep.summary.get("kind") == "run":
+        print(f"  {s.get('summary_text', '')}")
+    elif rep.summary.get("kind") == "campaign":
         for mode, h in (s.get("headline") or {}).items():
             frac = h.get("isolation_correct_fraction")
             pct = "-" if frac is None else f"{100 * frac:.1f} %"

@@ -237,6 +237,10 @@ def _outcome(s: dict) -> str:
     return text
 
 
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{format_cell(100 * v)} %"
+
+
 def _compare_paragraph(s_nl: dict, s_li: dict) -> str:
     """One paragraph: what was flown and what each plant made of it."""
     q_nl, q_li = (s.get("accommodation_quality") or {} for s in (s_nl, s_li))
@@ -248,8 +252,8 @@ def _compare_paragraph(s_nl: dict, s_li: dict) -> str:
     if q_nl.get("tracking_excess_rms_over_amplitude") is not None:
         text += (f" Tracking excess over the fault-free twin in the "
                  f"{format_time(q_nl.get('window_s'))} after onset: "
-                 f"{format_cell(q_nl['tracking_excess_rms_over_amplitude'])} (nonlinear) and "
-                 f"{format_cell(q_li.get('tracking_excess_rms_over_amplitude'))} (linear) of the "
+                 f"{_pct(q_nl['tracking_excess_rms_over_amplitude'])} (nonlinear) and "
+                 f"{_pct(q_li.get('tracking_excess_rms_over_amplitude'))} (linear) of the "
                  "manoeuvre amplitude.")
     return text
 

@@ -23,6 +23,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
@@ -112,8 +113,8 @@ def _paragraph(s: dict, q: dict | None, stored_unacc: bool) -> str:
             bank, bank_t = q.get("bank_max_rad"), q.get("fault_free_bank_max_rad")
             if ex is not None:
                 text += (f" Over the {format_time(q.get('window_s'))} after onset the tracking "
-                         f"error exceeded the fault-free twin's by {format_cell(ex)} of the "
-                         "manoeuvre amplitude")
+                         f"error's RMS exceeded the fault-free twin's by {format_cell(100 * ex)} % "
+                         "of the manoeuvre amplitude")
                 if bank is not None and bank_t is not None:
                     text += (f"; worst bank {format_cell(bank * RAD2DEG)} deg against "
                              f"{format_cell(bank_t * RAD2DEG)} deg fault-free")
@@ -324,10 +325,10 @@ def _surfaces(page: Page, s: dict, ts: pd.DataFrame, rec: dict | None, by_it: bo
         cmd_col = f"u_cmd_{ch}_rad"
         gain = ts[f"gain_{seg}"].to_numpy(float) if f"gain_{seg}" in ts else np.ones(len(ts))
         pos = ts[f"actuator_{seg}_rad"].to_numpy(float) * RAD2DEG
-        ax.plot(t, pos, lw=1.1, color="tab:blue", label="actual position")
         if cmd_col in ts:
             ax.plot(t, ts[cmd_col].to_numpy(float) * gain * RAD2DEG, lw=0.9, ls="--",
                     color="tab:orange", label="commanded (gain x channel command)")
+        ax.plot(t, pos, lw=1.3, color="tab:blue", label="actual position", zorder=3)
         lim = limits.get(seg)
         if lim is not None and math.isfinite(lim):
             for sign in (1, -1):
@@ -344,7 +345,7 @@ def _surfaces(page: Page, s: dict, ts: pd.DataFrame, rec: dict | None, by_it: bo
         ax.set_ylabel(f"{seg} [deg]", fontsize=8)
         _marks(ax, s)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper right", ncol=2)
+    axes[0].legend(fontsize=7, loc="lower left", ncol=3)
     ax = axes[-1]
     for seg in segs:
         if f"gain_{seg}" in ts:
@@ -391,7 +392,8 @@ def _monitors(page: Page, s: dict, ts: pd.DataFrame, rec: dict | None, by_it: bo
         if thr:
             for sign in (1, -1):
                 ax.axhline(sign * thr * RAD2DEG, color="tab:red", lw=0.8, ls="--")
-        ax.set_ylabel(f"{ch}: actual - healthy [deg]", fontsize=7)
+        ax.set_ylabel("[deg]", fontsize=7)
+        ax.set_title(f"{ch}: effective deflection minus the healthy replica's", fontsize=8, loc="left")
         _marks(ax, s)
         ax.grid(alpha=0.3)
     sthr = acc.get("sensor_monitor_threshold") or {}
@@ -403,7 +405,8 @@ def _monitors(page: Page, s: dict, ts: pd.DataFrame, rec: dict | None, by_it: bo
             v = to_display(o, np.array([sthr[name]]))[0][0]
             for sign in (1, -1):
                 ax.axhline(sign * v, color="tab:red", lw=0.8, ls="--")
-        ax.set_ylabel(f"{name}: primary - redundant [{unit}]", fontsize=7)
+        ax.set_ylabel(f"[{unit}]", fontsize=7)
+        ax.set_title(f"{name} sensor: primary minus redundant reading", fontsize=8, loc="left")
         _marks(ax, s)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
@@ -439,7 +442,9 @@ def _residuals(page: Page, s: dict, ts: pd.DataFrame, zoom, by_it: bool) -> None
         lo = min(th / 30 if th else 1e-6, float(np.percentile(pos, 5)) if pos.size else 1e-6)
         ax.set_ylim(bottom=max(lo, 1e-9))
         ax.set_ylabel(f"||{name}||", fontsize=7)
-        ax.legend(fontsize=6, loc="upper left")
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        if i == 0:
+            ax.legend(fontsize=6, loc="upper left", ncol=2)
         ax = axes[i, 1]
         if zoom:
             ax.set_xlim(*zoom)
