@@ -38,11 +38,13 @@ from ftfc.report.report import (
     residual_floor,
     signal_mismatch,
 )
-from ftfc.experiment.results import read_run
+from ftfc.experiment.results import read_run, write_run
 from ftfc.experiment.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"
+PAPER_ACT = ROOT / "scenarios" / "paper_actuator_fault.toml"
+AILERON_STUCK = ROOT / "scenarios" / "b747_aileron_stuck.toml"
 B747 = ROOT / "scenarios" / "b747_nominal.toml"
 BETA_BIAS = ROOT / "scenarios" / "b747_beta_bias.toml"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -447,3 +449,112 @@ def test_mismatch_and_floor_helpers_on_exact_series():
     assert f["nonlinear_peak_over_threshold"] == 0.5 and f["linear_rms"] == 0.5
     with pytest.raises(ReportError, match="not in both"):
         signal_mismatch(a, b.drop(columns="x_rad"), ["x_rad"])
+
+
+# ------------------------------------------------------------------------------- stored designs
+def test_campaign_stores_a_design_record_per_design(tiny):
+    runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
+    ids = set(runs["design_id"])
+    assert "" not in ids and len(ids) == 2  # two airspeeds: two designs (same model, other raw)
+    for did in ids:
+        rec = json.loads((tiny / "designs" / f"{did}.json").read_text())
+        assert rec["format"] == "ftfc-design-record/1" and rec["design_id"] == did
+        sig = np.array(rec["signature"]["sensitive"])
+        assert sig.shape == (6, 6) and not np.diag(sig).any()  # blind to its own fault
+        assert rec["thresholds"]["sensor:beta"] == pytest.approx(0.07)
+        assert rec["thresholds_origin"]["given_in_scenario"] == {"sensor": 0.07, "actuator": 0.005}
+        assert rec["layout"]["segments"] == ["aileron_1", "aileron_2", "rudder_1", "rudder_2"]
+
+
+def _report_without_jsbsim(folder: Path, out: Path, cli: bool = False) -> dict:
+    """A report built in a process where ``import jsbsim`` fails: reports only read.
+
+    ``cli``: through ``ftfc report`` (the command line) rather than ``build_report``.
+    """
+    import subprocess
+    import sys
+
+    call = ("from ftfc.cli.main import main\nrc = main(['report', sys.argv[1], '-o', sys.argv[2]])\n"
+            if cli else "from ftfc.report.report import build_report\n"
+            "build_report(sys.argv[1], sys.argv[2])\nrc = 0\n")
+    code = ("import sys\nsys.modules['jsbsim'] = None  # import jsbsim raises ImportError\n"
+            + call +
+            "assert not any(m.startswith('ftfc.plant') or m.startswith('ftfc.loop') for m in sys.modules), "
+            "sorted(m for m in sys.modules if m.startswith('ftfc.'))\nsys.exit(rc)\n")
+    p = subprocess.run([sys.executable, "-c", code, str(folder), str(out)], capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads((out / JSON_NAME).read_text())
+
+
+def test_campaign_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
+    s = _report_without_jsbsim(tiny, tmp_path / "nojsb")
+    assert "signature" in s["tables"] and s["kind"] == "campaign"
+
+
+@pytest.mark.xfail(reason="ftfc.cli.jsbsim imports ftfc.plant.jsbsim.aircraft at module level, so "
+                          "the ftfc command itself needs jsbsim; its import must move into the "
+                          "trim/linearize handlers", strict=False)
+def test_cli_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
+    s = _report_without_jsbsim(tiny, tmp_path / "nojsb_cli", cli=True)
+    assert s["kind"] == "campaign"
+
+
+# ------------------------------------------------------------------------------- run report
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory) -> Path:
+    from ftfc.experiment.runner import run_scenario
+
+    out = tmp_path_factory.mktemp("paper_run") / "act"
+    write_run(run_scenario(load_scenario(PAPER_ACT)), out, figures=False)
+    return out
+
+
+def test_run_report_of_a_linear_run(paper_run):
+    rep = build_report(paper_run)
+    assert rep.folder == paper_run / "report"
+    s, page = check_report(rep.folder)
+    assert s["kind"] == "run"
+    assert {"events", "surface_usage", "residual_peaks", "accommodation_quality", "settings",
+            "signature", "modes"} <= set(page.tables)
+    assert {"timeline", "states", "surfaces", "monitors", "residuals", "counterfactual",
+            "signature"} <= {f["name"] for f in s["figures"]}
+    summary = json.loads((paper_run / "summary.json").read_text())
+    ev = table(s, "events").set_index("event")
+    assert ev.loc["fault onset", "time"] == pytest.approx(summary["fault_onset_time_s"])
+    assert ev.loc["detected", "time"] == pytest.approx(summary["detected_time_s"])
+    assert ev.loc["accommodated", "step"] == summary["accommodated_step"]
+    use = table(s, "surface_usage").set_index("segment")
+    assert use.loc["aileron_1", "faulty"] and not use.loc["aileron_2", "faulty"]
+    # the counterfactual stored with a linear run: without accommodation phi drifts far from the
+    # fault-free run (README: 0.8 rad), with it it stays close (measured 0.0113 rad over the window
+    # from the onset, which includes the 0.06 s before the accommodation; bound 0.012 rad)
+    q = table(s, "accommodation_quality").set_index("measure")
+    dev = q.loc["largest bank difference from fault-free"]
+    assert dev["not accommodated"] > 10 * dev["accommodated"]
+    assert dev["accommodated"] < math.degrees(0.012) < math.degrees(0.8) < dev["not accommodated"]
+    text = s["summary_text"]
+    assert "aileron" in text and "Detected" in text and "30.066666" not in text
+
+
+def test_run_report_where_jsbsim_cannot_be_imported(paper_run, tmp_path):
+    s = _report_without_jsbsim(paper_run, tmp_path / "nojsb")
+    assert s["kind"] == "run" and "counterfactual" in {f["name"] for f in s["figures"]}
+
+
+def test_jsbsim_run_report_shows_saturation_and_says_what_is_not_stored(tmp_path):
+    pytest.importorskip("jsbsim")
+    from ftfc.experiment.runner import run_scenario
+
+    sc = load_scenario(AILERON_STUCK).with_overrides({"simulation.duration_s": 34.0,
+                                                       "simulation.iterations": None})
+    write_run(run_scenario(sc), tmp_path / "ail", figures=False)
+    rep = build_report(tmp_path / "ail")
+    s, page = check_report(rep.folder)
+    use = table(s, "surface_usage").set_index("segment")
+    assert use.loc["aileron_1", "faulty"]
+    # the healthy segment takes the whole channel after the redistribution and meets its stop
+    assert use.loc["aileron_2", "time at its limit"] > 0.0
+    html_text = (rep.folder / HTML_NAME).read_text()
+    assert "not-accommodated counterfactual" in html_text and "JSBSim runs do not store it" in html_text
+    assert "counterfactual" not in {f["name"] for f in s["figures"]}

@@ -12,7 +12,8 @@ can compare runs:
 - tracking errors are relative to the manoeuvre's stated amplitude (a number of the scenario,
   never a measured one, so the ratio cannot blow up), and the fault-free twin's over the same
   window is given beside it: ``tracking_excess_rms_over_amplitude`` is what the fault added;
-- the worst bank angle and side-slip reached in the window, and the twin's;
+- the worst bank angle and side-slip reached in the window, the twin's, and the largest
+  difference from the twin's sample by sample;
 - the time the tracking error spent outside a stated tolerance (:data:`TOLERANCE_FRACTION` of
   the amplitude by default), and the twin's;
 - per surface: RMS and largest deflection, and the time at its position limit (saturation);
@@ -170,7 +171,9 @@ def accommodation_quality(
           amplitude);
         - ``time_outside_tolerance_s``, ``fault_free_time_outside_tolerance_s`` [s];
         - ``bank_max_rad``, ``fault_free_bank_max_rad``, ``sideslip_max_rad``,
-          ``fault_free_sideslip_max_rad`` [rad];
+          ``fault_free_sideslip_max_rad`` [rad]; ``bank_deviation_from_fault_free_max_rad``,
+          ``sideslip_deviation_from_fault_free_max_rad`` [rad]: the largest difference from the
+          twin, sample by sample;
         - ``surface_rms_rad``, ``surface_max_rad`` and ``saturation_time_s``: per surface.
 
     Raises
@@ -239,6 +242,8 @@ def accommodation_quality(
         a, a_t = arr(v, f"{key}_rad"), arr(v_t, f"twin_{key}_rad")
         out[f"{key}_max_rad"] = None if a is None else _none(_absmax(a[w]))
         out[f"fault_free_{key}_max_rad"] = None if a_t is None else _none(_absmax(a_t[w]))
+        out[f"{key}_deviation_from_fault_free_max_rad"] = (
+            None if a is None or a_t is None else _none(_absmax(a[w] - a_t[w])))
     surf_rms: dict[str, float | None] = {}
     surf_max: dict[str, float | None] = {}
     sat: dict[str, float | None] = {}

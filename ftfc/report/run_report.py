@@ -515,7 +515,9 @@ def _accommodation(page: Page, s: dict, ts: pd.DataFrame, twin, unacc, rec, summ
     keys = [("tracking_rms_rad", "tracking RMS", "deg"), ("tracking_max_rad", "largest tracking error", "deg"),
             ("tracking_rms_over_amplitude", "tracking RMS / amplitude", "-"),
             ("time_outside_tolerance_s", "time outside tolerance", "s"),
-            ("bank_max_rad", "worst bank", "deg"), ("sideslip_max_rad", "worst side-slip", "deg")]
+            ("bank_max_rad", "worst bank", "deg"), ("sideslip_max_rad", "worst side-slip", "deg"),
+            ("bank_deviation_from_fault_free_max_rad", "largest bank difference from fault-free", "deg"),
+            ("sideslip_deviation_from_fault_free_max_rad", "largest side-slip difference from fault-free", "deg")]
     for key, label, unit in keys:
         ff_key = "fault_free_" + key
         f = RAD2DEG if unit == "deg" else 1.0
