@@ -233,6 +233,68 @@ class LinearModel:
             self.state_units, self.input_units, units, self.trim, self.name, self.dt, self.info,
         )
 
+    # -- python-control ------------------------------------------------------------------
+    @classmethod
+    def from_statespace(cls, sys: Any, *, state_units: Sequence[str] | None = None,
+                        input_units: Sequence[str] | None = None,
+                        output_units: Sequence[str] | None = None,
+                        trim: Mapping[str, float] | None = None, name: str | None = None,
+                        info: Mapping[str, Any] | None = None) -> LinearModel:
+        """A labelled model from a ``control.StateSpace`` (python-control).
+
+        Names come from the system's state, input and output labels; python-control carries no
+        units, so give them here (default ``"-"``) with the trim point the model was taken about.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            Continuous (``dt = 0``) or discrete with a numeric sample time (``dt > 0``).
+        state_units, input_units, output_units : sequence of str, optional
+        trim : mapping of str to float, optional
+        name : str, optional
+            Default the system's name.
+        info : mapping, optional
+
+        Raises
+        ------
+        ModelError
+            Not a state-space system, or a discrete one with an unspecified sample time
+            (``dt = True``): ftfc needs the number [s].
+        """
+        for attr in ("A", "B", "C", "D", "dt"):
+            if not hasattr(sys, attr):
+                raise ModelError(f"from_statespace needs a control.StateSpace (with A, B, C, D, dt); "
+                                 f"got {type(sys).__name__}")
+        dt = sys.dt
+        if dt is True:
+            raise ModelError("the system is discrete with an unspecified sample time (dt = True); "
+                             "give it one, e.g. control.ss(A, B, C, D, 0.01)")
+        dt = 0.0 if dt is None else float(dt)
+
+        def labels(attr: str) -> list[str] | None:
+            v = getattr(sys, attr, None)
+            return None if v is None else [str(x) for x in v]
+
+        return cls(np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float),
+                   np.asarray(sys.C, dtype=float), np.asarray(sys.D, dtype=float),
+                   labels("state_labels"), labels("input_labels"), labels("output_labels"),
+                   state_units, input_units, output_units, dict(trim or {}),
+                   name if name is not None else str(getattr(sys, "name", "") or ""), dt,
+                   dict(info or {"source": "control.StateSpace"}))
+
+    def to_statespace(self) -> Any:
+        """The model as a ``control.StateSpace`` with its state, input and output labels.
+
+        Continuous when ``dt`` is 0, else discrete with sample time ``dt`` [s]. Units and the
+        trim point do not travel (python-control has no place for them).
+        """
+        import control  # lazily: campaign workers never need it
+
+        return control.ss(self.A, self.B, self.C, self.D, self.dt,
+                          states=list(self.state_names), inputs=list(self.input_names),
+                          outputs=list(self.output_names),
+                          name=self.name.replace(".", "") or None)  # python-control refuses '.' 
+
     # -- storage -------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, Any]:
         """The model as a flat dict of arrays (names and units as string arrays)."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -74,6 +75,34 @@ class BankObserver:
         """Length of the residual vector (number of outputs that drive the observer)."""
         return len(self.outputs)
 
+    def to_statespace(self, input_names: Sequence[str] | None = None,
+                      output_names: Sequence[str] | None = None) -> Any:
+        """The residual generator as a ``control.StateSpace``: inputs ``[u; y]``, outputs ``r``.
+
+        ``z' = F z + Gu u + Gy y``, ``r = My y - Cz z`` (eq. 12 and 21b / 26b) with ``u`` and ``y``
+        the plant's whole input and output vectors, so it connects to the plant as it is
+        (``control.interconnect``, or ``control.series`` after an ``[u; y]`` output map).
+        Discrete with the design's sample time when the design is discrete, else continuous.
+
+        Parameters
+        ----------
+        input_names, output_names : sequence of str, optional
+            The plant's input and output names (:meth:`ObserverBank.to_statespace` passes them);
+            default ``u1..``, ``y1..``.
+        """
+        import control  # lazily: campaign workers never need it
+
+        m, p = self.Gu.shape[1], self.Gy.shape[1]
+        u = list(input_names) if input_names is not None else [f"u{i + 1}" for i in range(m)]
+        y = list(output_names) if output_names is not None else [f"y{i + 1}" for i in range(p)]
+        nz, nr = self.observer.F.shape[0], self.n_residuals
+        B = np.hstack([self.Gu, self.Gy])
+        D = np.hstack([np.zeros((nr, m)), self.My])
+        tag = self.name.replace(":", "_")  # python-control reads '.' and '[..]' in labels
+        return control.ss(self.observer.F, B, -self.Cz, D, self.observer.dt,
+                          inputs=u + y, outputs=[f"r_{tag}_{k + 1}" for k in range(nr)],
+                          states=[f"z_{tag}_{k + 1}" for k in range(nz)], name=tag)
+
 
 @dataclass(frozen=True)
 class BankInfo:
@@ -106,6 +135,33 @@ class ObserverBank:
         """The excluded component of each observer, in bank order."""
         return tuple(o.component for o in self.observers)
 
+    def to_statespace(self, which: int | str | None = None) -> Any:
+        """Residual generators as ``control.StateSpace`` systems, inputs ``[u; y]``.
+
+        Parameters
+        ----------
+        which : int or str, optional
+            One observer: its position in the bank (0-based) or its name
+            (``"sensor:beta"``). Default: the whole bank as one system whose outputs are all
+            the residual vectors, in bank order.
+        """
+        names = (self.model.input_names, self.model.output_names)
+        if which is not None:
+            if isinstance(which, str):
+                try:
+                    which = self.residual_names.index(which)
+                except ValueError:
+                    raise DesignError(f"no observer {which!r} in the {self.kind} bank; it has "
+                                      f"{list(self.residual_names)}") from None
+            return self.observers[which].to_statespace(*names)
+        import control  # lazily
+
+        systems = [o.to_statespace(*names) for o in self.observers]
+        inputs = list(names[0]) + list(names[1])
+        return control.interconnect(systems, inputs=inputs,
+                                    outputs=[o for s_ in systems for o in s_.output_labels],
+                                    name=f"{self.kind}_bank")
+
 
 def _make(model: LinearModel, bank: str, component: str, outputs: Sequence[int],
           known: Sequence[int], E: np.ndarray, poles: np.ndarray) -> BankObserver:
@@ -137,6 +193,16 @@ def _poles(model: LinearModel, poles: Sequence[complex] | float) -> np.ndarray:
     return poles
 
 
+def _as_model(model: Any) -> LinearModel:
+    """A :class:`LinearModel`, or a ``control.StateSpace`` made into one (labels kept)."""
+    if isinstance(model, LinearModel):
+        return model
+    if type(model).__module__.split(".")[0] == "control" and hasattr(model, "A"):
+        return LinearModel.from_statespace(model)
+    raise DesignError(f"the bank needs a LinearModel or a control.StateSpace, got "
+                      f"{type(model).__name__}")
+
+
 def _unknown_inputs(model: LinearModel, E: np.ndarray | None) -> np.ndarray:
     if E is None:
         return np.zeros((model.n_states, 0))
@@ -156,8 +222,9 @@ def sensor_bank(model: LinearModel, poles: Sequence[complex] | float,
 
     Parameters
     ----------
-    model : LinearModel
-        The plant (continuous, or discrete with ``dt > 0``); one sensor per output.
+    model : LinearModel or control.StateSpace
+        The plant (continuous, or discrete with ``dt > 0``); one sensor per output. A
+        python-control system is taken with its labels (:meth:`LinearModel.from_statespace`).
     poles : complex or sequence of complex
         Observer poles [1/s], one per state or a single value repeated (eq. 32 asks -10).
     E : ndarray (n, q), optional
@@ -174,6 +241,7 @@ def sensor_bank(model: LinearModel, poles: Sequence[complex] | float,
     DesignError
         If an observer does not exist; the message names the observer and the failed condition.
     """
+    model = _as_model(model)
     if model.n_outputs < 2:
         raise DesignError("a sensor bank needs at least two outputs (each observer drops one)")
     E = _unknown_inputs(model, E)
@@ -197,7 +265,7 @@ def actuator_bank(model: LinearModel, poles: Sequence[complex] | float,
 
     Parameters
     ----------
-    model : LinearModel
+    model : LinearModel or control.StateSpace
     poles : complex or sequence of complex
         Observer poles [1/s], one per state or one value repeated.
     E : ndarray (n, q), optional
@@ -213,6 +281,7 @@ def actuator_bank(model: LinearModel, poles: Sequence[complex] | float,
     DesignError
         If an observer does not exist, e.g. rank(C [E b_i]) < rank([E b_i]).
     """
+    model = _as_model(model)
     if model.n_inputs < 2:
         raise DesignError("an actuator bank needs at least two input channels")
     E = _unknown_inputs(model, E)
