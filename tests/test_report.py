@@ -558,3 +558,95 @@ def test_jsbsim_run_report_shows_saturation_and_says_what_is_not_stored(tmp_path
     html_text = (rep.folder / HTML_NAME).read_text()
     assert "not-accommodated counterfactual" in html_text and "JSBSim runs do not store it" in html_text
     assert "counterfactual" not in {f["name"] for f in s["figures"]}
+
+
+# ------------------------------------------------------------------------------- in a browser
+def _chromium() -> str | None:
+    import shutil
+
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+_CHECK = """<script>window.addEventListener("load", function () {
+var imgs = document.images, bad = 0;
+for (var i = 0; i < imgs.length; i++) { if (!imgs[i].complete || imgs[i].naturalWidth === 0) bad++; }
+document.body.setAttribute("data-figures", imgs.length + " " + bad);
+});</script>"""
+
+
+def _browse(url: str, tmp: Path, *extra: str) -> tuple[str, list[dict]]:
+    """Load ``url`` in headless chromium with networking blocked; the DOM after load and the
+    requests the page itself started (from chromium's net log: initiator other than the
+    browser's own background requests, which are 'not an origin')."""
+    import shutil
+    import subprocess
+
+    ud = tmp / f"profile-{len(list(tmp.glob('profile-*')))}"
+    netlog = ud.with_suffix(".netlog.json")
+    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+           "--no-first-run", "--disable-background-networking", "--disable-component-update",
+           "--disable-sync", f"--user-data-dir={ud}", f"--log-net-log={netlog}",
+           # no route out even if a request slipped past: a dead proxy, no name resolution
+           "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",
+           "--virtual-time-budget=10000", *extra, url]
+    if shutil.which("unshare") and subprocess.run(["unshare", "-n", "true"], capture_output=True).returncode == 0:
+        cmd = ["unshare", "-n", *cmd]  # a network namespace with no interface at all
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr[-2000:]
+    log = json.loads(netlog.read_text())
+    names = {v: k for k, v in log["constants"]["logEventTypes"].items()}
+    page = [e["params"] for e in log["events"] if names.get(e["type"]) == "URL_REQUEST_START_JOB"
+            and "url" in e.get("params", {}) and e["params"].get("initiator") != "not an origin"]
+    return p.stdout, page
+
+
+@pytest.fixture(scope="module")
+def browser_reports(tiny_report, paper_run):
+    if _chromium() is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install chromium; .ci/run "
+                    "installs it): the browser test needs a real headless browser")
+    return [tiny_report, build_report(paper_run)]
+
+
+def test_reports_refer_to_nothing_outside(browser_reports):
+    import re
+
+    for rep in browser_reports:
+        text = rep.html.read_text(encoding="utf-8")
+        assert not re.search(r"https?://|ftp://", text), rep.html
+        assert not re.search(r"""(?:src|href)\s*=\s*["'](?!data:|#)""", text), rep.html
+        assert not re.search(r"url\(|@import|<script|<link|<iframe", text), rep.html
+
+
+def test_reports_load_offline_in_chromium_and_every_figure_renders(browser_reports, tmp_path):
+    # the detection works: a page with an outside image and style sheet shows both requests
+    control_page = tmp_path / "control.html"
+    control_page.write_text('<html><body><img src="http://example.invalid/x.png">'
+                            '<link rel="stylesheet" href="https://example.invalid/a.css"></body></html>')
+    _, requests = _browse(control_page.as_uri(), tmp_path, "--dump-dom")
+    assert {r["url"] for r in requests} == {"http://example.invalid/x.png", "https://example.invalid/a.css"}
+    for rep in browser_reports:
+        # a copy with a checking script (the report itself has none): every image decoded
+        probe = rep.folder / "probe.html"
+        probe.write_text(rep.html.read_text(encoding="utf-8").replace("</body>", _CHECK + "</body>"),
+                         encoding="utf-8")
+        dom, requests = _browse(probe.as_uri(), tmp_path, "--dump-dom")
+        assert requests == [], requests
+        n = len(rep.summary["figures"])
+        assert f'data-figures="{n} 0"' in dom, (rep.html, n)
+        probe.unlink()
+
+
+def test_report_screenshot_is_not_blank(browser_reports, tmp_path):
+    from matplotlib.image import imread
+
+    for i, rep in enumerate(browser_reports):
+        shot = tmp_path / f"shot{i}.png"
+        _, requests = _browse(rep.html.as_uri(), tmp_path, f"--screenshot={shot}",
+                              "--window-size=1280,2400", "--hide-scrollbars")
+        assert requests == []
+        img = imread(shot)[..., :3]
+        assert img.shape[0] >= 2000 and img.shape[1] >= 1200
+        # text, tables and figures: many pixels far from the white background, and variance
+        dark = (img.mean(axis=2) < 0.8).mean()
+        assert dark > 0.01 and img.std() > 0.05, (rep.html, dark, img.std())

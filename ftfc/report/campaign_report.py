@@ -168,11 +168,14 @@ def summary_paragraph(data: CampaignData, summary: dict) -> str:
                       "beyond its fault-free twin or diverged, the others were latent "
                       "(see Accommodation)") if len(bad) else \
                 "; none of the missed faults banked the aircraft more than 10 deg beyond its twin"
+        n = format_cell
         parts.append(
-            f"{name}: {h['false_alarms']} false alarm{'s' if h['false_alarms'] != 1 else ''} "
-            f"in {h['fault_free_runs']} fault-free runs ({format_cell(h['fault_free_flight_hours'])} h); "
-            f"of {h['faulty_runs']} faulty runs {h['detected']} detected, {h['isolated_correctly']} "
-            f"isolated correctly, {h['isolated_wrongly']} wrongly; {len(missed)} missed"
+            f"{name[0].upper() + name[1:]}: {n(h['false_alarms'])} false "
+            f"alarm{'s' if h['false_alarms'] != 1 else ''} in {n(h['fault_free_runs'])} fault-free "
+            f"runs ({n(h['fault_free_flight_hours'])} h of fault-free flight); of "
+            f"{n(h['faulty_runs'])} faulty runs {n(h['detected'])} detected, "
+            f"{n(h['isolated_correctly'])} isolated correctly, {n(h['isolated_wrongly'])} wrongly; "
+            f"{n(len(missed))} missed"
             + (f", most often {miss_txt}" if miss_txt else "") + hazard
             + (f"; {h['diverged']} diverged, {h['error']} failed" if h["diverged"] or h["error"] else "")
             + ".")
