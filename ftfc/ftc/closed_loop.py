@@ -124,27 +124,52 @@ def design_closed_loop(
 
 
 def export_design(design: ClosedLoopDesign, path: str | Path) -> Path:
-    """Write A, B, C, K_lqr and every observer's F, T, K, H to ``.mat`` or ``.npz``.
+    """Write the design to ``.mat`` (MATLAB) or ``.npz`` (numpy) for use outside ftfc.
 
-    Names: ``sensor_<j>_<M>`` and ``actuator_<i>_<M>`` for M in F, T, K, H, with j and i counted
-    from 1 in bank order as in the paper (sensor j excludes output j; actuator i treats input i
-    as unknown). Also the model's names and units and the signature table.
+    Matrices: ``A``, ``B``, ``C``, ``D`` of the design model, ``K_lqr``, and for every observer
+    ``sensor_<j>_<M>`` and ``actuator_<i>_<M>`` for M in F, T, K, H, with j and i counted from 1
+    in bank order as in the paper (sensor j excludes output j; actuator i treats input i as
+    unknown). Beside them: ``dt_s`` (sample time of controller and observers [s]; the observers'
+    F is continuous unless the design model is discrete, ``model_dt_s`` > 0), the model's
+    ``state_names``, ``input_names``, ``output_names`` and their ``*_units``, the trim point
+    (``trim_names``, ``trim_values``, names carrying units), the signature table
+    (``signature``, ``signature_faults``, ``signature_residuals``) and the thresholds of the
+    residuals in the signature's order (``thresholds``, ``threshold_names``; residual units).
+    In ``.mat`` every list of names is a cell array of strings (``{'beta', 'p', ...}``), not a
+    space-padded character matrix.
     """
+    path = Path(path)
+    mat = path.suffix == ".mat"
+    m = design.model
+
+    def names(values) -> np.ndarray:
+        # scipy.io.savemat writes an object array as a cell array, one string per cell
+        out = np.empty(len(values), dtype=object) if mat else np.array(list(values), dtype=str)
+        if mat:
+            out[:] = [str(v) for v in values]
+        return out
+
+    residuals = design.signature.residuals
     data: dict[str, Any] = {
-        "A": design.model.A, "B": design.model.B, "C": design.model.C,
+        "A": m.A, "B": m.B, "C": m.C, "D": m.D,
         "K_lqr": design.controller.K,
-        "state_names": np.array(design.model.state_names),
-        "input_names": np.array(design.model.input_names),
-        "output_names": np.array(design.model.output_names),
-        "state_units": np.array(design.model.state_units),
+        "dt_s": np.array(float(design.dt)),
+        "model_dt_s": np.array(float(m.dt)),
+        "state_names": names(m.state_names), "input_names": names(m.input_names),
+        "output_names": names(m.output_names),
+        "state_units": names(m.state_units), "input_units": names(m.input_units),
+        "output_units": names(m.output_units),
+        "trim_names": names(list(m.trim.keys())),
+        "trim_values": np.array([float(v) for v in m.trim.values()], dtype=float),
         "signature": design.signature.sensitive.astype(float),
-        "signature_faults": np.array(design.signature.faults),
-        "signature_residuals": np.array(design.signature.residuals),
+        "signature_faults": names(design.signature.faults),
+        "signature_residuals": names(residuals),
+        "thresholds": design.evaluation.vector(residuals),
+        "threshold_names": names(residuals),
     }
     for bank in (design.sensor_bank, design.actuator_bank):
         for j, o in enumerate(bank.observers, start=1):
             for M in ("F", "T", "K", "H"):
                 data[f"{bank.kind}_{j}_{M}"] = getattr(o.observer, M)
-    path = Path(path)
     save_arrays(path, data)
     return path
