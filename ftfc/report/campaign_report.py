@@ -146,12 +146,14 @@ def summary_paragraph(data: CampaignData, summary: dict) -> str:
     conds = df.drop_duplicates(["altitude_ft", "kcas"])
     kinds = df.loc[df["fault_kind"] != "none"].drop_duplicates(
         ["fault_class", "fault_component", "fault_kind"])
+    def span(col: str, unit: str) -> str:
+        lo, hi = float(conds[col].min()), float(conds[col].max())
+        return f"{format_cell(lo)} {unit}" if lo == hi else f"{format_cell(lo)}-{format_cell(hi)} {unit}"
+
     parts = [f"{len(df):,} runs of {format_cell(float(df['duration_s'].max()))} s at "
              f"{len(conds)} flight condition{'s' if len(conds) != 1 else ''} "
-             f"({format_cell(float(conds['altitude_ft'].min()))}-"
-             f"{format_cell(float(conds['altitude_ft'].max()))} ft, "
-             f"{format_cell(float(conds['kcas'].min()))}-{format_cell(float(conds['kcas'].max()))} "
-             f"KCAS), {len(kinds)} fault cases (component and kind) and fault-free runs."]
+             f"({span('altitude_ft', 'ft')}, {span('kcas', 'KCAS')}), {len(kinds)} fault cases "
+             "(component and kind) and fault-free runs."]
     q = quality_frame(df)
     for mode, h in summary.get("headline", {}).items():
         name = MODE_NAME.get(mode, mode)
