@@ -325,6 +325,38 @@ def test_not_a_campaign_folder_is_a_one_line_error(tmp_path, capsys):
     assert "neither a campaign folder" in capsys.readouterr().err
 
 
+def test_numbers_are_formatted_for_people():
+    from ftfc.report.tables import format_cell, format_time
+
+    assert format_cell(30.066666666666666) == "30.07"
+    assert format_cell(20000.0) == "20,000" and format_cell(1260) == "1,260"
+    assert format_cell(0.0026) == "0.0026" and format_cell(0.005) == "0.005"
+    assert format_cell(1.5e-7) == "1.5e-07" and format_cell(-0.0) == "0"
+    assert format_cell(0.7833333333333333) == "0.7833" and format_cell(1234.5678) == "1,235"
+    assert format_cell(float("nan")) == "-" and format_cell(None) == "-" and format_cell(True) == "yes"
+    assert format_time(4.7, 0.01, by_step=True) == "4.7 s (step 470)"
+
+
+def test_campaign_report_new_sections(tiny, tiny_report):
+    s = tiny_report.summary
+    runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
+    ok = runs[(runs["status"] == "ok") & (runs["fault_kind"] != "none")]
+    # the delay table keeps the fault class: counted here per class and kind
+    pct = table(s, "detection_delay_percentiles")
+    for (c, k), g in ok.groupby(["fault_class", "fault_kind"]):
+        r = pct[(pct["class"] == c) & (pct["kind"] == k)]
+        assert len(r) == 1 and int(r["runs"].iloc[0]) == len(g)
+        assert int(r["detected"].iloc[0]) == int(g["detected"].astype(bool).sum())
+    # envelope rates per fault class and kind, accommodation per component, missed faults
+    assert {"by_flight_condition_and_kind", "accommodation_by_component", "not_accommodated"} <= set(s["tables"])
+    acc = table(s, "accommodation_by_component")
+    assert set(zip(acc["class"], acc["component"])) == set(zip(ok["fault_class"], ok["fault_component"]))
+    assert "accommodation" in {f["name"] for f in s["figures"]}
+    # the summary paragraph says what was flown, the false alarms, the isolations and misses
+    text = s["summary_text"]
+    assert text.startswith(f"{len(runs)} runs") and "false alarm" in text and "missed" in text
+
+
 def test_magnitudes_are_shown_in_degrees():
     assert magnitude_for_display("sensor", "bias", "beta", math.radians(5.0)) == \
         pytest.approx((5.0, "deg"))
@@ -367,6 +399,16 @@ onset_s = 1.0
     modes = table(s, "envelope_modes")
     assert modes["Mach"].iloc[0] == pytest.approx(0.651, abs=0.01)  # 300 KCAS at 20,000 ft
     assert "twin_verdicts" in {f["name"] for f in s["figures"]}
+    # accommodation per component: the JSBSim runs recorded bank angle and surfaces, the
+    # campaign's linear chunks only the tracking measures
+    acc = table(s, "accommodation_by_component").set_index("mode")
+    assert acc.loc["jsbsim", "worst bank"] > 0 and pd.isna(acc.loc["linear", "worst bank"])
+    assert pd.notna(acc.loc["linear", "median tracking excess / amplitude"])
+    # the whole report again where jsbsim cannot be imported: the signature from the records
+    s2 = _report_without_jsbsim(tmp_path / "out", tmp_path / "nojsb")
+    assert "signature" in s2["tables"] and "envelope_modes" in s2["tables"]
+    sig = table(s2, "signature").set_index("fault \\ residual")
+    assert all(sig.loc[f, f] == 0.0 for f in sig.index)  # each residual blind to its own fault
 
 
 @pytest.fixture(scope="module")
