@@ -125,9 +125,13 @@ def _print(rep, seconds: float) -> None:
     else:
         worst = s.get("residual_floor_worst")
         if worst:
-            print(f"  fault-free residual floor: largest nonlinear peak / threshold "
+            print(f"  fault-free residual floor (turbulence, linearisation error and actuator "
+                  f"nonlinearity together): largest nonlinear peak / threshold "
                   f"{worst['nonlinear_peak_over_threshold']:.3g} ({worst['residual']})")
+        from ftfc.report.tables import format_time
+
         for plant, v in (s.get("verdicts") or {}).items():
-            print(f"  {plant}: detected at {v['detected after onset']} s, isolated {v['isolated']}")
+            print(f"  {plant}: detected at {format_time(v['detected after onset'])}, isolated "
+                  f"{v['isolated']}")
     print(f"report ({len(rep.figures)} figures, {len(s.get('tables', {}))} tables, "
           f"{seconds:.1f} s): {rep.html.resolve()}")

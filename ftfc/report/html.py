@@ -73,7 +73,7 @@ body { font-family: sans-serif; margin: 2em auto; max-width: 1100px; color: #222
 h1 { font-size: 1.6em; } h2 { border-bottom: 1px solid #ccc; margin-top: 2em; }
 table { border-collapse: collapse; margin: 0.6em 0 1.2em 0; font-size: 0.85em; }
 th, td { border: 1px solid #ccc; padding: 0.2em 0.5em; text-align: right; }
-th { background: #f0f0f0; } td:first-child, th:first-child { text-align: left; }
+th { background: #f0f0f0; } td:first-child, th:first-child, td.t { text-align: left; }
 caption { caption-side: top; text-align: left; font-weight: bold; padding: 0.3em 0; }
 figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { font-size: 0.85em; color: #444; }
@@ -131,8 +131,11 @@ class Page:
         head = "".join(
             f"<th>{html.escape(c)}{' [' + html.escape(u) + ']' if u else ''}</th>"
             for c, u in zip(table["columns"], table["units"]))
-        body = "\n".join("<tr>" + "".join(f"<td>{html.escape(format_cell(v))}</td>" for v in r)
-                         + "</tr>" for r in table["rows"])
+        def cell(v) -> str:
+            cls = ' class="t"' if isinstance(v, str) else ""  # text left, numbers right
+            return f"<td{cls}>{html.escape(format_cell(v))}</td>"
+
+        body = "\n".join("<tr>" + "".join(cell(v) for v in r) + "</tr>" for r in table["rows"])
         if not table["rows"]:
             body = f'<tr><td colspan="{len(table["columns"])}">(none)</td></tr>'
         self.parts.append(f'<table id="{table_id}"><caption>{html.escape(table["title"])}</caption>'

@@ -207,7 +207,8 @@ def _decisions(page: Page, s: dict, ts: pd.DataFrame, zoom, by_it: bool) -> None
     page.section("decisions", "Decisions")
     page.table("events", make_table("What happened, in order", ["event", "time", "step", "detail"],
                                     _events(s), ["", "s", "", ""],
-                                    f"Sample time {format_cell(s['dt_s'])} s."))
+                                    f"Sample time {format_cell(s['dt_s'])} s "
+                                    f"({format_cell(1.0 / s['dt_s'])} Hz)."))
     res = [c for c in ts.columns if c.startswith("fired_")]
     labels = sorted({v for v in as_str(ts["isolated"]) if v})
     t = _time(ts)
