@@ -692,3 +692,10 @@ def test_report_screenshot_is_not_blank(browser_reports, tmp_path):
         # text, tables and figures: many pixels far from the white background, and variance
         dark = (img.mean(axis=2) < 0.8).mean()
         assert dark > 0.01 and img.std() > 0.05, (rep.html, dark, img.std())
+
+
+def test_a_folder_of_run_folders_is_a_one_line_error_naming_one(paper_run, capsys):
+    assert main(["report", str(paper_run.parent)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ftfc: error:") and err.count("\n") == 1
+    assert f"ftfc report {paper_run}" in err

@@ -72,6 +72,11 @@ def build_report(folder: str | Path, output: str | Path | None = None, *,
                               Path(output) if output is not None else folder / "report")
     if is_run_folder(folder):
         return run_report(folder, output)
+    runs = sorted(p.name for p in folder.iterdir() if is_run_folder(p)) if folder.is_dir() else []
+    if runs:
+        raise ReportError(f"{folder}: a folder of {len(runs)} run folders ({', '.join(runs[:3])}"
+                          f"{', ...' if len(runs) > 3 else ''}); give one of them, e.g. "
+                          f"`ftfc report {folder / runs[0]}`")
     if not folder.is_dir():
         raise ReportError(f"{folder}: no such folder; give a campaign folder (`ftfc campaign FILE "
                           "-o DIR`), a comparison folder (`ftfc compare SCENARIO -o DIR`) or a run "
