@@ -372,13 +372,15 @@ def _surfaces(page: Page, s: dict, ts: pd.DataFrame, rec: dict | None, by_it: bo
 def _monitors(page: Page, s: dict, ts: pd.DataFrame, rec: dict | None, by_it: bool) -> None:
     page.section("monitors", "Position monitor and sensor pairs")
     acc = (rec or {}).get("accommodation") or {}
-    page.text("The stored signals behind the two hardware monitors, unsmoothed: per channel the "
-              "effective deflection minus what healthy actuators would give for the same "
-              "commands (the replica the observers use as known input), and per sensor the "
-              "primary minus the redundant reading. The monitors compare these, smoothed with a "
-              f"{format_cell(acc.get('monitor_tau_s'))} s first-order filter and per actuator "
-              "segment, with the thresholds drawn; the run does not store the smoothed "
-              "per-segment mismatch itself.")
+    page.text("The signals behind the two hardware monitors. Per channel: the effective "
+              "deflection minus what healthy actuators would give for the same commands (the "
+              "replica the observers use as known input), unsmoothed; the position monitor "
+              "compares each actuator segment with its own replica, smoothed with a "
+              f"{format_cell(acc.get('monitor_tau_s'))} s first-order filter, against the dashed "
+              "threshold, and the run does not store that per-segment signal. Per sensor: the "
+              "primary minus the redundant reading, and its magnitude through the monitor's "
+              "filter (recomputed from the stored readings), which the sensor-pair comparison "
+              "holds against the dashed threshold.")
     t = _time(ts)
     chans = [c[len("u_eff_"):-len("_rad")] for c in ts.columns if c.startswith("u_eff_")]
     outs = [c[len("y_primary_"):] for c in ts.columns if c.startswith("y_primary_")]
@@ -398,16 +400,27 @@ def _monitors(page: Page, s: dict, ts: pd.DataFrame, rec: dict | None, by_it: bo
         _marks(ax, s)
         ax.grid(alpha=0.3)
     sthr = acc.get("sensor_monitor_threshold") or {}
+    tau = acc.get("monitor_tau_s") or 0.0
+    alpha = 1.0 - math.exp(-s["dt_s"] / tau) if tau > 0 else 1.0
     for ax, o in zip(axes[len(chans):], outs):
         name = _base(o)
         d, unit = to_display(o, (ts[f"y_primary_{o}"] - ts[f"y_redundant_{o}"]).to_numpy(float))
-        ax.plot(t, d, lw=0.7, color="tab:blue")
+        ax.plot(t, d, lw=0.6, color="tab:blue", alpha=0.45, label="primary - redundant")
+        # the sensor-pair monitor's own signal: |primary - redundant| through its first-order
+        # filter (ftfc.ftc.accommodation.Supervisor.monitor_sensors), from the stored readings
+        sm = np.empty_like(d)
+        acc_v = 0.0
+        for k, v in enumerate(np.abs(d).tolist()):
+            acc_v += alpha * (v - acc_v)
+            sm[k] = acc_v
+        ax.plot(t, sm, lw=1.1, color="navy", label="smoothed |difference| (what the monitor compares)")
         if sthr.get(name):
             v = to_display(o, np.array([sthr[name]]))[0][0]
-            for sign in (1, -1):
-                ax.axhline(sign * v, color="tab:red", lw=0.8, ls="--")
+            ax.axhline(v, color="tab:red", lw=0.8, ls="--", label="monitor threshold")
         ax.set_ylabel(f"[{unit}]", fontsize=7)
         ax.set_title(f"{name} sensor: primary minus redundant reading", fontsize=8, loc="left")
+        if o == outs[0]:
+            ax.legend(fontsize=6, loc="upper left", ncol=3)
         _marks(ax, s)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
