@@ -43,7 +43,7 @@ def test_from_statespace_refuses_an_unknown_sample_time():
 
     with pytest.raises(ModelError, match="unspecified sample time"):
         LinearModel.from_statespace(control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], True))
-    with pytest.raises(ModelError, match="control.StateSpace"):
+    with pytest.raises(ModelError, match="python-control StateSpace"):
         LinearModel.from_statespace(np.eye(2))
 
 

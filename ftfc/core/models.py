@@ -235,52 +235,46 @@ class LinearModel:
 
     # -- python-control ------------------------------------------------------------------
     @classmethod
-    def from_statespace(cls, sys: Any, *, state_units: Sequence[str] | None = None,
+    def from_statespace(cls, sys: Any, name: str = "", *,
+                        state_units: Sequence[str] | None = None,
                         input_units: Sequence[str] | None = None,
                         output_units: Sequence[str] | None = None,
-                        trim: Mapping[str, float] | None = None, name: str | None = None,
+                        trim: Mapping[str, float] | None = None,
                         info: Mapping[str, Any] | None = None) -> LinearModel:
-        """A labelled model from a ``control.StateSpace`` (python-control).
+        """A labelled model from a python-control ``StateSpace``: matrices, labels, sample time.
 
-        Names come from the system's state, input and output labels; python-control carries no
-        units, so give them here (default ``"-"``) with the trim point the model was taken about.
+        Labels are python-control's ``state_labels``, ``input_labels`` and ``output_labels``
+        (``x[0]``, ``u[0]``, ... when it was given none). python-control carries no units: give
+        them here (default ``"-"``), with the trim point the model was taken about. ``dt`` is 0
+        for a continuous system (python-control's unspecified ``None`` counts as continuous); a
+        discrete one with unspecified sample time (``dt=True``) is a :class:`ModelError`.
+        Nothing here imports python-control: a system passed in already has it loaded.
 
         Parameters
         ----------
         sys : control.StateSpace
-            Continuous (``dt = 0``) or discrete with a numeric sample time (``dt > 0``).
-        state_units, input_units, output_units : sequence of str, optional
-        trim : mapping of str to float, optional
         name : str, optional
             Default the system's name.
+        state_units, input_units, output_units : sequence of str, optional
+        trim : mapping of str to float, optional
         info : mapping, optional
-
-        Raises
-        ------
-        ModelError
-            Not a state-space system, or a discrete one with an unspecified sample time
-            (``dt = True``): ftfc needs the number [s].
         """
-        for attr in ("A", "B", "C", "D", "dt"):
-            if not hasattr(sys, attr):
-                raise ModelError(f"from_statespace needs a control.StateSpace (with A, B, C, D, dt); "
-                                 f"got {type(sys).__name__}")
+        missing = [k for k in ("A", "B", "C", "D", "dt") if not hasattr(sys, k)]
+        if missing:
+            raise ModelError(f"expected a LinearModel or a python-control StateSpace, got "
+                             f"{type(sys).__name__} (no {', '.join(missing)})")
         dt = sys.dt
         if dt is True:
-            raise ModelError("the system is discrete with an unspecified sample time (dt = True); "
-                             "give it one, e.g. control.ss(A, B, C, D, 0.01)")
-        dt = 0.0 if dt is None else float(dt)
-
-        def labels(attr: str) -> list[str] | None:
-            v = getattr(sys, attr, None)
-            return None if v is None else [str(x) for x in v]
-
+            raise ModelError("the StateSpace is discrete with an unspecified sample time "
+                             "(dt=True); give it one, e.g. control.ss(A, B, C, D, 0.01)")
+        labels = {k: [str(x) for x in (getattr(sys, f"{k}_labels", None) or [])] or None
+                  for k in ("state", "input", "output")}
         return cls(np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float),
                    np.asarray(sys.C, dtype=float), np.asarray(sys.D, dtype=float),
-                   labels("state_labels"), labels("input_labels"), labels("output_labels"),
+                   labels["state"], labels["input"], labels["output"],
                    state_units, input_units, output_units, dict(trim or {}),
-                   name if name is not None else str(getattr(sys, "name", "") or ""), dt,
-                   dict(info or {"source": "control.StateSpace"}))
+                   name or str(getattr(sys, "name", "") or ""), 0.0 if dt is None else float(dt),
+                   dict(info or {"source": "python-control StateSpace"}))
 
     def to_statespace(self) -> Any:
         """The model as a ``control.StateSpace`` with its state, input and output labels.
@@ -293,7 +287,7 @@ class LinearModel:
         return control.ss(self.A, self.B, self.C, self.D, self.dt,
                           states=list(self.state_names), inputs=list(self.input_names),
                           outputs=list(self.output_names),
-                          name=self.name.replace(".", "") or None)  # python-control refuses '.' 
+                          name=self.name.replace(".", "") or None)  # python-control refuses '.'
 
     # -- storage -------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, Any]:

@@ -137,7 +137,7 @@ def design_record(design, info: Mapping[str, Any]) -> dict:
             "info": dict(ctrl.info),
         },
         "signature": sig.as_dict(),
-        "not_isolable": [list(p) for p in sig.isolable()],
+        "not_isolable": [list(p) for p in sig.not_isolable_pairs()],
         "thresholds": {k: float(v) for k, v in ev.thresholds.items()},
         "evaluation": {
             "persistence": int(ev.persistence), "filter_tau_s": float(ev.filter_tau_s),
