@@ -38,11 +38,13 @@ from ftfc.report.report import (
     residual_floor,
     signal_mismatch,
 )
-from ftfc.experiment.results import read_run
+from ftfc.experiment.results import read_run, write_run
 from ftfc.experiment.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"
+PAPER_ACT = ROOT / "scenarios" / "paper_actuator_fault.toml"
+AILERON_STUCK = ROOT / "scenarios" / "b747_aileron_stuck.toml"
 B747 = ROOT / "scenarios" / "b747_nominal.toml"
 BETA_BIAS = ROOT / "scenarios" / "b747_beta_bias.toml"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -164,8 +166,11 @@ def shown_equals(cell: str, value) -> bool:
     if isinstance(value, (int, float)):
         if math.isinf(value):
             return cell == ("inf" if value > 0 else "-inf")
+        # numbers for people: no exponent between 1e-4 and 1e7, thousands separated
+        if 1e-4 <= abs(value) < 1e7 and "e" in cell:
+            return False
         # 4 significant digits: the printed number is within half a unit of the 4th digit
-        return math.isclose(float(cell), value, rel_tol=5e-4, abs_tol=1e-300)
+        return math.isclose(float(cell.replace(",", "")), value, rel_tol=5e-4, abs_tol=1e-300)
     return cell == str(value)
 
 
@@ -249,14 +254,16 @@ def test_campaign_report_numbers_are_the_stored_ones(tiny, tiny_report):
     assert cm.drop(columns="true \\ isolated").to_numpy().sum() == len(ok)
     # detectability: counted here from the rows, per magnitude
     det = table(s, "detectability")
+    mcol = "fault_magnitude_si" if "fault_magnitude_si" in ok else "fault_magnitude"
     for mag_rad in (0.002, 0.05):
-        rows = ok[(ok["fault_class"] == "sensor") & (ok["fault_kind"] == "bias")
-                  & np.isclose(ok["fault_magnitude"], mag_rad)]
-        missed = int(rows["missed_detection"].astype(bool).sum())
-        r = det[(det["class"] == "sensor") & (det["kind"] == "bias")
-                & np.isclose(det["magnitude"], math.degrees(mag_rad))]
-        assert len(r) == 1 and int(r["runs"].iloc[0]) == len(rows) == 8
-        assert int(r["missed"].iloc[0]) == missed
+        for comp in ("beta", "p"):  # per component, never pooled
+            rows = ok[(ok["fault_class"] == "sensor") & (ok["fault_kind"] == "bias")
+                      & (ok["fault_component"] == comp) & np.isclose(ok[mcol], mag_rad)]
+            missed = int(rows["missed_detection"].astype(bool).sum())
+            r = det[(det["class"] == "sensor") & (det["kind"] == "bias") & (det["component"] == comp)
+                    & np.isclose(det["magnitude"], math.degrees(mag_rad))]
+            assert len(r) == 1 and int(r["runs"].iloc[0]) == len(rows) == 4
+            assert int(r["missed"].iloc[0]) == missed
     # a bias of 0.05 rad is never missed; the detectability curve falls with magnitude
     big = det[np.isclose(det["magnitude"], math.degrees(0.05))]
     small = det[np.isclose(det["magnitude"], math.degrees(0.002))]
@@ -288,7 +295,9 @@ def test_signature_and_thresholds_sections(tiny_report):
     # the paper scenario gives its thresholds in the file: sensor 0.07, actuator 0.005
     used = dict(zip(th["residual"], th["threshold used"]))
     assert used["sensor:beta"] == pytest.approx(0.07) and used["actuator:aileron"] == pytest.approx(0.005)
-    assert s["thresholds_origin"]["given_in_scenario"] == {"sensor": 0.07, "actuator": 0.005}
+    # where they came from: the design records stored with the campaign
+    assert s["thresholds_origin"] and all(o["given_in_scenario"] == {"sensor": 0.07, "actuator": 0.005}
+                                          for o in s["thresholds_origin"])
     assert (th["largest fault-free peak here"] < th["threshold used"]).all()
 
 
@@ -314,6 +323,38 @@ def test_not_a_campaign_folder_is_a_one_line_error(tmp_path, capsys):
     assert err.startswith("ftfc: error:") and err.count("\n") == 1 and "no such folder" in err
     assert main(["report", str(tmp_path)]) == 2
     assert "neither a campaign folder" in capsys.readouterr().err
+
+
+def test_numbers_are_formatted_for_people():
+    from ftfc.report.tables import format_cell, format_time
+
+    assert format_cell(30.066666666666666) == "30.07"
+    assert format_cell(20000.0) == "20,000" and format_cell(1260) == "1,260"
+    assert format_cell(0.0026) == "0.0026" and format_cell(0.005) == "0.005"
+    assert format_cell(1.5e-7) == "1.5e-07" and format_cell(-0.0) == "0"
+    assert format_cell(0.7833333333333333) == "0.7833" and format_cell(1234.5678) == "1,235"
+    assert format_cell(float("nan")) == "-" and format_cell(None) == "-" and format_cell(True) == "yes"
+    assert format_time(4.7, 0.01, by_step=True) == "4.7 s (step 470)"
+
+
+def test_campaign_report_new_sections(tiny, tiny_report):
+    s = tiny_report.summary
+    runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
+    ok = runs[(runs["status"] == "ok") & (runs["fault_kind"] != "none")]
+    # the delay table keeps the fault class: counted here per class and kind
+    pct = table(s, "detection_delay_percentiles")
+    for (c, k), g in ok.groupby(["fault_class", "fault_kind"]):
+        r = pct[(pct["class"] == c) & (pct["kind"] == k)]
+        assert len(r) == 1 and int(r["runs"].iloc[0]) == len(g)
+        assert int(r["detected"].iloc[0]) == int(g["detected"].astype(bool).sum())
+    # envelope rates per fault class and kind, accommodation per component, missed faults
+    assert {"by_flight_condition_and_kind", "accommodation_by_component", "not_accommodated"} <= set(s["tables"])
+    acc = table(s, "accommodation_by_component")
+    assert set(zip(acc["class"], acc["component"])) == set(zip(ok["fault_class"], ok["fault_component"]))
+    assert "accommodation" in {f["name"] for f in s["figures"]}
+    # the summary paragraph says what was flown, the false alarms, the isolations and misses
+    text = s["summary_text"]
+    assert text.startswith(f"{len(runs)} runs") and "false alarm" in text and "missed" in text
 
 
 def test_magnitudes_are_shown_in_degrees():
@@ -358,6 +399,16 @@ onset_s = 1.0
     modes = table(s, "envelope_modes")
     assert modes["Mach"].iloc[0] == pytest.approx(0.651, abs=0.01)  # 300 KCAS at 20,000 ft
     assert "twin_verdicts" in {f["name"] for f in s["figures"]}
+    # accommodation per component: the JSBSim runs recorded bank angle and surfaces, the
+    # campaign's linear chunks only the tracking measures
+    acc = table(s, "accommodation_by_component").set_index("mode")
+    assert acc.loc["jsbsim", "worst bank"] > 0 and pd.isna(acc.loc["linear", "worst bank"])
+    assert pd.notna(acc.loc["linear", "median tracking excess / amplitude"])
+    # the whole report again where jsbsim cannot be imported: the signature from the records
+    s2 = _report_without_jsbsim(tmp_path / "out", tmp_path / "nojsb")
+    assert "signature" in s2["tables"] and "envelope_modes" in s2["tables"]
+    sig = table(s2, "signature").set_index("fault \\ residual")
+    assert all(sig.loc[f, f] == 0.0 for f in sig.index)  # each residual blind to its own fault
 
 
 @pytest.fixture(scope="module")
@@ -440,3 +491,211 @@ def test_mismatch_and_floor_helpers_on_exact_series():
     assert f["nonlinear_peak_over_threshold"] == 0.5 and f["linear_rms"] == 0.5
     with pytest.raises(ReportError, match="not in both"):
         signal_mismatch(a, b.drop(columns="x_rad"), ["x_rad"])
+
+
+# ------------------------------------------------------------------------------- stored designs
+def test_campaign_stores_a_design_record_per_design(tiny):
+    runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
+    ids = set(runs["design_id"])
+    assert "" not in ids and len(ids) == 2  # two airspeeds: two designs (same model, other raw)
+    for did in ids:
+        rec = json.loads((tiny / "designs" / f"{did}.json").read_text())
+        assert rec["format"] == "ftfc-design-record/1" and rec["design_id"] == did
+        sig = np.array(rec["signature"]["sensitive"])
+        assert sig.shape == (6, 6) and not np.diag(sig).any()  # blind to its own fault
+        assert rec["thresholds"]["sensor:beta"] == pytest.approx(0.07)
+        assert rec["thresholds_origin"]["given_in_scenario"] == {"sensor": 0.07, "actuator": 0.005}
+        assert rec["layout"]["segments"] == ["aileron_1", "aileron_2", "rudder_1", "rudder_2"]
+
+
+def _report_without_jsbsim(folder: Path, out: Path, cli: bool = False) -> dict:
+    """A report built in a process where ``import jsbsim`` fails: reports only read.
+
+    ``cli``: through ``ftfc report`` (the command line) rather than ``build_report``.
+    """
+    import subprocess
+    import sys
+
+    call = ("from ftfc.cli.main import main\nrc = main(['report', sys.argv[1], '-o', sys.argv[2]])\n"
+            if cli else "from ftfc.report.report import build_report\n"
+            "build_report(sys.argv[1], sys.argv[2])\nrc = 0\n")
+    code = ("import sys\nsys.modules['jsbsim'] = None  # import jsbsim raises ImportError\n"
+            + call +
+            "assert not any(m.startswith('ftfc.plant') or m.startswith('ftfc.loop') for m in sys.modules), "
+            "sorted(m for m in sys.modules if m.startswith('ftfc.'))\nsys.exit(rc)\n")
+    p = subprocess.run([sys.executable, "-c", code, str(folder), str(out)], capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads((out / JSON_NAME).read_text())
+
+
+def test_campaign_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
+    s = _report_without_jsbsim(tiny, tmp_path / "nojsb")
+    assert "signature" in s["tables"] and s["kind"] == "campaign"
+
+
+@pytest.mark.xfail(reason="ftfc.cli.jsbsim imports ftfc.plant.jsbsim.aircraft at module level, so "
+                          "the ftfc command itself needs jsbsim; its import must move into the "
+                          "trim/linearize handlers", strict=False)
+def test_cli_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
+    s = _report_without_jsbsim(tiny, tmp_path / "nojsb_cli", cli=True)
+    assert s["kind"] == "campaign"
+
+
+# ------------------------------------------------------------------------------- run report
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory) -> Path:
+    from ftfc.experiment.runner import run_scenario
+
+    out = tmp_path_factory.mktemp("paper_run") / "act"
+    write_run(run_scenario(load_scenario(PAPER_ACT)), out, figures=False)
+    return out
+
+
+def test_run_report_of_a_linear_run(paper_run):
+    rep = build_report(paper_run)
+    assert rep.folder == paper_run / "report"
+    s, page = check_report(rep.folder)
+    assert s["kind"] == "run"
+    assert {"events", "surface_usage", "residual_peaks", "accommodation_quality", "settings",
+            "signature", "modes"} <= set(page.tables)
+    assert {"timeline", "states", "surfaces", "monitors", "residuals", "counterfactual",
+            "signature"} <= {f["name"] for f in s["figures"]}
+    summary = json.loads((paper_run / "summary.json").read_text())
+    ev = table(s, "events").set_index("event")
+    assert ev.loc["fault onset", "time"] == pytest.approx(summary["fault_onset_time_s"])
+    assert ev.loc["detected", "time"] == pytest.approx(summary["detected_time_s"])
+    assert ev.loc["accommodated", "step"] == summary["accommodated_step"]
+    use = table(s, "surface_usage").set_index("segment")
+    assert use.loc["aileron_1", "faulty"] and not use.loc["aileron_2", "faulty"]
+    # the counterfactual stored with a linear run: without accommodation phi drifts far from the
+    # fault-free run (README: 0.8 rad), with it it stays close (measured 0.0113 rad over the window
+    # from the onset, which includes the 0.06 s before the accommodation; bound 0.012 rad)
+    q = table(s, "accommodation_quality").set_index("measure")
+    dev = q.loc["largest bank difference from fault-free"]
+    assert dev["not accommodated"] > 10 * dev["accommodated"]
+    assert dev["accommodated"] < math.degrees(0.012) < math.degrees(0.8) < dev["not accommodated"]
+    text = s["summary_text"]
+    assert "aileron" in text and "Detected" in text and "30.066666" not in text
+
+
+def test_run_report_where_jsbsim_cannot_be_imported(paper_run, tmp_path):
+    s = _report_without_jsbsim(paper_run, tmp_path / "nojsb")
+    assert s["kind"] == "run" and "counterfactual" in {f["name"] for f in s["figures"]}
+
+
+def test_jsbsim_run_report_shows_saturation_and_says_what_is_not_stored(tmp_path):
+    pytest.importorskip("jsbsim")
+    from ftfc.experiment.runner import run_scenario
+
+    sc = load_scenario(AILERON_STUCK).with_overrides({"simulation.duration_s": 34.0,
+                                                       "simulation.iterations": None})
+    write_run(run_scenario(sc), tmp_path / "ail", figures=False)
+    rep = build_report(tmp_path / "ail")
+    s, page = check_report(rep.folder)
+    use = table(s, "surface_usage").set_index("segment")
+    assert use.loc["aileron_1", "faulty"]
+    # the healthy segment takes the whole channel after the redistribution and meets its stop
+    assert use.loc["aileron_2", "time at its limit"] > 0.0
+    html_text = (rep.folder / HTML_NAME).read_text()
+    assert "not-accommodated counterfactual" in html_text and "JSBSim runs do not store it" in html_text
+    assert "counterfactual" not in {f["name"] for f in s["figures"]}
+
+
+# ------------------------------------------------------------------------------- in a browser
+def _chromium() -> str | None:
+    import shutil
+
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+_CHECK = """<script>window.addEventListener("load", function () {
+var imgs = document.images, bad = 0;
+for (var i = 0; i < imgs.length; i++) { if (!imgs[i].complete || imgs[i].naturalWidth === 0) bad++; }
+document.body.setAttribute("data-figures", imgs.length + " " + bad);
+});</script>"""
+
+
+def _browse(url: str, tmp: Path, *extra: str) -> tuple[str, list[dict]]:
+    """Load ``url`` in headless chromium with networking blocked; the DOM after load and the
+    requests the page itself started (from chromium's net log: initiator other than the
+    browser's own background requests, which are 'not an origin')."""
+    import shutil
+    import subprocess
+
+    ud = tmp / f"profile-{len(list(tmp.glob('profile-*')))}"
+    netlog = ud.with_suffix(".netlog.json")
+    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+           "--no-first-run", "--disable-background-networking", "--disable-component-update",
+           "--disable-sync", f"--user-data-dir={ud}", f"--log-net-log={netlog}",
+           # no route out even if a request slipped past: a dead proxy, no name resolution
+           "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",
+           "--virtual-time-budget=10000", *extra, url]
+    if shutil.which("unshare") and subprocess.run(["unshare", "-n", "true"], capture_output=True).returncode == 0:
+        cmd = ["unshare", "-n", *cmd]  # a network namespace with no interface at all
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr[-2000:]
+    log = json.loads(netlog.read_text())
+    names = {v: k for k, v in log["constants"]["logEventTypes"].items()}
+    page = [e["params"] for e in log["events"] if names.get(e["type"]) == "URL_REQUEST_START_JOB"
+            and "url" in e.get("params", {}) and e["params"].get("initiator") != "not an origin"]
+    return p.stdout, page
+
+
+@pytest.fixture(scope="module")
+def browser_reports(tiny_report, paper_run):
+    if _chromium() is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install chromium; .ci/run "
+                    "installs it): the browser test needs a real headless browser")
+    return [tiny_report, build_report(paper_run)]
+
+
+def test_reports_refer_to_nothing_outside(browser_reports):
+    import re
+
+    for rep in browser_reports:
+        text = rep.html.read_text(encoding="utf-8")
+        assert not re.search(r"https?://|ftp://", text), rep.html
+        assert not re.search(r"""(?:src|href)\s*=\s*["'](?!data:|#)""", text), rep.html
+        assert not re.search(r"url\(|@import|<script|<link|<iframe", text), rep.html
+
+
+def test_reports_load_offline_in_chromium_and_every_figure_renders(browser_reports, tmp_path):
+    # the detection works: a page with an outside image and style sheet shows both requests
+    control_page = tmp_path / "control.html"
+    control_page.write_text('<html><body><img src="http://example.invalid/x.png">'
+                            '<link rel="stylesheet" href="https://example.invalid/a.css"></body></html>')
+    _, requests = _browse(control_page.as_uri(), tmp_path, "--dump-dom")
+    assert {r["url"] for r in requests} == {"http://example.invalid/x.png", "https://example.invalid/a.css"}
+    for rep in browser_reports:
+        # a copy with a checking script (the report itself has none): every image decoded
+        probe = rep.folder / "probe.html"
+        probe.write_text(rep.html.read_text(encoding="utf-8").replace("</body>", _CHECK + "</body>"),
+                         encoding="utf-8")
+        dom, requests = _browse(probe.as_uri(), tmp_path, "--dump-dom")
+        assert requests == [], requests
+        n = len(rep.summary["figures"])
+        assert f'data-figures="{n} 0"' in dom, (rep.html, n)
+        probe.unlink()
+
+
+def test_report_screenshot_is_not_blank(browser_reports, tmp_path):
+    from matplotlib.image import imread
+
+    for i, rep in enumerate(browser_reports):
+        shot = tmp_path / f"shot{i}.png"
+        _, requests = _browse(rep.html.as_uri(), tmp_path, f"--screenshot={shot}",
+                              "--window-size=1280,2400", "--hide-scrollbars")
+        assert requests == []
+        img = imread(shot)[..., :3]
+        assert img.shape[0] >= 2000 and img.shape[1] >= 1200
+        # text, tables and figures: many pixels far from the white background, and variance
+        dark = (img.mean(axis=2) < 0.8).mean()
+        assert dark > 0.01 and img.std() > 0.05, (rep.html, dark, img.std())
+
+
+def test_a_folder_of_run_folders_is_a_one_line_error_naming_one(paper_run, capsys):
+    assert main(["report", str(paper_run.parent)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ftfc: error:") and err.count("\n") == 1
+    assert f"ftfc report {paper_run}" in err

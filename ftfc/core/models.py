@@ -233,15 +233,31 @@ class LinearModel:
             self.state_units, self.input_units, units, self.trim, self.name, self.dt, self.info,
         )
 
+    # -- python-control ------------------------------------------------------------------
     @classmethod
-    def from_statespace(cls, sys: Any, name: str = "") -> LinearModel:
-        """A model from a python-control ``StateSpace``: its matrices, labels and sample time.
+    def from_statespace(cls, sys: Any, name: str = "", *,
+                        state_units: Sequence[str] | None = None,
+                        input_units: Sequence[str] | None = None,
+                        output_units: Sequence[str] | None = None,
+                        trim: Mapping[str, float] | None = None,
+                        info: Mapping[str, Any] | None = None) -> LinearModel:
+        """A labelled model from a python-control ``StateSpace``: matrices, labels, sample time.
 
         Labels are python-control's ``state_labels``, ``input_labels`` and ``output_labels``
-        (``x[0]``, ``u[0]``, ... when it was given none); units ``"-"``. ``dt`` is 0 for a
-        continuous system (python-control's unspecified ``None`` counts as continuous); a
+        (``x[0]``, ``u[0]``, ... when it was given none). python-control carries no units: give
+        them here (default ``"-"``), with the trim point the model was taken about. ``dt`` is 0
+        for a continuous system (python-control's unspecified ``None`` counts as continuous); a
         discrete one with unspecified sample time (``dt=True``) is a :class:`ModelError`.
         Nothing here imports python-control: a system passed in already has it loaded.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+        name : str, optional
+            Default the system's name.
+        state_units, input_units, output_units : sequence of str, optional
+        trim : mapping of str to float, optional
+        info : mapping, optional
         """
         missing = [k for k in ("A", "B", "C", "D", "dt") if not hasattr(sys, k)]
         if missing:
@@ -251,12 +267,27 @@ class LinearModel:
         if dt is True:
             raise ModelError("the StateSpace is discrete with an unspecified sample time "
                              "(dt=True); give it one, e.g. control.ss(A, B, C, D, 0.01)")
-        labels = {k: list(getattr(sys, f"{k}_labels", None) or []) or None
+        labels = {k: [str(x) for x in (getattr(sys, f"{k}_labels", None) or [])] or None
                   for k in ("state", "input", "output")}
-        return cls(sys.A, sys.B, sys.C, sys.D, labels["state"], labels["input"], labels["output"],
-                   name=name or str(getattr(sys, "name", "") or ""),
-                   dt=0.0 if dt is None else float(dt),
-                   info={"source": "python-control StateSpace"})
+        return cls(np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float),
+                   np.asarray(sys.C, dtype=float), np.asarray(sys.D, dtype=float),
+                   labels["state"], labels["input"], labels["output"],
+                   state_units, input_units, output_units, dict(trim or {}),
+                   name or str(getattr(sys, "name", "") or ""), 0.0 if dt is None else float(dt),
+                   dict(info or {"source": "python-control StateSpace"}))
+
+    def to_statespace(self) -> Any:
+        """The model as a ``control.StateSpace`` with its state, input and output labels.
+
+        Continuous when ``dt`` is 0, else discrete with sample time ``dt`` [s]. Units and the
+        trim point do not travel (python-control has no place for them).
+        """
+        import control  # lazily: campaign workers never need it
+
+        return control.ss(self.A, self.B, self.C, self.D, self.dt,
+                          states=list(self.state_names), inputs=list(self.input_names),
+                          outputs=list(self.output_names),
+                          name=self.name.replace(".", "") or None)  # python-control refuses '.'
 
     # -- storage -------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, Any]:

@@ -85,7 +85,9 @@ def summarise_batch_run(scenario: Scenario, design: ClosedLoopDesign, batch: Bat
         "mode": scenario.mode,
         "seed": scenario.seed,
     }
-    summary.update(outcome_summary(design, batch, r, fault, twin_r))
+    amplitude = max((abs(x["amplitude_deg"]) for x in scenario.raw["reference"] or []),
+                    default=0.0) * DEG
+    summary.update(outcome_summary(design, batch, r, fault, twin_r, amplitude))
     if scenario.faults and len(scenario.faults) > 1:
         summary["faults"] = [dict(f.__dict__) for f in scenario.faults]
     return summary

@@ -21,7 +21,7 @@ from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import BatchResult
 from ftfc.loop.step import DIVERGED_REASONS
 
-__all__ = ["outcome_summary", "fault_dict", "magnitude_unit", "timeseries_frame", "column_unit",
+__all__ = ["outcome_summary", "accommodation_summary", "fault_dict", "magnitude_unit", "timeseries_frame", "column_unit",
            "true_component"]
 
 
@@ -65,12 +65,48 @@ def true_component(fault: FaultSpec | None) -> str:
     return fault.component
 
 
+def accommodation_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
+                          twin_r: int | None, amplitude_rad: float | None) -> dict:
+    """:func:`ftfc.analysis.accommodation.accommodation_quality` of run ``r`` of a batch.
+
+    The tracking errors come from the running integral both drivers keep; bank angle,
+    side-slip and surface positions from the recorded series, or, in a batch without its whole
+    record (a campaign's linear chunks), bank angle and side-slip from the true outputs kept
+    per sample (:attr:`BatchResult.light`) and no surfaces.
+    """
+    from ftfc.analysis.accommodation import accommodation_quality, tracking_error_from_integral
+
+    dt, m = batch.dt, design.model
+    s = batch.series
+    y = s.get("x") if s else batch.light.get("y_true")
+    names = m.state_names if s else m.output_names
+
+    def col(name: str, run: int | None):
+        return None if y is None or run is None or name not in names else y[:, run, names.index(name)]
+
+    def end(run: int | None):
+        return None if run is None or not batch.diverged[run] else int(batch.diverged_step[run])
+
+    seg = design.layout.segment_names()
+    return accommodation_quality(
+        dt, int(batch.onset_step[r]), tracking_error_from_integral(batch.track_sq_cumsum[:, r], dt),
+        None if twin_r is None else tracking_error_from_integral(batch.track_sq_cumsum[:, twin_r], dt),
+        accommodation_step=int(batch.accommodation_step[r]), end_step=end(r), twin_end_step=end(twin_r),
+        amplitude_rad=amplitude_rad or None, bank_rad=col("phi", r), twin_bank_rad=col("phi", twin_r),
+        sideslip_rad=col("beta", r), twin_sideslip_rad=col("beta", twin_r),
+        surfaces_rad={nm: s["segments"][:, r, i] for i, nm in enumerate(seg)} if s else None,
+        surface_limits_rad=dict(zip(seg, design.layout.segment_limits().tolist())))
+
+
 def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
-                    fault: FaultSpec | None, twin_r: int | None = None) -> dict[str, Any]:
+                    fault: FaultSpec | None, twin_r: int | None = None,
+                    amplitude_rad: float | None = None) -> dict[str, Any]:
     """The summary of run ``r`` of a batch (``twin_r``: its fault-free twin in the same batch).
 
-    The tracking RMS runs from accommodation (or the onset, when never accommodated) to the
-    end; with a twin, its ratio to the twin's over the same window.
+    A faulty run's tracking and accommodation are judged over a fixed window after the onset
+    (:func:`accommodation_summary`; ``amplitude_rad``: the manoeuvre's amplitude the tracking
+    errors are relative to). A fault-free run's tracking RMS runs from a (false)
+    accommodation, or the start, to the end.
     """
     dt, N = batch.dt, batch.n_steps
     sig = design.signature
@@ -131,6 +167,17 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
                             if batch.diverged[r] else None),
         "metrics": metrics.as_dict(),
     }
+    if fault is not None:
+        q = summary["accommodation_quality"] = accommodation_summary(design, batch, r, twin_r,
+                                                                     amplitude_rad)
+        summary["tracking"] = {
+            "variable": ",".join(design.controller.reference_names) or "all outputs (deviation from 0)",
+            "window_start_s": q["window_start_s"], "window_end_s": q["window_end_s"],
+            "rms_rad": q["tracking_rms_rad"], "fault_free_rms_rad": q["fault_free_tracking_rms_rad"],
+            "ratio_to_fault_free": q["tracking_ratio_to_fault_free"],
+            "rms_over_amplitude": q["tracking_rms_over_amplitude"],
+            "excess_rms_over_amplitude": q["tracking_excess_rms_over_amplitude"]}
+        return summary
     start = acc_step if acc_step >= 0 else (onset if onset is not None else 0)
     start = min(start, N - 1)
     cs = batch.track_sq_cumsum[:, r]
