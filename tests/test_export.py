@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from ftfc.experiment.runner import build_design
+from ftfc.experiment.build import build_design
 from ftfc.experiment.scenarios import load_scenario
 from ftfc.ftc.closed_loop import export_design
 

@@ -400,9 +400,9 @@ onset_s = 1.0
     assert modes["Mach"].iloc[0] == pytest.approx(0.651, abs=0.01)  # 300 KCAS at 20,000 ft
     assert "twin_verdicts" in {f["name"] for f in s["figures"]}
     # accommodation per component: the JSBSim runs recorded bank angle and surfaces, the
-    # campaign's linear chunks only the tracking measures
+    # campaign's linear chunks bank angle and side-slip (kept per sample) and the tracking
     acc = table(s, "accommodation_by_component").set_index("mode")
-    assert acc.loc["jsbsim", "worst bank"] > 0 and pd.isna(acc.loc["linear", "worst bank"])
+    assert acc.loc["jsbsim", "worst bank"] > 0 and acc.loc["linear", "worst bank"] > 0
     assert pd.notna(acc.loc["linear", "median tracking excess / amplitude"])
     # the whole report again where jsbsim cannot be imported: the signature from the records
     s2 = _report_without_jsbsim(tmp_path / "out", tmp_path / "nojsb")

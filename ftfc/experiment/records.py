@@ -45,7 +45,7 @@ __all__ = [
 DESIGN_RECORD_FORMAT = "ftfc-design-record/1"
 #: Folder of a campaign holding one record per design.
 DESIGNS_DIR = "designs"
-#: Length of a design id (hex digits of the design key, :func:`ftfc.experiment.runner.design_key`).
+#: Length of a design id (hex digits of the design key, :func:`ftfc.experiment.build.design_key`).
 _ID_LEN = 16
 
 
@@ -74,10 +74,10 @@ def _ready(obj: Any) -> Any:
 def design_id(scenario) -> str:
     """The id of a scenario's design: the first 16 hex digits of its design key.
 
-    Runs that differ only in seed and fault share it (:func:`ftfc.experiment.runner.design_key`:
+    Runs that differ only in seed and fault share it (:func:`ftfc.experiment.build.design_key`:
     the scenario without faults and seed, plus the bytes of its thresholds file).
     """
-    from ftfc.experiment.runner import design_key
+    from ftfc.experiment.build import design_key
 
     return design_key(scenario)[:_ID_LEN]
 
@@ -229,14 +229,14 @@ def campaign_designs(folder: str | Path, scenario, rows: Sequence[dict]) -> list
 
     Called by the campaign parent with the rows of each finished task (all runs of a task share
     one design). Writes ``folder/designs/<design_id>.json`` the first time a design is seen,
-    from the parent's design cache (:func:`ftfc.experiment.runner.cached_design`: the parent
+    from the parent's design cache (:func:`ftfc.experiment.build.cached_design`: the parent
     made the design already when it handed it to the workers); a design that cannot be made is
     recorded with its error. Sets ``design_id`` in every row (in place) and returns the rows.
     """
     did = design_id(scenario)
     path = Path(folder) / DESIGNS_DIR / f"{did}.json"
     if not path.exists():
-        from ftfc.experiment.runner import cached_design
+        from ftfc.experiment.build import cached_design
 
         head = {"format": DESIGN_RECORD_FORMAT, "design_id": did,
                 "flight": dict(scenario.section("flight")), "mode": scenario.mode}

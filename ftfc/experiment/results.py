@@ -79,10 +79,10 @@ def write_run_record(result, folder: str | Path) -> Path:
     thresholds and their origin, settings (persistence, decision window, monitor thresholds),
     the actuator layout (segment limits, for saturation), trim point and linear model modes.
     The design is the one the run flew (the process's design cache,
-    :func:`ftfc.experiment.runner.cached_design`, holds it).
+    :func:`ftfc.experiment.build.cached_design`, holds it).
     """
     from ftfc.experiment.records import design_id, design_record, thresholds_origin, write_design_record
-    from ftfc.experiment.runner import cached_design
+    from ftfc.experiment.build import cached_design
 
     design, info = cached_design(result.scenario)
     rec = design_record(design, info)
