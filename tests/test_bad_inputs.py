@@ -21,6 +21,7 @@ import io
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -79,6 +80,7 @@ def refused(argv, watch: Path, *words: str, family: str) -> str:
     assert "Traceback" not in err
     for w in words:
         assert w in lines[0], (w, lines[0])
+    assert not re.search(r"[a-z]\[\d+\.[a-z_]", lines[0]), lines[0]  # a key as faults[1].kind, never faults[1.kind
     assert snapshot(watch, cache) == before, f"something was written for {argv}"
     COUNT[family] += 1
     return lines[0]
@@ -179,7 +181,7 @@ SCENARIO_CASES = {
                        ["simulation.rate_divisor = 0", ">= 1"]),
     # neighbours
     "JSBSim seed too big": (lambda t: b747(t, "[simulation]\nseed = 2147483647"),
-                            ["simulation.seed", "JSBSim takes seeds"]),
+                            ["simulation.seed = 2147483647", "seeds JSBSim takes"]),
     "negative seed": (lambda t: paper(t, ("seed = 1", "seed = -1")), ["simulation.seed = -1"]),
     "hard-over of 0.5": (lambda t: b747(t, '[[faults]]\ntarget = "actuator"\ncomponent = "rudder"\n'
                                            'kind = "hardover"\nmagnitude = 0.5\nonset_s = 30.0'),
@@ -216,7 +218,7 @@ SCENARIO_CASES = {
                             ["faults[1].onset_step = 6000", "not before the end"]),
     "drift of 20 rad/s": (lambda t: paper(t, ('kind = "bias"', 'kind = "drift"'),
                                              ("magnitude = 0.1 ", "magnitude = -20.0 ")),
-                              ["faults[1].magnitude = -20.0"]),
+                              ["faults[1].magnitude = -20 "]),
     "empty file": (lambda t: _write(t, b""), ["needs key 'name'"]),
     "not TOML": (lambda t: _write(t, b"name = \n"), ["not valid TOML"]),
     "a folder as the scenario": (lambda t: t, ["is a folder"]),
@@ -578,7 +580,8 @@ def test_generated_bad_scenarios(doc):
         except UnicodeEncodeError:  # a lone surrogate from st.text(): not a file anyone writes
             assume(False)
         assume(not _is_valid(load_scenario, path))  # still valid: not a bad input, never flown
-        refused(["run", path, "-o", tmp / "out"], tmp, family="generated scenario")
+        line = refused(["run", path, "-o", tmp / "out"], tmp, family="generated scenario")
+        assert str(path) in line  # the file is named
 
 
 def _campaign_doc() -> dict:
@@ -633,7 +636,8 @@ def test_generated_bad_campaigns(doc):
         except UnicodeEncodeError:
             assume(False)
         assume(not _is_valid(_plan, path))  # still valid: not a bad input, never flown
-        refused(["campaign", path, "-o", tmp / "out"], tmp, family="generated campaign")
+        line = refused(["campaign", path, "-o", tmp / "out"], tmp, family="generated campaign")
+        assert str(path) in line
 
 
 def test_zz_count(capsys):

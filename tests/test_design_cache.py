@@ -135,7 +135,7 @@ def test_cache_off(folder, monkeypatch):
 def test_a_design_from_the_cache_equals_a_fresh_one(folder, monkeypatch, name):
     """Every field of every dataclass of the design, bit for bit: the serialiser walks them
     generically, so a field someone adds is covered by this test without a change here."""
-    from ftfc.experiment import runner
+    from ftfc.experiment import build as runner
 
     monkeypatch.setattr(runner, "_DESIGN_CACHE", {})
     sc = load_scenario(ROOT / "scenarios" / name)
@@ -147,7 +147,7 @@ def test_a_design_from_the_cache_equals_a_fresh_one(folder, monkeypatch, name):
 
 
 def test_cached_design_uses_the_disk_and_rebuilds_a_damaged_entry(folder, monkeypatch, capsys):
-    from ftfc.experiment import runner
+    from ftfc.experiment import build as runner
 
     monkeypatch.setattr(runner, "_DESIGN_CACHE", {})
     sc = load_scenario(ROOT / "scenarios/b747_nominal.toml")

@@ -19,9 +19,9 @@ def _ftfc(*args):
 
 @pytest.mark.parametrize("change, words", [
     (("dt_s = 0.01", "dtt_s = 0.01"), "[simulation]: unknown key 'dtt_s'"),
-    (("dt_s = 0.01", "dt_s = -0.01"), "simulation.dt_s = -0.01: must be > 0"),
-    (('kind = "bias"', 'kind = "explode"'), "faults[1].kind = 'explode': is not a sensor fault kind"),
-    (("onset_step = 600", "onset_step = 6000"), "onset 60 s is not before the end"),
+    (("dt_s = 0.01", "dt_s = -0.01"), "simulation.dt_s = -0.01 must be > 0"),
+    (('kind = "bias"', 'kind = "explode"'), "faults[1].kind = 'explode' is not a sensor fault kind"),
+    (("onset_step = 600", "onset_step = 6000"), "onset_step = 6000 (onset 60 s) is not before the end"),
     (('gain = "paper"', 'gain = "pid"'), "controller.gain = 'pid'"),
     (("thresholds = { sensor = 0.07, actuator = 0.005 }", "thresholds = { sensor = -1 }"),
      "evaluation.thresholds.sensor = -1"),
@@ -141,7 +141,7 @@ def test_run_refuses_a_used_folder_and_force_replaces_it(tmp_path):
     import json
 
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["fault"]["magnitude"] == 0.2 and summary["duration_s"] == pytest.approx(8.0)
+    assert summary["fault"]["magnitude_si"] == 0.2 and summary["duration_s"] == pytest.approx(8.0)
     (out / "notes.txt").write_text("mine\n")  # a file ftfc did not write: never replaced
     assert main(["run", str(sc), "-o", str(out), "--force", "--no-progress"]) == 2
     assert (out / "notes.txt").exists()

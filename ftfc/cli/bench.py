@@ -54,9 +54,9 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
                    help="iterations per linear run (default %(default)s, the paper's)")
     g.add_argument("--baseline-runs", type=positive_int, default=10, metavar="N",
                    help="runs flown by the per-run baseline loop, scaled (default %(default)s)")
-    g.add_argument("--scaling-runs", type=positive_int, default=96, metavar="N",
+    g.add_argument("--scaling-runs", type=positive_int, default=500, metavar="N",
                    help="JSBSim runs of the 1-vs-2-worker campaign (default %(default)s)")
-    g.add_argument("--scaling-duration", type=positive_float, default=120.0, metavar="S",
+    g.add_argument("--scaling-duration", type=positive_float, default=30.0, metavar="S",
                    help="length of each of those runs [s of flight] (default %(default)s)")
     g.add_argument("--scaling-repeats", type=positive_int, default=2, metavar="N",
                    help="alternations of the 1- and 2-worker campaigns; best of each "

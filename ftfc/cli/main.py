@@ -62,8 +62,6 @@ def _with_options(sc, overrides: dict):
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from ftfc.experiment.outputs import check_folder, replace_run_folder, run_folder_state
-    from ftfc.experiment.results import write_run
-    from ftfc.experiment.runner import run_scenario
     from ftfc.experiment.scenarios import check_flyable, load_scenario
 
     overrides = scenario_overrides(args.set, args.duration)
@@ -86,6 +84,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise OutputError(f"-o {out}: holds an earlier run; pass --force to replace the whole "
                           "folder, or choose another one")
     check_folder(out, "-o")
+    # the flying code only now: a refused input loads (and compiles, and caches) nothing
+    from ftfc.experiment.results import write_run
+    from ftfc.experiment.runner import run_scenario
+
     cleared = state == "empty"
     for i, sc in enumerate(scenarios, start=1):
         folder = out if len(scenarios) == 1 else out / sc.name
@@ -110,13 +112,14 @@ def _cmd_design(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ftfc.experiment.outputs import check_file
-    from ftfc.experiment.runner import build_design
     from ftfc.experiment.scenarios import check_flyable, load_scenario
-    from ftfc.ftc.closed_loop import export_design
 
     sc = load_scenario(args.scenario)
     check_flyable(sc)
     check_file(args.output, "-o", (".mat", ".npz"))
+    from ftfc.experiment.build import build_design
+    from ftfc.ftc.closed_loop import export_design
+
     design, info = build_design(sc)
     path = export_design(design, args.output)
     sig = design.signature

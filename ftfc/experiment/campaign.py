@@ -42,8 +42,9 @@ from ftfc.experiment.execute import MAX_WORKER_DEATHS, check_scheduler_address, 
 from ftfc.experiment.outputs import check_folder
 from ftfc.experiment.plan import CAMPAIGN_FORMAT, CampaignPlan, Task, check_plan_memory, plan_campaign
 from ftfc.experiment.progress import ProgressBar
+from ftfc.experiment.records import campaign_designs
 from ftfc.experiment.rowlog import RowLog, read_rows
-from ftfc.experiment.rows import counts, runs_table, twin_table, without_aliases
+from ftfc.experiment.rows import counts, runs_table, twin_table
 
 __all__ = [
     "run_campaign",
@@ -191,6 +192,7 @@ def _run_in_folder(spec: CampaignSpec, plan: CampaignPlan, out: Path, n_workers:
 
     def on_rows(task: Task, rows: list[dict]) -> None:
         nonlocal flown
+        rows = campaign_designs(out, task.runs[0].scenario, rows)  # designs/<id>.json, row design_id
         new = [row for row in rows if row["run_id"] in missing and row["run_id"] not in done]
         for row in new:
             log.write(row)
@@ -215,7 +217,7 @@ def _run_in_folder(spec: CampaignSpec, plan: CampaignPlan, out: Path, n_workers:
     table = runs_table(done[rid] for rid in plan.run_ids() if rid in done)
     if len(table) != len(plan.runs):  # defensive: every task hands back all its rows
         raise CampaignError(f"{out}: {len(plan.runs) - len(table)} runs have no row; run with --resume")
-    without_aliases(table).to_csv(out / "runs.csv", index=False)
+    table.to_csv(out / "runs.csv", index=False)
     aggs = aggregate(table)
     write_aggregates(aggs, out / "aggregates")
     if spec.twins:

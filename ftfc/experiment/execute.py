@@ -32,8 +32,8 @@ __all__ = ["fly_task", "task_design", "execute", "default_workers", "check_sched
 # ---------------------------------------------------------------------------------------------
 def _design(run: PlannedRun) -> Any:
     """The run's closed-loop design, built once per design and process
-    (:func:`ftfc.experiment.runner.cached_design`)."""
-    from ftfc.experiment.runner import cached_design
+    (:func:`ftfc.experiment.build.cached_design`)."""
+    from ftfc.experiment.build import cached_design
 
     return cached_design(run.scenario)[0]
 
@@ -56,9 +56,9 @@ _FAILED_DESIGNS: set[str] = set()
 
 def task_design(task: Task) -> tuple[str, Any] | None:
     """The design ``task`` flies, made here so a worker process need not: ``(key, design)``
-    of :func:`ftfc.experiment.runner.cached_design` for :func:`fly_task`, or None if it cannot be made
+    of :func:`ftfc.experiment.build.cached_design` for :func:`fly_task`, or None if it cannot be made
     (the worker then tries and records the failure as the runs' rows)."""
-    from ftfc.experiment.runner import cached_design, design_key
+    from ftfc.experiment.build import cached_design, design_key
 
     run = task.runs[0]
     key = design_key(run.scenario)
@@ -85,7 +85,7 @@ def fly_task(task: Task, design: tuple[str, Any] | None = None) -> list[dict]:
     # Divergence is detected and recorded by the loops; numpy's overflow warnings on the way
     # there would only flood the terminal.
     if design is not None:
-        from ftfc.experiment.runner import remember_design
+        from ftfc.experiment.build import remember_design
 
         remember_design(*design)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -268,12 +268,12 @@ def _now() -> str:
 
 def _warm_up() -> None:
     """A new worker's first job, while the parent makes the designs: import what flying needs
-    and load the compiled JSBSim loop kernel."""
+    and load the compiled per-sample step."""
     from ftfc.experiment.runner import run_scenario  # noqa: F401
     from ftfc.loop import jsbsim as jsbsim_loop  # noqa: F401
-    from ftfc.loop import kernel  # noqa: F401
+    from ftfc.loop import step
 
-    kernel.warm_up()
+    step.warm_up()
 
 
 def _execute_dask(tasks: Sequence[Task], on_rows: OnRows, address: str, key_prefix: str,

@@ -23,7 +23,10 @@ __all__ = ["check_folder", "check_file", "run_folder_state", "replace_run_folder
 
 #: Files an ``ftfc run`` folder holds besides its figures (``*.png``).
 RUN_FILES = ("timeseries.csv", "twin_timeseries.csv", "unaccommodated_timeseries.csv",
-             "summary.json", "design.json", "scenario.json")
+             "summary.json", "design.json", "scenario.json",
+             "design_record.json")  # ftfc.experiment.results.RUN_RECORD_NAME
+#: The report ``ftfc report RUN_DIR`` writes into a run folder (``report/report.json`` in it).
+REPORT_DIR = "report"
 
 _KERNEL_FS = (Path("/proc"), Path("/sys"))
 
@@ -127,6 +130,8 @@ def _is_run_folder(folder: Path) -> bool:
 def _run_entries_only(folder: Path) -> bool:
     """Every entry is a file of a run folder (RUN_FILES, figures), or a run folder itself."""
     for entry in folder.iterdir():
+        if entry.is_dir() and entry.name == REPORT_DIR and (entry / "report.json").is_file():
+            continue  # the run's own report (ftfc report RUN_DIR)
         if entry.is_dir():
             if not (_is_run_folder(entry) and _run_entries_only(entry)):
                 return False
@@ -142,7 +147,7 @@ def run_folder_state(folder: str | Path) -> str:
     if not folder.exists() or not any(folder.iterdir()):
         return "empty"
     single = _is_run_folder(folder)
-    if _run_entries_only(folder) and (single or all(e.is_dir() for e in folder.iterdir())):
+    if _run_entries_only(folder) and (single or all(_is_run_folder(e) for e in folder.iterdir())):
         return "run"
     return "other"
 

@@ -23,7 +23,7 @@ from ftfc.experiment.plan import PlannedRun
 from ftfc.experiment.scenarios import magnitude_unit
 
 __all__ = ["RUN_COLUMNS", "make_row", "runs_table", "twin_table", "counts", "summary_text",
-           "without_aliases", "check_table", "LEGACY_ALIASES"]
+           "check_table", "RENAMED"]
 
 #: Columns of the per-run table, in order (those :mod:`ftfc.analysis.metrics` needs and more).
 RUN_COLUMNS = (
@@ -37,7 +37,7 @@ RUN_COLUMNS = (
     "false_alarm", "false_alarm_time_s", "missed_detection", "accommodated_time_s",
     "accommodation", "tracking_window_start_s", "tracking_rms_rad", "tracking_fault_free_rms_rad",
     "tracking_ratio", "thresholds", "residual_peak_before_fault", "residual_peak_after_fault",
-    "extra",
+    "extra", "design_id",
 )
 _JSON_COLUMNS = ("overrides", "thresholds", "residual_peak_before_fault",
                  "residual_peak_after_fault", "extra")
@@ -132,7 +132,7 @@ def _finite(row: dict) -> dict:
 def runs_table(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     """The per-run table from rows, in plan order (``index``), columns :data:`RUN_COLUMNS`."""
     df = pd.DataFrame(list(rows))
-    for old, new in LEGACY_ALIASES.items():  # a table written before the column was renamed
+    for old, new in RENAMED.items():  # a table written before the column was renamed
         if old in df.columns and new not in df.columns:
             df[new] = df[old]
     for c in RUN_COLUMNS:
@@ -147,19 +147,12 @@ def runs_table(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
             df[c] = pd.to_numeric(df[c], errors="coerce").astype(float)
     for c in ("reason", "twin_of", "isolated_component", "accommodation", "fault_magnitude_unit"):
         df[c] = df[c].astype(object).where(df[c].notna(), "").astype(str)
-    for old, new in LEGACY_ALIASES.items():
-        df[old] = df[new]
     return df
 
 
-#: Columns renamed for their units, kept in the in-memory table under their old name for
-#: ftfc.report until it reads the new one; never written to runs.csv (:func:`without_aliases`).
-LEGACY_ALIASES = {"fault_magnitude": "fault_magnitude_si"}
-
-
-def without_aliases(df: pd.DataFrame) -> pd.DataFrame:
-    """The table as written to ``runs.csv``: :data:`RUN_COLUMNS` only."""
-    return df.drop(columns=[c for c in LEGACY_ALIASES if c in df.columns])
+#: Columns renamed for their units (old name -> new): a table written before is read with the
+#: new name (:func:`runs_table`, :func:`check_table`).
+RENAMED = {"fault_magnitude": "fault_magnitude_si"}
 
 
 
@@ -271,7 +264,7 @@ def check_table(df: pd.DataFrame, origin: str) -> None:
 
     fix = ("; was the file edited by hand? Delete runs.csv to report from runs.jsonl, or fly "
            "the campaign again")
-    legacy = {new for old, new in LEGACY_ALIASES.items() if old in df.columns}
+    legacy = {new for old, new in RENAMED.items() if old in df.columns}
     optional = {"attempts", "fault_magnitude_unit"} | legacy  # absent from older campaigns
     missing = [c for c in RUN_COLUMNS if c not in df.columns and c not in optional]
     if missing:
@@ -324,7 +317,7 @@ def check_table(df: pd.DataFrame, origin: str) -> None:
                     raise bad(i, col, v, "must be a JSON object")
             elif col.endswith(("_s", "_ft", "_rad")) or col in ("kcas", "tracking_ratio",
                                                                 "fault_magnitude_si",
-                                                                *LEGACY_ALIASES):
+                                                                *RENAMED):
                 if t == "" and col not in ("altitude_ft", "kcas", "dt_s", "duration_s"):
                     continue
                 try:

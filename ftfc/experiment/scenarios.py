@@ -25,19 +25,22 @@ from typing import Any
 import numpy as np
 
 from ftfc.core.errors import ScenarioError
-from ftfc.core.faults import ACTUATOR_KINDS, SENSOR_KINDS, FaultSpec
+from ftfc.core.faults import FAULT_TARGETS, FaultSpec
+from ftfc.core.manoeuvres import LongitudinalProfile, Manoeuvre, plan_profile
 from ftfc.core.models import LATERAL_INPUTS, LATERAL_STATE_UNITS, LATERAL_STATES
 from ftfc.experiment.limits import check_fits, record_width, run_bytes
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
-           "excitation_profile", "noise_std", "check_flyable", "model_names", "output_units", "magnitude_unit",
+           "excitation_profile", "noise_std", "tracked_outputs", "manoeuvres",
+           "longitudinal_profile", "check_flyable", "model_names", "output_units", "magnitude_unit",
            "scenario_record_width", "SCHEMA",
            "Bound", "OneOf", "NAMES", "MATRIX", "FILE_NAME", "REQUIRED"]
 
 DEG = math.pi / 180.0
 
 # The schema: section -> key -> (type, default[, check]). A default of REQUIRED must be given;
-# None means optional (absent). Types: float, int, str, bool, list (of numbers or names), dict.
+# None means optional (absent). Types: float, int, str, bool, list (of numbers or names), dict,
+# "names" (a string or a list of strings).
 # The check (optional) is what the value must also be: a Bound for numbers (every number of a
 # list or table too), OneOf for a word, NAMES for a list of distinct names, a MATRIX of finite
 # numbers, or FILE_NAME. A key added here with a check is validated, and its refusals name the
@@ -118,7 +121,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
     "controller": {
         "gain": (str, "lqr", OneOf(("paper", "lqr", "given"))), "K": (list, None, MATRIX),
         "Q": (list, None, MATRIX), "R": (list, None, MATRIX), "u0": (list, None, MATRIX),
-        "track": (str, None), "held_zero": (list, None, NAMES),
+        "track": ("names", None), "held_zero": (list, None, NAMES),
         "reference_tau_s": (float, 0.0, NON_NEGATIVE),
     },
     "observers": {"poles": (list, [-10.0], MATRIX),
@@ -150,19 +153,26 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
     "reference": {"kind": (str, REQUIRED, OneOf(("step", "doublet", "pulse"))),
                   "start_s": (float, 0.0, NON_NEGATIVE),
                   "amplitude_deg": (float, REQUIRED, Bound(-90.0, 90.0)),
-                  "width_s": (float, 5.0, POSITIVE)},
+                  "width_s": (float, 5.0, POSITIVE), "variable": (str, None)},
     "excitation": {"channel": (str, REQUIRED), "kind": (str, REQUIRED, OneOf(("step", "doublet", "pulse"))),
                    "start_s": (float, 0.0, NON_NEGATIVE),
                    "amplitude_deg": (float, REQUIRED, Bound(-90.0, 90.0)),
                    "width_s": (float, 1.0, POSITIVE)},
+    # a change of the longitudinal reference (ftfc.core.manoeuvres): kind "altitude" takes
+    # target_ft and rate_ft_min, kind "airspeed" target_kcas and rate_kt_s (their ranges are
+    # ftfc.core.manoeuvres.LIMITS, checked there)
+    "manoeuvre": {"kind": (str, REQUIRED, OneOf(("altitude", "airspeed"))),
+                  "start_s": (float, REQUIRED, NON_NEGATIVE), "target_ft": (float, None),
+                  "rate_ft_min": (float, None), "target_kcas": (float, None),
+                  "rate_kt_s": (float, None), "transition_s": (float, 10.0)},
     "faults": {
-        "target": (str, REQUIRED, OneOf(("sensor", "actuator"))), "component": (str, REQUIRED),
+        "target": (str, REQUIRED, OneOf(tuple(FAULT_TARGETS))), "component": (str, REQUIRED),
         "kind": (str, REQUIRED), "onset_s": (float, None, NON_NEGATIVE),
         "onset_step": (int, None, NON_NEGATIVE), "magnitude": (float, 0.0),
         "magnitude_deg": (float, None), "segment": (int, 1, Bound(1.0, 8.0)), "note": (str, ""),
     },
 }
-TABLE_LISTS = ("reference", "excitation", "faults")
+TABLE_LISTS = ("reference", "excitation", "manoeuvre", "faults")
 MODES = SCHEMA[""]["mode"][2].values
 SOURCES = SCHEMA["model"]["source"][2].values
 
@@ -398,13 +408,19 @@ def _with_base(data: dict[str, Any], path: Path, chain: list[Path]) -> tuple[dic
 
 
 def _bad(origin: str, key: str, what: str, value: Any = REQUIRED) -> ScenarioError:
-    """The one form of a refusal: ``"<file>: <key> = <value>: <what is wrong, what to do>"``."""
-    shown = "" if value is REQUIRED else f" = {_short(value)}"
-    return ScenarioError(f"{origin}: {key}{shown}: {what}")
+    """The one form of a refusal: ``"<file>: <key> = <value> <what is wrong, what to do>"``, or
+    ``"<file>: <key>: <what>"`` when no single value is at fault."""
+    if value is REQUIRED:
+        return ScenarioError(f"{origin}: {key}: {what}")
+    sep = "" if what.startswith((";", ",")) else " "
+    return ScenarioError(f"{origin}: {key} = {_short(value)}{sep}{what}")
 
 
 def _short(value: Any) -> str:
-    text = repr(value)
+    if isinstance(value, float) and math.isfinite(value):
+        text = f"{value:g}"
+    else:
+        text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
 
 
@@ -437,6 +453,15 @@ def _typed(origin: str, key: str, value: Any, typ: Any) -> Any:
         if not isinstance(value, dict):
             raise _bad(origin, key, "must be a table", value)
         return value
+    if typ == "names":
+        items = [value] if isinstance(value, str) else value
+        if (not isinstance(items, list) or not items
+                or not all(isinstance(v, str) and v for v in items)):
+            raise _bad(origin, key, "must be a name or a list of names (e.g. \"phi\" or "
+                       "[\"phi\", \"beta\"])", value)
+        if len(set(items)) != len(items):
+            raise _bad(origin, key, "names a variable twice", value)
+        return value
     raise AssertionError(typ)
 
 
@@ -448,7 +473,7 @@ def _numbers(origin: str, key: str, value: Any, bound: Bound | None = None) -> t
             raise _bad(origin, key, "is an empty list", value)
         shapes = {_numbers(origin, f"{key}[{i + 1}]", v, bound) for i, v in enumerate(value)}
         if len(shapes) != 1:
-            raise _bad(origin, key, "rows have different lengths; give a rectangular matrix", value)
+            raise _bad(origin, key, "has rows of different lengths; give a rectangular matrix", value)
         shape = (len(value), *shapes.pop())
         if len(shape) > 2:
             raise _bad(origin, key, "must be a list of numbers or a matrix (a list of rows)", value)
@@ -471,14 +496,15 @@ def _apply_check(origin: str, key: str, value: Any, typ: Any, check: Any) -> Non
             _numbers(origin, key, value, check)
     elif isinstance(check, OneOf):
         if value not in check.values:
-            raise _bad(origin, key, f"use one of {', '.join(repr(v) for v in check.values)}", value)
+            raise _bad(origin, key, f"is unknown; use one of {', '.join(repr(v) for v in check.values)}",
+                       value)
     elif check == MATRIX:
         _numbers(origin, key, value)
     elif check == NAMES:
         if not all(isinstance(v, str) and v for v in value):
             raise _bad(origin, key, "must be a list of non-empty names", value)
         if len(set(value)) != len(value):
-            raise _bad(origin, key, "names must be distinct", value)
+            raise _bad(origin, key, "has a name twice; names must be distinct", value)
     elif check == FILE_NAME:
         if (not value or value in (".", "..") or "/" in value or "\\" in value
                 or any(ord(c) < 32 for c in value) or len(value.encode()) > 200):
@@ -491,7 +517,7 @@ def _section(origin: str, name: str, given: Any, label: str | None = None) -> di
     against the schema, defaults filled in."""
     schema = SCHEMA[name]
     label = label or (f"[{name}]" if name else "top level")
-    prefix = label.strip("[]") if name else ""
+    prefix = (label[1:-1] if label.startswith("[") else label) if name else ""
     if not isinstance(given, dict):
         raise _bad(origin, label, "must be a table")
     unknown = sorted(set(given) - set(schema))
@@ -561,10 +587,10 @@ def _check(raw: dict[str, Any], origin: str) -> None:
     if raw["mode"] == "jsbsim":
         want = sim["rate_divisor"] / 120.0
         if abs(sim["dt_s"] - want) > 1e-12:
-            raise _bad(origin, "simulation.dt_s", "JSBSim runs at 120 Hz; leave dt_s out and set "
+            raise _bad(origin, "simulation.dt_s", "does not fit JSBSim's 120 Hz; leave dt_s out and set "
                        f"rate_divisor (dt_s = rate_divisor / 120 s = {want:.6g} s)", sim["dt_s"])
         if sim["seed"] > MAX_JSBSIM_SEED:
-            raise _bad(origin, "simulation.seed", f"JSBSim takes seeds 0..{MAX_JSBSIM_SEED}",
+            raise _bad(origin, "simulation.seed", f"is beyond the seeds JSBSim takes (0..{MAX_JSBSIM_SEED})",
                        sim["seed"])
     if sim["iterations"] is None and sim["duration_s"] is None:
         raise _bad(origin, "[simulation]", "needs iterations or duration_s")
@@ -594,8 +620,72 @@ def _check(raw: dict[str, Any], origin: str) -> None:
         raise _bad(origin, "observers.unknown_input", "needs observers.E", "matrix")
     if raw["reference"] and ctrl["track"] is None:
         raise _bad(origin, "reference", "a [[reference]] profile needs controller.track (e.g. 'phi')")
+    tracked = _names(ctrl["track"])
+    for i, ref in enumerate(raw["reference"]):
+        if ref["variable"] is None:
+            if len(tracked) > 1:
+                raise _bad(origin, f"reference[{i + 1}].variable", "give which tracked output this "
+                           f"profile commands, one of {', '.join(tracked)}")
+            ref["variable"] = tracked[0]
+        elif ref["variable"] not in tracked:
+            raise _bad(origin, f"reference[{i + 1}].variable", "is not tracked; controller.track "
+                       f"is {', '.join(tracked)}", ref["variable"])
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
         raise _bad(origin, "sensors.noise_std", "give noise_std (rad) or noise_std_deg, not both")
+    _manoeuvres(raw, origin)
+
+
+#: Keys of each manoeuvre kind: (target, rate, factor from the file's rate unit to per second).
+_MANOEUVRE_KEYS = {"altitude": ("target_ft", "rate_ft_min", 1.0 / 60.0),
+                   "airspeed": ("target_kcas", "rate_kt_s", 1.0)}
+
+
+def _manoeuvres(raw: Mapping[str, Any], origin: str) -> tuple[Manoeuvre, ...]:
+    """The ``[[manoeuvre]]`` tables as :class:`Manoeuvre`, planned from the trim (which checks
+    their order); a one-line :class:`ScenarioError` naming the table and the key otherwise."""
+    out = []
+    duration = raw["simulation"]["duration_s"]
+    for i, m in enumerate(raw["manoeuvre"], start=1):
+        where = f"manoeuvre[{i}]"
+        target, rate, per_s = _MANOEUVRE_KEYS[m["kind"]]
+        for other, (t2, r2, _) in _MANOEUVRE_KEYS.items():
+            if other != m["kind"]:
+                for key in (t2, r2):
+                    if m[key] is not None:
+                        raise ScenarioError(f"{origin}: {where}.{key} belongs to kind = {other!r}; "
+                                            f"a {m['kind']} manoeuvre takes {target} and {rate}")
+        for key in (target, rate):
+            if m[key] is None:
+                raise ScenarioError(f"{origin}: {where} (kind = {m['kind']!r}) needs {key}")
+        if m["start_s"] >= duration:
+            raise _bad(origin, f"{where}.start_s", f"is not before the end of the run "
+                       f"({duration:g} s)", m["start_s"])
+        if m["kind"] == "altitude" and raw["flight"]["gamma_deg"] != 0.0:
+            raise _bad(origin, where, "an altitude manoeuvre starts from level trimmed flight; "
+                       "set flight.gamma_deg = 0 (the manoeuvre gives the climb or descent)")
+        try:
+            out.append(Manoeuvre(m["kind"], m["start_s"], m[target], m[rate] * per_s,
+                                 m["transition_s"]))
+        except ScenarioError as exc:
+            raise ScenarioError(f"{origin}: {where}.{exc}") from None
+    try:
+        plan_profile(out, raw["flight"]["altitude_ft"], raw["flight"]["kcas"])
+    except ScenarioError as exc:
+        raise ScenarioError(f"{origin}: {exc}") from None
+    return tuple(out)
+
+
+def manoeuvres(scenario: Scenario) -> tuple[Manoeuvre, ...]:
+    """The scenario's ``[[manoeuvre]]`` tables as :class:`ftfc.core.manoeuvres.Manoeuvre`, in
+    file order (rates per second: ft/s, kt/s)."""
+    return _manoeuvres(scenario.raw, scenario.path)
+
+
+def longitudinal_profile(scenario: Scenario) -> LongitudinalProfile:
+    """The altitude and airspeed references the JSBSim plant's hold follows, from the trim at
+    ``[flight]`` through the manoeuvres (without any, the trim point held)."""
+    f = scenario.raw["flight"]
+    return plan_profile(manoeuvres(scenario), f["altitude_ft"], f["kcas"])
 
 
 def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> FaultSpec:
@@ -606,30 +696,33 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> Fault
     onset = f["onset_s"] if f["onset_s"] is not None else f["onset_step"] * dt
     key = f"{where}.onset_s" if f["onset_s"] is not None else f"{where}.onset_step"
     if onset >= raw["simulation"]["duration_s"]:
-        raise _bad(origin, key, f"onset {onset:g} s is not before the end of the run "
+        raise _bad(origin, key, f"(onset {onset:g} s) is not before the end of the run "
                    f"({raw['simulation']['duration_s']:g} s)", f["onset_s"] if f["onset_s"]
                    is not None else f["onset_step"])
-    kinds = SENSOR_KINDS if f["target"] == "sensor" else ACTUATOR_KINDS
+    kinds = FAULT_TARGETS[f["target"]]
     if f["kind"] not in kinds:
-        raise _bad(origin, f"{where}.kind", f"is not a {f['target']} fault kind; use one of "
+        article = "an" if f["target"][0] in "aeiou" else "a"
+        raise _bad(origin, f"{where}.kind", f"is not {article} {f['target']} fault kind; use one of "
                    f"{', '.join(kinds)}", f["kind"])
+    if f["target"] == "engine":
+        _check_engine_fault(raw, f, origin, where)
     kind = f["kind"]
     if f["magnitude_deg"] is not None:
         if kind in ("loe", "hardover"):
             what = "a fraction" if kind == "loe" else "a sign (-1 or +1)"
-            raise _bad(origin, f"{where}.magnitude_deg", f"a {kind} fault's magnitude is {what}; "
-                       "use magnitude", f["magnitude_deg"])
+            raise _bad(origin, f"{where}.magnitude_deg", f"cannot be given: a {kind} fault's "
+                       f"magnitude is {what}; use magnitude", f["magnitude_deg"])
         mag, mkey, shown = f["magnitude_deg"] * DEG, f"{where}.magnitude_deg", f["magnitude_deg"]
     else:
         mag, mkey, shown = f["magnitude"], f"{where}.magnitude", f["magnitude"]
     if kind == "loe" and not 0.0 <= mag < 1.0:
-        raise _bad(origin, mkey, "a loss of effectiveness keeps this fraction of the actuator; "
-                   "give 0 <= magnitude < 1 (0.5 = half)", shown)
+        raise _bad(origin, mkey, "is not a fraction of effectiveness left; give 0 <= magnitude "
+                   "< 1 (0.5 = half)", shown)
     if kind == "hardover" and mag not in (-1.0, 0.0, 1.0):
-        raise _bad(origin, mkey, "a hard-over's magnitude is the direction of the stop: -1 or +1 "
+        raise _bad(origin, mkey, "is not the direction of a hard-over's stop: give -1 or +1 "
                    "(0 = +1)", shown)
     if kind == "noise" and not mag > 0:
-        raise _bad(origin, mkey, "a noise fault needs a positive standard deviation", shown)
+        raise _bad(origin, mkey, "must be > 0 (the standard deviation a noise fault adds)", shown)
     if kind in ("bias", "drift", "noise") and abs(mag) > MAX_FAULT_MAGNITUDE:
         limit = (f"{MAX_FAULT_MAGNITUDE / DEG:.0f} deg" if f["magnitude_deg"] is not None
                  else f"{MAX_FAULT_MAGNITUDE:g} rad")
@@ -640,6 +733,27 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> Fault
                          f["segment"] - 1)
     except ScenarioError as exc:
         raise _bad(origin, where, str(exc)) from None
+
+
+def _check_engine_fault(raw: Mapping[str, Any], f: Mapping[str, Any], origin: str,
+                        where: str) -> None:
+    if raw["mode"] != "jsbsim":
+        raise _bad(origin, f"{where}.target", "an engine fault needs mode = 'jsbsim' (the linear "
+                   "model has no engines)")
+    if f["segment"] != 1 or f["magnitude"] != 0.0 or f["magnitude_deg"] is not None:
+        raise _bad(origin, where, "an engine fault takes no segment or magnitude (kind 'out' "
+                   "loses the thrust, 'stuck' holds the throttle at onset)")
+    from ftfc.plant.jsbsim.aircraft import stock_engine_count
+
+    n = stock_engine_count()
+    c = f["component"]
+    if c not in {f"engine_{k}" for k in range(1, n + 1)}:
+        raise _bad(origin, f"{where}.component", f"; the B747 has engine_1 .. engine_{n} (from the "
+                   "left wing tip: 1 and 4 outboard)", c)
+    if f["onset_s"] is not None and f["onset_s"] <= 0 or f["onset_step"] is not None \
+            and f["onset_step"] < 1:
+        raise _bad(origin, where, "an engine fault needs an onset after the start (JSBSim "
+                   "undoes a cut-off made before the first step after the trim)")
 
 
 def model_names(raw: Mapping[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
@@ -675,7 +789,7 @@ def magnitude_unit(raw: Mapping[str, Any], fault: FaultSpec) -> str:
     that unit per second for a drift (deg/s^2 in a file's ``magnitude_deg`` of a p or r drift
     is rad/s^2 here), rad for an actuator bias, ``"fraction"`` (loss of effectiveness),
     ``"sign"`` (hard-over), ``"unused"`` (stuck, float)."""
-    if fault.kind in ("stuck", "float"):
+    if fault.kind in ("stuck", "float") or fault.target == "engine":
         return "unused"
     if fault.target == "actuator":
         return {"bias": "rad", "loe": "fraction", "hardover": "sign"}[fault.kind]
@@ -716,14 +830,16 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
     n, k = len(states), len(inputs)
     per = raw["actuators"]["per_channel"]
     for i, f in enumerate(raw["faults"]):
+        if f["target"] == "engine":
+            continue  # engine_1..engine_n, checked with the fault
         names = outputs if f["target"] == "sensor" else inputs
         what = "sensor (output)" if f["target"] == "sensor" else "actuator channel (input)"
         if f["component"] not in names:
-            raise _bad(origin, f"faults[{i + 1}].component", f"the model has no {what} of that "
-                       f"name; use one of {', '.join(names)}", f["component"])
+            raise _bad(origin, f"faults[{i + 1}].component", f"is not a {what} of the model; use "
+                       f"one of {', '.join(names)}", f["component"])
         if f["target"] == "actuator" and f["segment"] > per:
-            raise _bad(origin, f"faults[{i + 1}].segment", f"channel {f['component']} has "
-                       f"{per} actuators (actuators.per_channel); give 1..{per}", f["segment"])
+            raise _bad(origin, f"faults[{i + 1}].segment", f"is beyond the {per} actuators of channel "
+                       f"{f['component']} (actuators.per_channel); give 1..{per}", f["segment"])
     for i, e in enumerate(raw["excitation"]):
         if e["channel"] not in inputs:
             raise _bad(origin, f"excitation[{i + 1}].channel", "is not an input of the model; use "
@@ -735,12 +851,13 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
                 raise _bad(origin, f"sensors.{key}.{name}", "the model has no output of that name; "
                            f"outputs are {', '.join(outputs)}")
     ctrl = raw["controller"]
-    if ctrl["track"] is not None and ctrl["track"] not in states:
-        raise _bad(origin, "controller.track", f"is not a state; use one of {', '.join(states)}",
-                   ctrl["track"])
+    for name in _names(ctrl["track"]):
+        if name not in outputs:
+            raise _bad(origin, "controller.track", f"names {name!r}, which is not an output of the "
+                       f"model; use {', '.join(outputs)}", ctrl["track"])
     for name in ctrl["held_zero"] or ():
         if name not in states:
-            raise _bad(origin, "controller.held_zero", f"{name!r} is not a state; states are "
+            raise _bad(origin, "controller.held_zero", f"names {name!r}, which is not a state; states are "
                        f"{', '.join(states)}", ctrl["held_zero"])
     shapes = {"K": ((k, n),), "u0": ((k,),), "Q": ((n,), (n, n)), "R": ((k,), (k, k))}
     for key, allowed in shapes.items():
@@ -770,8 +887,8 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
 def _check_thresholds_file(raw: dict[str, Any], origin: str, folder: str | None) -> None:
     path = _thresholds_path(raw, origin, folder)
     if path is not None and path.exists() and not path.is_file():
-        raise _bad(origin, "evaluation.thresholds_file", f"{path} is not a file (a folder?); name "
-                   "a thresholds JSON file", raw["evaluation"]["thresholds_file"])
+        raise _bad(origin, "evaluation.thresholds_file", f"names {path}, which is not a file (a "
+                   "folder?); name a thresholds JSON file", raw["evaluation"]["thresholds_file"])
 
 
 def check_flyable(scenario: Scenario, where: str | None = None) -> None:
@@ -797,7 +914,8 @@ def scenario_record_width(raw: Mapping[str, Any]) -> int:
     """Values a run of this scenario records per iteration (:func:`ftfc.experiment.limits.record_width`)."""
     states, inputs, outputs = model_names(raw)
     return record_width(len(states), len(outputs), len(inputs),
-                        len(inputs) * raw["actuators"]["per_channel"], 1)
+                        len(inputs) * raw["actuators"]["per_channel"],
+                        max(1, len(_names(raw["controller"]["track"]))))
 
 
 def _check_size(raw: dict[str, Any], origin: str) -> None:
@@ -842,31 +960,46 @@ def excitation_profile(scenario: Scenario, input_names: Sequence[str]) -> np.nda
     return out
 
 
+def _names(value: str | list[str] | None) -> list[str]:
+    return [] if value is None else [value] if isinstance(value, str) else list(value)
+
+
+def tracked_outputs(scenario: Scenario) -> tuple[str, ...]:
+    """The outputs the controller tracks (``controller.track``), in the order of the reference
+    columns of :func:`reference_profile`; empty when nothing is tracked."""
+    return tuple(_names(scenario.raw["controller"]["track"]))
+
+
 def reference_profile(scenario: Scenario) -> np.ndarray | None:
-    """The tracked reference at every iteration (n_steps, 1) [rad], or None without one.
+    """The references at every iteration (n_steps, q) [rad], one column per tracked output
+    (:func:`tracked_outputs`), or None without a ``[[reference]]``.
 
     ``step``: amplitude from ``start_s`` on; ``pulse``: amplitude for ``width_s``; ``doublet``:
-    +amplitude for ``width_s`` then -amplitude for ``width_s``. Segments add up. With
-    ``controller.reference_tau_s > 0`` the sum passes a first-order command filter (exact for
-    the held samples), as a pilot or an autopilot would shape a bank command.
+    +amplitude for ``width_s`` then -amplitude for ``width_s``. Segments of one ``variable``
+    add up (a tracked output without any is held at 0). With ``controller.reference_tau_s > 0``
+    each column passes a first-order command filter (exact for the held samples), as a pilot or
+    an autopilot would shape a bank command.
     """
     refs = scenario.raw["reference"]
     if not refs:
         return None
+    tracked = tracked_outputs(scenario)
     t = np.arange(scenario.n_steps) * scenario.dt_s
-    out = np.zeros_like(t)
+    out = np.zeros((t.size, len(tracked)))
     for r in refs:
-        out += _shape(t, r["kind"], r["start_s"], r["width_s"], r["amplitude_deg"] * DEG)
+        out[:, tracked.index(r["variable"])] += _shape(t, r["kind"], r["start_s"], r["width_s"],
+                                                       r["amplitude_deg"] * DEG)
     tau = scenario.raw["controller"]["reference_tau_s"]
     if tau > 0:
         alpha = 1.0 - math.exp(-scenario.dt_s / tau)
-        vals = out.tolist()  # Python floats: a plain loop over them is quick enough
-        acc = 0.0
-        for i, v in enumerate(vals):
-            acc += alpha * (v - acc)
-            vals[i] = acc
-        out = np.array(vals)
-    return out[:, None]
+        for j in range(out.shape[1]):
+            vals = out[:, j].tolist()  # Python floats: a plain loop over them is quick enough
+            acc = 0.0
+            for i, v in enumerate(vals):
+                acc += alpha * (v - acc)
+                vals[i] = acc
+            out[:, j] = vals
+    return out
 
 
 def noise_std(scenario: Scenario, output_names: Sequence[str]) -> np.ndarray | None:

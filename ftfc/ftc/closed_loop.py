@@ -17,9 +17,10 @@ import numpy as np
 from ftfc.core.settings import AccommodationSettings
 from ftfc.core.actuators import SegmentLayout
 from ftfc.core.settings import EvaluationSettings
+from ftfc.core.errors import DesignError
 from ftfc.core.models import LinearModel, save_arrays
 from ftfc.fdi.banks import ObserverBank, StackedObservers, actuator_bank, sensor_bank, stack_observers
-from ftfc.ftc.lqr import StateFeedback
+from ftfc.ftc.lqr import OutputFeedback
 from ftfc.fdi.signature import SignatureTable, fault_signature
 
 __all__ = ["ClosedLoopDesign", "design_closed_loop", "export_design"]
@@ -33,7 +34,8 @@ class ClosedLoopDesign:
     ----------
     model : LinearModel
         The model everything was designed on (deviations from its trim point).
-    controller : StateFeedback
+    controller : OutputFeedback
+        ``u = u0 + G r - K y`` on the used measurements.
     sensor_bank, actuator_bank : ObserverBank
     signature : SignatureTable
     observers : StackedObservers
@@ -46,7 +48,7 @@ class ClosedLoopDesign:
     """
 
     model: LinearModel
-    controller: StateFeedback
+    controller: OutputFeedback
     sensor_bank: ObserverBank
     actuator_bank: ObserverBank
     signature: SignatureTable
@@ -59,7 +61,7 @@ class ClosedLoopDesign:
 
 def design_closed_loop(
     model: LinearModel,
-    controller: StateFeedback,
+    controller: OutputFeedback,
     poles: Sequence[complex] | float,
     thresholds: Mapping[str, float] | Mapping[str, Sequence[float] | float],
     layout: SegmentLayout,
@@ -72,9 +74,11 @@ def design_closed_loop(
 
     Parameters
     ----------
-    model : LinearModel
-        Continuous-time model; one sensor per output, one channel per input.
-    controller : StateFeedback
+    model : LinearModel or control.StateSpace
+        Continuous-time model; one sensor per output, one channel per input. A python-control
+        system is taken with its labels (:meth:`LinearModel.from_statespace`).
+    controller : OutputFeedback
+        Designed on the same model (its K is inputs x outputs).
     poles : complex or sequence
         Observer poles [1/s] for every observer of both banks (eq. 32).
     thresholds : mapping
@@ -96,6 +100,12 @@ def design_closed_loop(
     info : dict
         The bank design infos, the signature table, isolability, the controller's poles.
     """
+    if not isinstance(model, LinearModel):
+        model = LinearModel.from_statespace(model)
+    if controller.K.shape != (model.n_inputs, model.n_outputs):
+        raise DesignError(f"the controller's K is {controller.K.shape}, the model has "
+                          f"{model.n_inputs} inputs and {model.n_outputs} outputs; design the "
+                          "controller on this model")
     sb, sinfo = sensor_bank(model, poles, E)
     ab, ainfo = actuator_bank(model, poles, E)
     sig = fault_signature([sb, ab])
@@ -115,7 +125,8 @@ def design_closed_loop(
         "sensor_bank": sinfo.as_dict(),
         "actuator_bank": ainfo.as_dict(),
         "signature": sig.as_dict(),
-        "not_isolable": [list(p) for p in sig.isolable()],
+        "not_isolable": [list(p) for p in sig.not_isolable_pairs()],
+        # eig(A - B K C): the loop flown on the measurements
         "controller_closed_loop_poles": [[float(p.real), float(p.imag)]
                                          for p in controller.closed_loop_poles],
         "controller": dict(controller.info),
@@ -124,27 +135,52 @@ def design_closed_loop(
 
 
 def export_design(design: ClosedLoopDesign, path: str | Path) -> Path:
-    """Write A, B, C, K_lqr and every observer's F, T, K, H to ``.mat`` or ``.npz``.
+    """Write the design to ``.mat`` (MATLAB) or ``.npz`` (numpy) for use outside ftfc.
 
-    Names: ``sensor_<j>_<M>`` and ``actuator_<i>_<M>`` for M in F, T, K, H, with j and i counted
-    from 1 in bank order as in the paper (sensor j excludes output j; actuator i treats input i
-    as unknown). Also the model's names and units and the signature table.
+    Matrices: ``A``, ``B``, ``C``, ``D`` of the design model, ``K_lqr``, and for every observer
+    ``sensor_<j>_<M>`` and ``actuator_<i>_<M>`` for M in F, T, K, H, with j and i counted from 1
+    in bank order as in the paper (sensor j excludes output j; actuator i treats input i as
+    unknown). Beside them: ``dt_s`` (sample time of controller and observers [s]; the observers'
+    F is continuous unless the design model is discrete, ``model_dt_s`` > 0), the model's
+    ``state_names``, ``input_names``, ``output_names`` and their ``*_units``, the trim point
+    (``trim_names``, ``trim_values``, names carrying units), the signature table
+    (``signature``, ``signature_faults``, ``signature_residuals``) and the thresholds of the
+    residuals in the signature's order (``thresholds``, ``threshold_names``; residual units).
+    In ``.mat`` every list of names is a cell array of strings (``{'beta', 'p', ...}``), not a
+    space-padded character matrix.
     """
+    path = Path(path)
+    mat = path.suffix == ".mat"
+    m = design.model
+
+    def names(values) -> np.ndarray:
+        # scipy.io.savemat writes an object array as a cell array, one string per cell
+        out = np.empty(len(values), dtype=object) if mat else np.array(list(values), dtype=str)
+        if mat:
+            out[:] = [str(v) for v in values]
+        return out
+
+    residuals = design.signature.residuals
     data: dict[str, Any] = {
-        "A": design.model.A, "B": design.model.B, "C": design.model.C,
+        "A": m.A, "B": m.B, "C": m.C, "D": m.D,
         "K_lqr": design.controller.K,
-        "state_names": np.array(design.model.state_names),
-        "input_names": np.array(design.model.input_names),
-        "output_names": np.array(design.model.output_names),
-        "state_units": np.array(design.model.state_units),
+        "dt_s": np.array(float(design.dt)),
+        "model_dt_s": np.array(float(m.dt)),
+        "state_names": names(m.state_names), "input_names": names(m.input_names),
+        "output_names": names(m.output_names),
+        "state_units": names(m.state_units), "input_units": names(m.input_units),
+        "output_units": names(m.output_units),
+        "trim_names": names(list(m.trim.keys())),
+        "trim_values": np.array([float(v) for v in m.trim.values()], dtype=float),
         "signature": design.signature.sensitive.astype(float),
-        "signature_faults": np.array(design.signature.faults),
-        "signature_residuals": np.array(design.signature.residuals),
+        "signature_faults": names(design.signature.faults),
+        "signature_residuals": names(residuals),
+        "thresholds": design.evaluation.vector(residuals),
+        "threshold_names": names(residuals),
     }
     for bank in (design.sensor_bank, design.actuator_bank):
         for j, o in enumerate(bank.observers, start=1):
             for M in ("F", "T", "K", "H"):
                 data[f"{bank.kind}_{j}_{M}"] = getattr(o.observer, M)
-    path = Path(path)
     save_arrays(path, data)
     return path

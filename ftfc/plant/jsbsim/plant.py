@@ -7,9 +7,25 @@ allocation gains, actuator faults, one JSBSim step at a time, and cheap reads of
 Every hot-loop access goes through JSBSim property nodes bound at construction (no string
 look-ups, no pandas).
 
-The lateral axis is the caller's (the LQR and the UIO banks); the longitudinal axis is held here
-(:class:`LongitudinalHold`, stepped inside :meth:`JsbsimPlant.step` before every JSBSim step) so
-that minutes of lateral manoeuvring stay near the trim point.
+The lateral axis is the caller's (the LQR and the UIO banks); the longitudinal axis is flown here
+(:class:`LongitudinalHold`, stepped inside :meth:`JsbsimPlant.step` before every JSBSim step): it
+holds the trim altitude and airspeed through minutes of lateral manoeuvring, or follows a
+profile of altitude and airspeed references planned from the trim point
+(:mod:`ftfc.core.manoeuvres`). Engines can fail (:meth:`JsbsimPlant.inject_engine_fault`); the
+autothrottle then drives the others.
+
+Engines, measured on jsbsim 1.3.3's B747 (four GE CF6-80C2 turbines): one engine is cut off with
+``propulsion/active_engine = k`` then ``propulsion/cutoff_cmd = 1`` (the command acts on the
+active engine only; ``active_engine = -1``, the default, means all). Thrust is 0 from the next
+frame, N1/N2 spool down to windmilling (N2 about 19 %) and the engine does not relight: 30 s
+later it is still out, and its throttle is ignored. A cut-off written before the first frame
+after a trim is cleared by JSBSim (its end-of-trim step sets every running engine's Cutoff to
+false), hence the plant refuses it. Writing ``propulsion/engine[k]/set-running = 0`` in flight
+is no engine failure: one frame without thrust, then the engine relights (qbar above 30 psf and
+N2 above 15 %). ``fcs/mixture-cmd-norm[k]`` does nothing to a turbine. An empty feed tank
+(``propulsion/tank[k]/contents-lbs = 0``) starves the engine within 0.1 s (another flameout).
+JSBSim's ``direct`` thruster has no windmill drag: a failed engine's thrust is exactly 0, the same
+as an idle one at 20,000 ft / 300 KCAS, where the idle-thrust table gives 0.
 
 Seeds: JSBSim's turbulence generator is reseeded whenever ``simulation/randomseed`` or
 ``atmosphere/randomseed`` is written (the last write wins; measured on jsbsim 1.3.3), so the
@@ -30,12 +46,17 @@ import numpy as np
 from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.aircraft import ComposedAircraft
 from ftfc.core.errors import SimulationError
+from ftfc.core.manoeuvres import Manoeuvre, plan_profile
+from ftfc.plant.jsbsim.hold import HoldGains, LongitudinalHold
 from ftfc.plant.jsbsim.trim import FlightCondition, TrimPoint, trim
 
-__all__ = ["Turbulence", "HoldGains", "LongitudinalHold", "JsbsimPlant", "FAULT_KINDS"]
+__all__ = ["Turbulence", "HoldGains", "LongitudinalHold", "JsbsimPlant", "FAULT_KINDS",
+           "ENGINE_FAULT_KINDS"]
 
 #: Actuator fault kinds of :meth:`JsbsimPlant.inject_actuator_fault`.
 FAULT_KINDS = ("stuck", "float", "hardover", "loe", "bias")
+#: Engine fault kinds of :meth:`JsbsimPlant.inject_engine_fault`.
+ENGINE_FAULT_KINDS = ("out", "stuck")
 _TURB_TYPES = {"none": 0, "milspec": 3, "tustin": 4}
 _MAX_SEED = 2**31 - 3
 
@@ -70,92 +91,6 @@ class Turbulence:
             raise SimulationError(f"turbulence windspeed_20ft_fps={w!r} is not in 0..200 ft/s")
 
 
-@dataclass(frozen=True)
-class HoldGains:
-    """Gains of the longitudinal hold, tuned on the JSBSim B747 at 20,000 ft / 300 KCAS.
-
-    Pitch: ``de = k_theta (theta - theta_cmd) + k_q q`` [rad] (positive elevator pitches nose
-    down), ``theta_cmd = theta_trim + k_h e_h + k_hi int(e_h) - k_hdot hdot``, clipped to
-    +/-``theta_cmd_limit``, with ``e_h = h_trim - h``.
-    Autothrottle: ``throttle = throttle_trim + k_v e_v + k_vi int(e_v)`` clipped to 0..1, with
-    ``e_v = kcas_trim - kcas``.
-    """
-
-    k_theta: float = 2.0            # rad/rad
-    k_q: float = 1.5                # rad/(rad/s)
-    k_h: float = 3.0e-4             # rad/ft
-    k_hi: float = 1.5e-5            # rad/(ft s)
-    k_hdot: float = 3.0e-3          # rad/(ft/s)
-    theta_cmd_limit: float = 0.1    # rad about theta_trim
-    k_v: float = 0.05               # 1/kt
-    k_vi: float = 0.01              # 1/(kt s)
-
-
-class LongitudinalHold:
-    """Pitch-attitude/altitude hold on the elevator and autothrottle on calibrated airspeed.
-
-    Stepped once per JSBSim step by :meth:`JsbsimPlant.step`; its integrators are anti-wound
-    (frozen while the command they feed is clipped).
-    """
-
-    def __init__(self, fdm: Any, trim_point: TrimPoint, gains: HoldGains, dt: float) -> None:
-        self.gains, self.dt = gains, dt
-        self.h_ref = trim_point.condition.altitude_ft
-        self.v_ref = trim_point.condition.kcas
-        self.theta_ref = trim_point.theta_rad
-        self.thr_ref = trim_point.throttle
-        g = lambda p: jsb.getter(fdm, p)  # noqa: E731
-        self._h, self._hdot, self._vc = g(jsb.ALTITUDE), g(jsb.HDOT), g(jsb.VC)
-        self._theta, self._q = g(jsb.THETA), g(jsb.Q)
-        self._de = jsb.setter(fdm, jsb.FTFC_ELEVATOR_CMD)
-        thr = [jsb.THROTTLE_CMD.format(k=k) for k in range(jsb.N_ENGINES_MAX)]
-        self._thr = tuple(jsb.setter(fdm, p) for p in thr if jsb.has_property(fdm, p))
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero the integrators and the elevator deviation."""
-        self.int_h = 0.0
-        self.int_v = 0.0
-        self.elevator_rad = 0.0
-        self.throttle = self.thr_ref
-        self._de(0.0)
-        self.step = self._stepper()
-
-    def _stepper(self):
-        """:meth:`step` as a closure over local constants (it runs at every JSBSim step, and
-        attribute look-ups were a third of its cost)."""
-        k, dt = self.gains, self.dt
-        k_h, k_hi, k_hdot, lim = k.k_h, k.k_hi, k.k_hdot, k.theta_cmd_limit
-        k_theta, k_q, k_v, k_vi = k.k_theta, k.k_q, k.k_v, k.k_vi
-        h_ref, v_ref, theta_ref, thr_ref = self.h_ref, self.v_ref, self.theta_ref, self.thr_ref
-        get_h, get_hdot, get_vc, get_theta, get_q = (self._h, self._hdot, self._vc, self._theta,
-                                                     self._q)
-        set_de, set_thr = self._de, self._thr
-        hold = self
-
-        def step() -> None:
-            """One update of elevator and throttle from the current state."""
-            e_h = h_ref - get_h()
-            raw = k_h * e_h + k_hi * hold.int_h - k_hdot * get_hdot()
-            dth = lim if raw > lim else -lim if raw < -lim else raw
-            if dth == raw:
-                hold.int_h += e_h * dt
-            de = k_theta * (get_theta() - theta_ref - dth) + k_q * get_q()
-            hold.elevator_rad = de
-            set_de(de)
-            e_v = v_ref - get_vc()
-            thr = thr_ref + k_v * e_v + k_vi * hold.int_v
-            if 0.0 < thr < 1.0:
-                hold.int_v += e_v * dt
-            else:
-                thr = 1.0 if thr >= 1.0 else 0.0
-            hold.throttle = thr
-            for s in set_thr:
-                s(thr)
-
-        return step
-
-
 class JsbsimPlant:
     """The composed JSBSim B747, trimmed at a flight condition, stepped one JSBSim step at a time.
 
@@ -175,6 +110,9 @@ class JsbsimPlant:
         Hold pitch/altitude and airspeed inside :meth:`step` (default True).
     hold_gains : HoldGains, optional
         Gains of the hold.
+    manoeuvres : sequence of Manoeuvre
+        Longitudinal manoeuvres from the trimmed start (:func:`ftfc.core.manoeuvres.plan_profile`
+        plans them from ``condition``); none: the trim point is held. Needs the hold.
 
     Attributes
     ----------
@@ -182,6 +120,10 @@ class JsbsimPlant:
         The JSBSim model (use with care: the plant binds property nodes to it).
     trim_point : TrimPoint
         The trimmed state flown from.
+    profile : LongitudinalProfile
+        The altitude and airspeed references the hold follows (time 0 at :attr:`start_time_s`).
+    engine_faults : dict of int to str
+        Engines failed since the last reset (index from 0 -> kind).
     dt_s : float
         Time step [s].
     failure_reason : str
@@ -195,7 +137,7 @@ class JsbsimPlant:
 
     def __init__(self, aircraft: ComposedAircraft, condition: FlightCondition, dt_s: float = 1 / 120,
                  seed: int = 0, turbulence: Turbulence | None = None, longitudinal_hold: bool = True,
-                 hold_gains: HoldGains | None = None) -> None:
+                 hold_gains: HoldGains | None = None, manoeuvres: Sequence[Manoeuvre] = ()) -> None:
         if not isinstance(aircraft, ComposedAircraft):
             raise SimulationError(f"JsbsimPlant needs a ComposedAircraft, got {type(aircraft).__name__}")
         if not (isinstance(dt_s, (int, float)) and 0 < dt_s <= 0.05):
@@ -208,6 +150,11 @@ class JsbsimPlant:
             raise SimulationError(f"turbulence must be a Turbulence, got {type(turbulence).__name__}")
         self._use_hold = bool(longitudinal_hold)
         self._hold_gains = hold_gains or HoldGains()
+        if manoeuvres and not self._use_hold:
+            raise SimulationError("manoeuvres are flown by the longitudinal hold; "
+                                  "give longitudinal_hold=True")
+        # planned once: the references of every reset are the same
+        self.profile = plan_profile(tuple(manoeuvres), condition.altitude_ft, condition.kcas)
         self.hold: LongitudinalHold | None = None
         self.reset(seed)
 
@@ -223,6 +170,8 @@ class JsbsimPlant:
         self._set_ail, self._set_rud = self._cmd["aileron"], self._cmd["rudder"]
         self._eff = {"aileron": g(f, jsb.LEFT_AILERON_POS), "rudder": g(f, jsb.RUDDER_POS)}
         self._eff_ail, self._eff_rud = self._eff["aileron"], self._eff["rudder"]
+        thrust = [jsb.ENGINE_THRUST.format(k=k) for k in range(jsb.N_ENGINES_MAX)]
+        self._thrust = tuple(g(f, p) for p in thrust if jsb.has_property(f, p))
         self._seg_out = {ch.name: tuple(g(f, sg.output) for sg in ch.segments)
                          for ch in self.aircraft.channels}
         self._seg_set = {ch.name: tuple({
@@ -255,10 +204,12 @@ class JsbsimPlant:
         jsb.put(f, jsb.TURB_SEVERITY, tb.severity)
         jsb.put(f, jsb.TURB_WINDSPEED_20FT, tb.windspeed_20ft_fps)
         jsb.put(f, jsb.TURB_TYPE, _TURB_TYPES[tb.kind])
-        self.hold = (LongitudinalHold(f, self.trim_point, self._hold_gains, self.dt_s)
+        self.hold = (LongitudinalHold(f, self.trim_point, self._hold_gains, self.dt_s, self.profile)
                      if self._use_hold else None)
         self._hold_step = self.hold.step if self.hold is not None else None
         self.failure_reason = ""
+        self.engine_faults: dict[int, str] = {}  # the reload above cleared JSBSim's
+        self._t_start = self._t()
         self._step = self._make_step()
         return self.trim_point
 
@@ -349,6 +300,64 @@ class JsbsimPlant:
                 sg["bias"](0.0)
                 sg["effectiveness"](1.0)
 
+    # -- engines -----------------------------------------------------------------------------
+    @property
+    def n_engines(self) -> int:
+        """Number of engines of the model (4 for the B747)."""
+        return len(self._thrust)
+
+    def engine_thrust_lbs(self, k: int) -> float:
+        """Thrust of engine ``k`` (from 0, left wing tip first) [lbf]."""
+        return self._thrust[self._engine_index(k)]()
+
+    def throttle_position(self, k: int) -> float:
+        """Throttle position engine ``k`` reads [0..1]."""
+        return jsb.get(self.fdm, jsb.THROTTLE_POS.format(k=self._engine_index(k)))
+
+    def _engine_index(self, k: int) -> int:
+        if isinstance(k, bool) or not (isinstance(k, (int, np.integer)) and 0 <= k < self.n_engines):
+            raise SimulationError(f"engine {k!r} does not exist; the model has engines "
+                                  f"0..{self.n_engines - 1} (engine_1..engine_{self.n_engines} in files)")
+        return int(k)
+
+    def inject_engine_fault(self, k: int, kind: str) -> None:
+        """Fail engine ``k`` (from 0, left wing tip first; ``engine_{k+1}`` in files).
+
+        Parameters
+        ----------
+        k : int
+            Engine index.
+        kind : {"out", "stuck"}
+            ``"out"``: thrust lost (fuel cut off, the engine spools down to windmilling and does
+            not relight; JSBSim models no windmill drag, so its thrust is 0). ``"stuck"``: the
+            engine ignores its throttle and stays at the position it has now (its thrust then
+            changes only with Mach and altitude, as the engine tables say: at a steady flight
+            condition it is the thrust at onset). Either way the autothrottle drives the other
+            engines from now on.
+
+        Raises
+        ------
+        SimulationError
+            Unknown engine or kind, or a cut-off asked before the first step after the trim
+            (JSBSim's end-of-trim logic would silently clear it).
+        """
+        k = self._engine_index(k)
+        if kind not in ENGINE_FAULT_KINDS:
+            raise SimulationError(f"engine fault kind {kind!r} is unknown; use one of "
+                                  f"{list(ENGINE_FAULT_KINDS)}")
+        if kind == "out":
+            if not self._t() > self._t_start:
+                raise SimulationError("an engine cut-off before the first step after the trim is "
+                                      "undone by JSBSim; step the plant once first (onset > 0)")
+            # the cutoff command acts on the active engine only; -1 afterwards is "all" again,
+            # which reads back as the AND over the engines (0) and writes nothing
+            jsb.put(self.fdm, jsb.ACTIVE_ENGINE, k)
+            jsb.put(self.fdm, jsb.CUTOFF_CMD, 1)
+            jsb.put(self.fdm, jsb.ACTIVE_ENGINE, -1)
+        if self.hold is not None:
+            self.hold.release_engine(k)
+        self.engine_faults[k] = kind
+
     # -- stepping ----------------------------------------------------------------------------
     def step(self) -> bool:
         """Advance one JSBSim step (the longitudinal hold first, when on).
@@ -403,6 +412,12 @@ class JsbsimPlant:
     def time_s(self) -> float:
         """Simulation time [s]."""
         return self._t()
+
+    @property
+    def start_time_s(self) -> float:
+        """Simulation time of the trimmed start [s]: the profile's time 0 (its sample k is the
+        reference of the step from ``start_time_s + k dt_s``)."""
+        return self._t_start
 
     @property
     def altitude_ft(self) -> float:
