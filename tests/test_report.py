@@ -527,9 +527,6 @@ def test_campaign_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
     assert "signature" in s["tables"] and s["kind"] == "campaign"
 
 
-@pytest.mark.xfail(reason="ftfc.cli.jsbsim imports ftfc.plant.jsbsim.aircraft at module level, so "
-                          "the ftfc command itself needs jsbsim; its import must move into the "
-                          "trim/linearize handlers", strict=False)
 def test_cli_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
     s = _report_without_jsbsim(tiny, tmp_path / "nojsb_cli", cli=True)
     assert s["kind"] == "campaign"

@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from ftfc.plant.jsbsim.aircraft import compose_aircraft
 from ftfc.core.errors import LinearisationError
-from ftfc.plant.jsbsim.trim import FlightCondition
+
+# ftfc.plant.jsbsim (and so jsbsim) is imported in the handlers only: the ftfc command and its
+# other subcommands (ftfc report) work where jsbsim cannot be imported.
 
 __all__ = ["register_trim", "register_linearize", "trim_command", "linearize_command"]
 
@@ -71,12 +72,15 @@ def _clean(x: float, digits: int) -> float:
     return 0.0 if abs(x) < 0.5 * 10.0**-digits else x
 
 
-def _condition(args: argparse.Namespace) -> FlightCondition:
+def _condition(args: argparse.Namespace):
+    from ftfc.plant.jsbsim.trim import FlightCondition
+
     return FlightCondition(args.altitude_ft, args.kcas, getattr(args, "gamma_deg", 0.0))
 
 
 def trim_command(args: argparse.Namespace) -> int:
     """Handler of ``ftfc trim``."""
+    from ftfc.plant.jsbsim.aircraft import compose_aircraft
     from ftfc.plant.jsbsim.trim import trim
 
     cond = _condition(args)
