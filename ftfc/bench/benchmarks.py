@@ -291,7 +291,6 @@ def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
     from ftfc.experiment.build import build_design
     from ftfc.experiment.scenarios import excitation_profile, noise_std, reference_profile
     from ftfc.loop.batch import simulate_linear
-    from ftfc.loop.outcome import RunSpec
 
     sc = _load(scenarios, scenario).without_faults()
     design, _ = build_design(sc)

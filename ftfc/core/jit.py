@@ -37,6 +37,7 @@ JIT_SOURCES = (
     "fdi/evaluation.py",
     "fdi/isolation.py",
     "ftc/accommodation.py",
+    "ftc/schedule.py",
     "loop/step.py",
     "loop/batch.py",
     "loop/jsbsim.py",

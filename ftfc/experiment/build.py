@@ -27,7 +27,8 @@ from ftfc.loop.step import RunLimits
 
 __all__ = ["flight_condition", "build_model", "build_layout", "build_controller",
            "unknown_input_matrix", "thresholds", "design_key", "cached_design",
-           "remember_design", "build_design", "run_limits", "build_jsbsim_run", "build_plant",
+           "remember_design", "build_design", "design_for", "air_data_monitor", "air_profile",
+           "run_limits", "build_jsbsim_run", "build_plant",
            "DEFAULT_LATERAL_Q", "DEFAULT_LATERAL_R", "KT_TO_FPS"]
 
 KT_TO_FPS = 1.6878098571011957  # 1 kt in ft/s
@@ -257,11 +258,62 @@ def run_limits(scenario: Scenario, model: LinearModel) -> RunLimits:
                      max_altitude_loss_ft=sim["max_altitude_loss_ft"], state_limit=1e3)
 
 
+def design_for(scenario: Scenario):
+    """``(design, info, schedule)`` of a scenario: its point design (schedule None), or for a
+    ``[schedule]`` grid the node nearest the start, its info and the built
+    :class:`~ftfc.experiment.schedule.Schedule` (with the nodes' plants in linear mode)."""
+    from ftfc.experiment.schedule import build_schedule, schedule_axes
+
+    if schedule_axes(scenario) is None:
+        design, info = cached_design(scenario)
+        return design, info, None
+    sch = build_schedule(scenario, with_plants=scenario.mode == "linear")
+    i = [d for d, _ in sch.designs].index(sch.base)
+    info = dict(sch.designs[i][1])
+    info["schedule"] = {"altitudes_ft": list(sch.altitudes_ft), "kcas": list(sch.kcas),
+                        "every_s": sch.data.every * scenario.dt_s,
+                        "interpolated_on": "air data in use (pressure altitude, KCAS)"}
+    return sch.base, info, sch
+
+
+def air_data_monitor(scenario: Scenario) -> np.ndarray | None:
+    """``[accommodation] air_data_monitor_sigma`` x each air-data sensor's noise [ft, kt, -]:
+    the pair disagreement that switches one to its redundant twin; None when off (sigma 0)."""
+    from ftfc.experiment.scenarios import air_data_noise
+
+    sigma = scenario.section("accommodation")["air_data_monitor_sigma"]
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ScenarioError(f"{scenario.path}: accommodation.air_data_monitor_sigma must be >= 0")
+    if sigma == 0:
+        return None
+    std = air_data_noise(scenario)
+    if std is None or not np.all(std > 0):
+        raise ScenarioError(f"{scenario.path}: accommodation.air_data_monitor_sigma needs every "
+                            "air-data sensor's noise: give sensors.air_data_noise altitude_ft, "
+                            "kcas_kt and mach")
+    return sigma * std
+
+
+def air_profile(scenario: Scenario) -> np.ndarray:
+    """(n_steps, 3): the flight condition a linear run flies through (altitude [ft], KCAS [kt],
+    Mach), the references of the scenario's longitudinal profile at each sample."""
+    from ftfc.core.atmosphere import mach_from_kcas
+    from ftfc.experiment.scenarios import longitudinal_profile
+
+    t = np.arange(scenario.n_steps) * scenario.dt_s
+    if scenario.section("model")["source"] != "jsbsim":
+        return np.zeros((scenario.n_steps, 3))
+    prof = longitudinal_profile(scenario)
+    h, _ = prof.altitude(t)
+    v, _ = prof.airspeed(t)
+    return np.column_stack([h, v, mach_from_kcas(h, v)])
+
+
 def build_jsbsim_run(scenario: Scenario, design: ClosedLoopDesign, fault: FaultSpec | None,
-                     engine_faults: tuple[FaultSpec, ...] = ()):
+                     engine_faults: tuple[FaultSpec, ...] = (), schedule=None):
     """The JSBSim driver's :class:`~ftfc.loop.jsbsim.JsbsimRun` of a scenario, with ``fault``
     (the banks' sensor or actuator fault, or None) and the engine failures it flies through."""
-    from ftfc.experiment.scenarios import longitudinal_profile
+    from ftfc.experiment.scenarios import air_data_noise, longitudinal_profile
     from ftfc.loop.jsbsim import JsbsimRun
 
     sim = scenario.section("simulation")
@@ -275,7 +327,9 @@ def build_jsbsim_run(scenario: Scenario, design: ClosedLoopDesign, fault: FaultS
                      excitation=excitation_profile(scenario, model.input_names),
                      rate_divisor=int(sim["rate_divisor"]), max_bank_rad=limits.max_bank_rad,
                      max_altitude_loss_ft=limits.max_altitude_loss_ft,
-                     lowest_commanded_altitude_ft=lowest)
+                     lowest_commanded_altitude_ft=lowest, air_noise_std=air_data_noise(scenario),
+                     air_monitor_threshold=air_data_monitor(scenario),
+                     schedule=None if schedule is None else schedule.data)
 
 
 def build_plant(scenario: Scenario, design: ClosedLoopDesign):

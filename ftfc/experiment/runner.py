@@ -19,8 +19,9 @@ import pandas as pd
 
 from ftfc import __version__
 from ftfc.core.errors import ScenarioError
-from ftfc.experiment.build import (build_design, build_jsbsim_run, build_plant, cached_design,
-                                   run_limits)
+from ftfc.experiment.build import (air_data_monitor, air_profile, build_jsbsim_run, build_plant,
+                                   design_for, run_limits)
+from ftfc.experiment.scenarios import air_data_noise
 from ftfc.experiment.scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.batch import simulate_linear
@@ -121,8 +122,7 @@ def run_scenario(scenario: Scenario, *, twin: bool = True) -> RunResult:
     """
     if scenario.mode == "jsbsim":
         return _run_jsbsim(scenario, twin=twin)
-    design, info = cached_design(scenario)
-    model = design.model
+    design, info, sch = design_for(scenario)
     fault = fdi_fault(scenario)
     if engine_faults(scenario):
         raise ScenarioError(f"{scenario.path}: an engine fault needs mode = 'jsbsim' (the linear "
@@ -130,9 +130,7 @@ def run_scenario(scenario: Scenario, *, twin: bool = True) -> RunResult:
     specs = [RunSpec(scenario.seed, fault)]
     if fault is not None and twin:
         specs.append(RunSpec(scenario.seed, None))
-    kw = dict(reference=reference_profile(scenario), noise_std=noise_std(scenario, model.output_names),
-              excitation=excitation_profile(scenario, model.input_names),
-              limits=run_limits(scenario, model))
+    kw = _linear_inputs(scenario, design, sch)
     batch = simulate_linear(design, specs, scenario.n_steps, **kw)
     summary = summarise_batch_run(scenario, design, batch, 0, 1 if len(specs) > 1 else None)
     ts = timeseries_frame(design, batch.series, 0)
@@ -148,20 +146,32 @@ def run_scenario(scenario: Scenario, *, twin: bool = True) -> RunResult:
     return RunResult(scenario, summary, ts, twin_ts, unacc, info)
 
 
+def _linear_inputs(scenario: Scenario, design: ClosedLoopDesign, sch) -> dict:
+    """The keyword inputs of :func:`ftfc.loop.batch.simulate_linear` for a linear scenario."""
+    model = design.model
+    return dict(reference=reference_profile(scenario),
+                noise_std=noise_std(scenario, model.output_names),
+                excitation=excitation_profile(scenario, model.input_names),
+                limits=run_limits(scenario, model), air_data=air_profile(scenario),
+                air_noise_std=air_data_noise(scenario),
+                air_monitor_threshold=air_data_monitor(scenario),
+                schedule=None if sch is None else sch.data)
+
+
 def _run_jsbsim(scenario: Scenario, *, twin: bool = True) -> RunResult:
     """Fly a JSBSim-mode scenario (and its fault-free twin, which keeps any engine failure: the
     twin differs from the run by the banks' fault only)."""
     from ftfc.loop.jsbsim import fly_jsbsim
 
-    design, info = cached_design(scenario)
+    design, info, sch = design_for(scenario)
     fault = fdi_fault(scenario)
     engines = engine_faults(scenario)
-    run = build_jsbsim_run(scenario, design, fault, engines)
+    run = build_jsbsim_run(scenario, design, fault, engines, sch)
     batch, extra, reason = fly_jsbsim(run, build_plant(scenario, design))
     twin_batch = twin_extra = None
     twin_reason = None
     if fault is not None and twin:
-        twin_run = build_jsbsim_run(scenario, design, None, engines)
+        twin_run = build_jsbsim_run(scenario, design, None, engines, sch)
         twin_batch, twin_extra, twin_reason = fly_jsbsim(twin_run, build_plant(scenario, design))
         summary = summarise_batch_run(scenario, design, concat(batch, twin_batch), 0, 1)
     else:
@@ -216,7 +226,11 @@ def run_linear_batch(scenarios: Sequence[Scenario], design: ClosedLoopDesign | N
     base = scenarios[0]
     if any(s.mode != "linear" for s in scenarios):
         raise ScenarioError("run_linear_batch flies linear-mode scenarios only")
-    design = design or build_design(base)[0]
+    from ftfc.experiment.schedule import schedule_axes
+
+    sch = None
+    if design is None or schedule_axes(base) is not None:  # a scheduled design: its grid
+        design, _, sch = design_for(base)
     ref = base.without_faults().with_seed(0).digest()
     for s in scenarios[1:]:
         if s.without_faults().with_seed(0).digest() != ref:
@@ -232,8 +246,6 @@ def run_linear_batch(scenarios: Sequence[Scenario], design: ClosedLoopDesign | N
             if fdi_fault(s) is not None:
                 twin_of[i] = len(specs)
                 specs.append(RunSpec(s.seed, None))
-    batch = simulate_linear(design, specs, base.n_steps, reference=reference_profile(base),
-                            noise_std=noise_std(base, design.model.output_names),
-                            excitation=excitation_profile(base, design.model.input_names),
-                            record=False, limits=run_limits(base, design.model))
+    batch = simulate_linear(design, specs, base.n_steps, record=False,
+                            **_linear_inputs(base, design, sch))
     return [summarise_batch_run(s, design, batch, i, twin_of[i]) for i, s in enumerate(scenarios)]

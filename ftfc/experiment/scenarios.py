@@ -30,9 +30,13 @@ from ftfc.core.manoeuvres import LongitudinalProfile, Manoeuvre, plan_profile
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
            "excitation_profile", "noise_std", "tracked_outputs", "manoeuvres",
-           "longitudinal_profile", "SCHEMA"]
+           "longitudinal_profile", "air_data_noise", "AIR_DATA_SENSORS", "SCHEMA"]
 
 DEG = math.pi / 180.0
+#: The air-data sensors and the units of their readings and faults (``[sensors] air_data_noise``
+#: keys are ``<sensor>_<unit>``).
+AIR_DATA_SENSORS = {"altitude": "ft", "kcas": "kt", "mach": "-"}
+AIR_DATA_NOISE_KEYS = ("altitude_ft", "kcas_kt", "mach")
 
 # The schema: section -> key -> (type, default). A default of REQUIRED must be given; None means
 # optional (absent). Types: float, int, str, bool, list (of numbers), dict, "table-list",
@@ -68,12 +72,17 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     "accommodation": {
         "enabled": (bool, True), "settle_s": (float, 0.5), "monitor_tau_s": (float, 0.2),
         "monitor_threshold_deg": (float, 0.2), "sensor_monitor_sigma": (float, 0.0),
+        "air_data_monitor_sigma": (float, 0.0),
     },
     "actuators": {
         "per_channel": (int, 2), "lag_s": (list, None), "rate_limit_deg_s": (list, None),
         "limit_deg": (list, None),
     },
-    "sensors": {"noise_std": (dict, None), "noise_std_deg": (dict, None)},
+    "sensors": {"noise_std": (dict, None), "noise_std_deg": (dict, None),
+                "air_data_noise": (dict, None)},
+    # a scheduled design: a grid of point designs over pressure altitude x KCAS, interpolated
+    # on the air data in use every `every_s` (ftfc.ftc.schedule)
+    "schedule": {"altitudes_ft": (list, None), "kcas": (list, None), "every_s": (float, 0.1)},
     "turbulence": {"kind": (str, "none"), "severity": (int, 3), "windspeed_20ft_kt": (float, 15.0)},
     "reference": {"kind": (str, REQUIRED), "start_s": (float, 0.0), "amplitude_deg": (float, REQUIRED),
                   "width_s": (float, 5.0), "variable": (str, None)},
@@ -561,6 +570,9 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], where: str) -> FaultSpec:
         _check_engine_fault(raw, f, where)
     mag = f["magnitude"]
     if f["magnitude_deg"] is not None:
+        if f["target"] == "sensor" and f["component"] in AIR_DATA_SENSORS:
+            raise ScenarioError(f"{where}: an air-data sensor's magnitude is in its own unit "
+                                f"({AIR_DATA_SENSORS[f['component']]}); use magnitude")
         if f["kind"] == "loe":
             raise ScenarioError(f"{where}: a loss of effectiveness is a fraction; use magnitude")
         mag = f["magnitude_deg"] * DEG
@@ -681,4 +693,23 @@ def noise_std(scenario: Scenario, output_names: Sequence[str]) -> np.ndarray | N
         if v < 0:
             raise ScenarioError(f"{scenario.path}: sensors.noise_std.{n} must be >= 0")
         out[i] = v * scale
+    return out
+
+
+def air_data_noise(scenario: Scenario) -> np.ndarray | None:
+    """``[sensors] air_data_noise``: the air-data sensors' noise standard deviations
+    [ft, kt, -] (altitude, KCAS, Mach), None when noise-free."""
+    table = scenario.raw["sensors"]["air_data_noise"]
+    if table is None:
+        return None
+    unknown = set(table) - set(AIR_DATA_NOISE_KEYS)
+    if unknown:
+        raise ScenarioError(f"{scenario.path}: sensors.air_data_noise: unknown key(s) "
+                            f"{sorted(unknown)}; use {list(AIR_DATA_NOISE_KEYS)}")
+    out = np.zeros(3)
+    for i, k in enumerate(AIR_DATA_NOISE_KEYS):
+        v = _typed(scenario.path, f"sensors.air_data_noise.{k}", table.get(k, 0.0), float)
+        if not (math.isfinite(v) and v >= 0):
+            raise ScenarioError(f"{scenario.path}: sensors.air_data_noise.{k} = {v} must be >= 0")
+        out[i] = v
     return out

@@ -20,11 +20,14 @@ from ftfc.core.errors import SimulationError
 from ftfc.core.jit import jit
 from ftfc.core.models import LinearModel, zoh
 from ftfc.ftc.closed_loop import ClosedLoopDesign
-from ftfc.loop.outcome import (FAULT_NOISE_SEED_OFFSET, BatchResult, RunSpec, collect, draw_noise,
-                               record_starts, series_from_record)
+from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
+                               RunSpec, collect, draw_noise, record_starts, sensor_index,
+                               series_from_record)
+from ftfc.ftc.schedule import weights
 from ftfc.loop.step import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR, I_IDEAL, I_M,
-                            I_N, I_P, I_RATE, I_S, O_F, O_INT, RunLimits, StepSpec, decide, pack,
-                            set_run, step)
+                            I_N, I_NA, I_NV, I_P, I_RATE, I_S, I_SCHED_EVERY, NO_AXES, NO_GRID,
+                            O_F, O_INT, RunLimits, ScheduleData, StepSpec, decide, pack, set_run,
+                            step)
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
 
@@ -37,7 +40,7 @@ RUNNING, NEEDS_DECISION, DECIDED, DONE = 0, 1, 2, 3
 
 @jit(parallel=True)
 def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec,
-              x_rec, light_cols, light, codes):
+              x_rec, light_cols, light, codes, grid, axes, plant_grid):
     """Advance every run that is not done until its next decision, its end or its divergence,
     in parallel over runs.
 
@@ -45,13 +48,16 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
     output held); ``ks``: each run's current sample; ``status``: :data:`RUNNING` (compute
     sample ``ks``), :data:`DECIDED` (sample ``ks`` was decided: step the plant, go on); set
     here to :data:`NEEDS_DECISION` or :data:`DONE` (``codes``: why, 0 = flew to the end).
-    ``noise`` (R, N or 1, 2p): scaled sensor noise; ``shared`` (N or 1, q + m): reference and
-    excitation; ``fault_noise`` (R, N or 1); ``act_fault`` (R, 5): the plant actuator fault of
+    ``noise`` (R, N or 1, 2p + 6): scaled sensor and air-data sensor noise; ``shared`` (N or 1,
+    q + m + 3): reference, excitation and the true air data of the linear plant (a profile of
+    altitude [ft], KCAS [kt], Mach); ``fault_noise`` (R, N or 1); ``act_fault`` (R, 5): the plant actuator fault of
     each run (code, segment, magnitude, hard-over stop, onset); the plant's actuators have the
     design's actuator model (the replica's coefficients). ``rec`` (R, N + 1, cr) when
     recording, else (R, 2, cr) scratch; ``x_rec`` (R, N, n) or (R, 0, n); ``light`` (R, N,
     len(light_cols)) or (R, 0, ...): the record columns ``light_cols`` of every sample (kept
-    when the whole record is not).
+    when the whole record is not). ``grid``, ``axes``: a scheduled design
+    (:class:`ftfc.loop.step.ScheduleData`); ``plant_grid`` (n_nodes, n n + n m) or (0, 0):
+    the scheduled plant, interpolated on the true air data every ``I_SCHED_EVERY`` samples.
     """
     R = bufs.shape[0]
     N, p, m, S = ip[I_N], ip[I_P], ip[I_M], ip[I_S]
@@ -70,6 +76,9 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
         if status[r] == DONE:
             continue
         b, pb, rr, nr_, fn = bufs[r], pbs[r], rec[r], noise[r], fault_noise[r]
+        scheduled_plant = plant_grid.shape[0] > 0
+        Ak, Bk = Ad.copy(), Bd.copy()  # this run's plant (rewritten when scheduled)
+        every = ip[I_SCHED_EVERY]
         a_code, a_seg = int(act_fault[r, 0]), int(act_fault[r, 1])
         a_mag, a_hard, a_onset = act_fault[r, 2], act_fault[r, 3], int(act_fault[r, 4])
         k = ks[r]
@@ -85,14 +94,28 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
                 for i in range(S):
                     b[c_seg + i] = pb[seg_out + i]
                     b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
+                ks_ = k if shared.shape[0] > 1 else 0
+                for i in range(3):  # the linear plant's true air data: its profile
+                    b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
+                if scheduled_plant and every > 0 and k % every == 0:
+                    n00, n01, n10, n11, w00, w01, w10, w11 = weights(
+                        axes, ip[I_NA], ip[I_NV], b[inp + 1 + p], b[inp + 2 + p])
+                    for i in range(n):
+                        for j in range(n):
+                            c = i * n + j
+                            Ak[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
+                                w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
+                        for j in range(m):
+                            c = n * n + i * m + j
+                            Bk[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
+                                w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
                 if recording:
                     rk, rprev = k, (k - 1 if k > 0 else N)
                 else:
                     rk, rprev = k & 1, (k - 1) & 1
                 kn = k if nr_.shape[0] > 1 else 0
-                ks_ = k if shared.shape[0] > 1 else 0
                 kf = k if fn.shape[0] > 1 else 0
-                code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev)
+                code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes)
                 if code == CODE_DECIDE:
                     decide(k, b, ip, shared, ks_, rr, rk)
                     code = CODE_OK
@@ -109,7 +132,7 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
             # the plant's actuators with the run's fault, then the plant
             actuator_step(b, seg, pb, o_act, b, coef, S, ideal, rate_limited)
             actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
-            plant_update(Ad, Bd, pb, 0, n, pb, seg_out, ip, ch_of, S)
+            plant_update(Ak, Bk, pb, 0, n, pb, seg_out, ip, ch_of, S)
             k += 1
         ks[r] = k
 
@@ -157,6 +180,10 @@ def simulate_linear(
     excitation: np.ndarray | None = None,
     record: bool | str = True,
     limits: RunLimits | None = None,
+    air_data: np.ndarray | None = None,
+    air_noise_std: np.ndarray | None = None,
+    air_monitor_threshold: np.ndarray | None = None,
+    schedule: ScheduleData | None = None,
 ) -> BatchResult:
     """Fly a batch of runs of the linear closed loop.
 
@@ -185,6 +212,15 @@ def simulate_linear(
     limits : RunLimits, optional
         When a run stops as diverged (default: an output beyond 1e3 of its unit, or not
         finite); a run that diverges stops there, its decisions end with it.
+    air_data : ndarray (n_steps, 3), optional
+        The flight condition the linear plant flies: altitude [ft], KCAS [kt], Mach (the
+        lateral model has no longitudinal motion; a scheduled run follows it). Default zeros.
+    air_noise_std, air_monitor_threshold : ndarray (3,), optional
+        The air-data sensors' noise [ft, kt, -] and the pair disagreement that switches one
+        to its redundant twin (see :class:`ftfc.loop.step.StepSpec`).
+    schedule : ScheduleData, optional
+        A scheduled design (its grid's constants interpolated on the air data in use) and, with
+        ``plant_grid``, a scheduled plant (interpolated on the true air data).
 
     Returns
     -------
@@ -205,8 +241,14 @@ def simulate_linear(
     exc = None if excitation is None else np.asarray(excitation, dtype=float).reshape(N, m)
     std = np.zeros(p) if noise_std is None else np.asarray(noise_std, dtype=float)
     noisy = bool(np.any(std))
+    air_std = None if air_noise_std is None else np.asarray(air_noise_std, dtype=float)
+    air_noisy = air_std is not None and bool(np.any(air_std))
     spec = StepSpec(N, np.zeros(p), np.zeros(m), limits, noisy=noisy,
-                    has_reference=ref is not None, has_excitation=exc is not None)
+                    has_reference=ref is not None, has_excitation=exc is not None,
+                    air_noise_std=air_std, air_monitor_threshold=air_monitor_threshold,
+                    schedule_every=0 if schedule is None else schedule.every,
+                    schedule_axes=((), ()) if schedule is None else (
+                        tuple(schedule.axes[:schedule.na]), tuple(schedule.axes[schedule.na:])))
     buf0, ip = pack(design, spec)
     bufs = np.tile(buf0, (R, 1))
     for r, sp in enumerate(specs):
@@ -214,21 +256,29 @@ def simulate_linear(
         onset = N if f is None else int(round(f.onset_s / dt))
         s_fault = None
         if f is not None and f.target == "sensor":
-            s_fault = (plant.index("output", f.component), f.kind, float(f.magnitude))
+            s_fault = (sensor_index(plant, f.component), f.kind, float(f.magnitude))
         set_run(bufs[r], ip, onset, s_fault)
     # per-sample inputs: scaled noise per run, shared reference and excitation, fault noise
-    noise = np.zeros((R, 1, 2 * p))
-    if noisy:
-        noise = np.ascontiguousarray(draw_noise([sp.seed for sp in specs], N, 2 * p)
-                                     .transpose(1, 0, 2)) * np.concatenate([std, std])
+    noise = np.zeros((R, 1, 2 * p + 6))
+    if noisy or air_noisy:
+        noise = np.zeros((R, N, 2 * p + 6))
+        if noisy:
+            noise[:, :, :2 * p] = (draw_noise([sp.seed for sp in specs], N, 2 * p)
+                                   .transpose(1, 0, 2) * np.concatenate([std, std]))
+        if air_noisy:
+            noise[:, :, 2 * p:] = (draw_noise([sp.seed + AIR_NOISE_SEED_OFFSET for sp in specs],
+                                              N, 6).transpose(1, 0, 2)
+                                   * np.concatenate([air_std, air_std]))
     q = len(design.controller.reference_names)
-    shared = np.zeros((1, q + m))
-    if ref is not None or exc is not None:
-        shared = np.zeros((N, q + m))
+    shared = np.zeros((1, q + m + 3))
+    if ref is not None or exc is not None or air_data is not None:
+        shared = np.zeros((N, q + m + 3))
         if ref is not None:
             shared[:, :q] = ref
         if exc is not None:
-            shared[:, q:] = exc
+            shared[:, q:q + m] = exc
+        if air_data is not None:
+            shared[:, q + m:] = np.asarray(air_data, dtype=float).reshape(N, 3)
     rows = [r for r, sp in enumerate(specs) if sp.fault is not None
             and sp.fault.target == "sensor" and sp.fault.kind == "noise"]
     fault_noise = np.zeros((R, 1))
@@ -254,9 +304,11 @@ def simulate_linear(
     status = np.full(R, RUNNING, dtype=np.int64)
     act_fault = _actuator_fault_table(specs, plant, design, dt, N)
     C = np.ascontiguousarray(plant.C, dtype=float)
+    grid, axes = (NO_GRID, NO_AXES) if schedule is None else (schedule.grid, schedule.axes)
+    plant_grid = NO_GRID if schedule is None or schedule.plant_grid is None else schedule.plant_grid
     while True:
         run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, act_fault,
-                  rec, x_rec, light_cols, light, codes)
+                  rec, x_rec, light_cols, light, codes, grid, axes, plant_grid)
         rows = np.flatnonzero(status == NEEDS_DECISION)
         if rows.size == 0:
             break

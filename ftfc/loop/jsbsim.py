@@ -22,11 +22,11 @@ import numpy as np
 from ftfc.core.faults import FaultSpec
 from ftfc.ftc.accommodation import SV_N_RECONF
 from ftfc.ftc.closed_loop import ClosedLoopDesign
-from ftfc.loop.outcome import (FAULT_NOISE_SEED_OFFSET, BatchResult, collect, draw_noise,
-                               series_from_record)
+from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
+                               collect, draw_noise, sensor_index, series_from_record)
 from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
-                            CODE_STEP_FAILED, I_CR, RunLimits, StepSpec, advance, decide_sample,
-                            field, pack, set_run)
+                            CODE_STEP_FAILED, I_CR, NO_AXES, NO_GRID, RunLimits, ScheduleData,
+                            StepSpec, advance, decide_sample, field, pack, set_run)
 
 __all__ = ["JsbsimRun", "fly_jsbsim", "LATERAL_STATES", "LATERAL_INPUTS"]
 
@@ -63,6 +63,11 @@ class JsbsimRun:
     lowest_commanded_altitude_ft : float, optional
         Altitude losses count from the lower of the start and this (a commanded descent is
         no loss).
+    air_noise_std, air_monitor_threshold : ndarray (3,) or None
+        The air-data sensors' noise [ft, kt, -] and the pair disagreement that switches one to
+        its redundant twin.
+    schedule : ScheduleData or None
+        A scheduled design (:class:`ftfc.loop.step.ScheduleData`).
     """
 
     design: ClosedLoopDesign
@@ -77,6 +82,9 @@ class JsbsimRun:
     max_bank_rad: float
     max_altitude_loss_ft: float
     lowest_commanded_altitude_ft: float = math.inf
+    air_noise_std: np.ndarray | None = None
+    air_monitor_threshold: np.ndarray | None = None
+    schedule: ScheduleData | None = None
 
 
 def _inject(plant, fault: FaultSpec) -> None:
@@ -128,24 +136,35 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     h0 = min(plant.altitude_ft, run.lowest_commanded_altitude_ft)
     std = run.noise_std
     noisy = std is not None and bool(np.any(std))
+    air_std = run.air_noise_std
+    air_noisy = air_std is not None and bool(np.any(air_std))
+    sch = run.schedule
     spec = StepSpec(N, x_abs.copy(), np.array([plant.aileron_rad, plant.rudder_rad]),
                     RunLimits(LATERAL_STATES.index("phi"), run.max_bank_rad,
                               run.max_altitude_loss_ft, 1e3),
                     noisy=noisy, has_reference=run.reference is not None,
-                    has_excitation=run.excitation is not None, has_air_data=True)
+                    has_excitation=run.excitation is not None, has_air_data=True,
+                    air_noise_std=air_std, air_monitor_threshold=run.air_monitor_threshold,
+                    schedule_every=0 if sch is None else sch.every,
+                    schedule_axes=((), ()) if sch is None else (tuple(sch.axes[:sch.na]),
+                                                                tuple(sch.axes[sch.na:])))
     buf, ip = pack(design, spec)
     onset = N if fault is None else int(round(fault.onset_s / dt))
     s_fault = None
     if fault is not None and fault.target == "sensor":
-        s_fault = (model.index("output", fault.component), fault.kind, float(fault.magnitude))
+        s_fault = (sensor_index(model, fault.component), fault.kind, float(fault.magnitude))
     set_run(buf, ip, onset, s_fault, h0)
-    inputs = np.zeros((N, 2 * p + q + m + 1))
+    c = 2 * p + 6  # the inputs: the sensors' noise, the air-data sensors', reference, excitation
+    inputs = np.zeros((N, c + q + m + 1))
     if noisy:
         inputs[:, :2 * p] = draw_noise([run.seed], N, 2 * p)[:, 0, :] * np.concatenate([std, std])
+    if air_noisy:
+        inputs[:, 2 * p:c] = (draw_noise([run.seed + AIR_NOISE_SEED_OFFSET], N, 6)[:, 0, :]
+                              * np.concatenate([air_std, air_std]))
     if run.reference is not None:
-        inputs[:, 2 * p:2 * p + q] = run.reference
+        inputs[:, c:c + q] = run.reference
     if run.excitation is not None:
-        inputs[:, 2 * p + q:2 * p + q + m] = run.excitation
+        inputs[:, c + q:c + q + m] = run.excitation
     if s_fault is not None and fault.kind == "noise":
         inputs[:, -1] = draw_noise([run.seed + FAULT_NOISE_SEED_OFFSET], N, 1)[:, 0, 0]
     record = np.zeros((N + 1, int(ip[I_CR])))
@@ -166,8 +185,9 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     code = CODE_OK
     k = 0
     inp[1:] = [g() for g in getters]
+    grid, axes = (NO_GRID, NO_AXES) if sch is None else (sch.grid, sch.axes)
     while True:
-        code = advance(k, buf, ip, inputs, record)
+        code = advance(k, buf, ip, inputs, record, grid, axes)
         if code == CODE_DECIDE:
             n_reconf = sv[SV_N_RECONF]
             decide_sample(k, buf, ip, inputs, record)
@@ -198,6 +218,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     series = series_from_record(record[None, :N], None, np.array([last]), dims)
     track = series.pop("track")
     air = series.pop("air")[:, 0, :]
+    air_used = series.pop("air_used")[:, 0, :]
     bank = series.pop("bank_abs_rad")[:, 0]
     batch = collect([buf], ip, dt, N, np.array([code]), np.array([last]), track, series)
     extra = {"altitude_ft": np.full(N, np.nan), "kcas": np.full(N, np.nan),
@@ -206,6 +227,8 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     extra["kcas"][:last] = air[:last, 1]
     extra["mach"][:last] = air[:last, 2]
     extra["phi_abs_rad"][:last] = bank[:last]
+    extra["altitude_used_ft"] = air_used[:, 0]
+    extra["kcas_used"] = air_used[:, 1]
     extra["trim"] = spec.y_trim
     extra["steps_flown"] = np.array(last)
     return batch, extra, reason

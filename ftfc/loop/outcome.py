@@ -16,16 +16,29 @@ from ftfc.core.faults import FaultSpec
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
-from ftfc.loop.step import (M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_ONSET, M_RUNSUM,
-                            field as step_field, record_columns)
+from ftfc.loop.step import (M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_DET_AFTER, M_ISO_AFTER,
+                            M_ISO_AFTER_FAULT, M_ONSET, M_RUNSUM, field as step_field,
+                            record_columns)
 
-__all__ = ["RunSpec", "BatchResult", "draw_noise", "collect", "split_record", "record_starts",
+__all__ = ["RunSpec", "BatchResult", "draw_noise", "sensor_index", "AIR_NOISE_SEED_OFFSET", "collect", "split_record", "record_starts",
            "series_from_record", "concat",
            "FAULT_NOISE_SEED_OFFSET"]
 
 #: A noise fault draws its own stream from the run's seed plus this offset, apart from the
 #: ordinary sensor noise (adding a noise fault does not change a run's sensor noise).
 FAULT_NOISE_SEED_OFFSET = 1_000_003
+#: The air-data sensors' noise, likewise a stream apart.
+AIR_NOISE_SEED_OFFSET = 2_000_003
+
+
+def sensor_index(model, component: str) -> int:
+    """The step's index of a sensor: an output of the model, or an air-data sensor
+    (:data:`ftfc.loop.step.AIR_DATA`, after the outputs)."""
+    from ftfc.loop.step import AIR_DATA
+
+    if component in AIR_DATA:
+        return model.n_outputs + AIR_DATA.index(component)
+    return model.index("output", component)
 
 
 @dataclass(frozen=True)
@@ -74,6 +87,10 @@ class BatchResult:
     peak_after: np.ndarray
     track_sq_cumsum: np.ndarray
     series: dict[str, np.ndarray] = field(default_factory=dict)
+    #: per run: the sample an air-data sensor was switched to its redundant twin (-1: none) and
+    #: which (index into :data:`ftfc.loop.step.AIR_DATA`, -1: none)
+    air_switch_step: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    air_switched: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     #: per sample, when the whole record was not kept: ``y_true`` (N, R, p) the true output
     #: deviations and ``u_cmd`` (N, R, m) the channel commands
     light: dict[str, np.ndarray] = field(default_factory=dict)
@@ -144,6 +161,8 @@ def collect(bufs: Sequence[np.ndarray], ip: np.ndarray, dt: float, n_steps: int,
         peak_after=np.array([step_field(b, ip, "peak_after") for b in bufs]),
         track_sq_cumsum=track,
         series=series or {},
+        air_switch_step=ints(misc[:, M_AIR_SWITCH_STEP]),
+        air_switched=ints(misc[:, M_AIR_SWITCHED]),
     )
 
 
@@ -175,7 +194,7 @@ def series_from_record(rec: np.ndarray, x_rec: np.ndarray | None, last: np.ndarr
         "label": tr(cols["label"][..., 0].astype(np.int16)),
         "sensor_switched": tr(cols["switched"] != 0),
         "reference": tr(cols["reference"]),
-        "air": tr(cols["air"]), "bank_abs_rad": tr(cols["bank_abs_rad"][..., 0]),
+        "air": tr(cols["air"]), "air_used": tr(cols["air_used"]), "bank_abs_rad": tr(cols["bank_abs_rad"][..., 0]),
         "track": tr(cols["track"][..., 0]),
     }
     for r in np.flatnonzero(last < N):
@@ -195,7 +214,7 @@ def concat(a: BatchResult, b: BatchResult) -> BatchResult:
                  "failed_segment", "unaccommodated_fault", "n_reconfigurations", "diverged",
                  "diverged_step", "diverged_code", "onset_step", "detected_after_onset_step",
                  "isolated_after_onset_step", "isolated_after_onset_fault", "peak_before",
-                 "peak_after"):
+                 "peak_after", "air_switch_step", "air_switched"):
         out[name] = np.concatenate([getattr(a, name), getattr(b, name)])
     out["track_sq_cumsum"] = np.concatenate([a.track_sq_cumsum, b.track_sq_cumsum], axis=1)
     out["series"] = {k: np.concatenate([a.series[k], b.series[k]], axis=1) for k in a.series

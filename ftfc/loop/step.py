@@ -45,10 +45,12 @@ from ftfc.fdi.residuals import bank_step, pack_blocks, restart_matrix, work_size
 from ftfc.ftc.accommodation import (SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING, SV_QUIET_UNTIL,
                                     initial_state, supervise, supervisor_rest)
 from ftfc.ftc.closed_loop import ClosedLoopDesign
+from ftfc.ftc.schedule import blend
 from ftfc.plant.actuators import ActuatorModel, actuator_step
 from ftfc.plant.sensors import SENSOR_FAULT_CODES, measure
 
-__all__ = ["FIELDS", "RunLimits", "StepSpec", "pack", "step", "decide", "conclude", "advance",
+__all__ = ["ScheduleData", "NO_GRID", "NO_AXES", "FIELDS", "SCHEDULED", "AIR_DATA", "AIR_UNITS", "RECORD", "RunLimits", "StepSpec",
+           "pack", "schedulable_block", "step", "decide", "conclude", "advance",
            "decide_sample", "record_columns", "CODE_OK", "CODE_DECIDE", "CODE_STEP_FAILED", "CODE_BANK", "CODE_ALTITUDE", "CODE_NON_FINITE",
            "CODE_STATE_LIMIT", "DIVERGED_REASONS", "fv"]
 
@@ -68,27 +70,35 @@ DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angl
 
 #: Fields of a run's float array, in order: the plant exchange (``inp``: step ok, outputs,
 #: air data, effective deflections, segment positions; ``cmd``: channel commands), the state
-#: (``act``: the healthy replica's lag input, lag output, rate output and output, S each), the
-#: supervisor's state, the design's (schedulable) constants (``act_coef``: ca, cb, has_lag,
+#: (``act``: the healthy replica's lag input, lag output, rate output and output, S each; the
+#: air-data sensors ``air_*``: true, primary, redundant, used, pair mismatch, switched, 3 each),
+#: the supervisor's state, the design's constants (the schedulable block ``W`` .. ``step_peak``,
+#: contiguous, which a scheduled run rewrites from its grid; ``act_coef``: ca, cb, has_lag,
 #: max_step, limit, S each) and the run's own parameters and accumulators (``misc``).
 FIELDS = (
     "inp", "cmd",
     "z", "work", "fz", "act", "mism", "smism", "count", "fired", "norms", "peak_before",
     "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known", "seg", "held", "cos", "sv",
-    "union", "wmax", "handled", "gains", "switched", "misc",
-    "W", "K", "G", "R0", "u0", "thr", "y_trim", "ueff_trim", "act_coef", "sens", "own",
-    "step_peak", "s_thr", "scal",
+    "union", "wmax", "handled", "gains", "switched", "air_true", "air_p", "air_r", "air_u",
+    "air_mism", "air_switched", "misc",
+    "W", "K", "G", "R0", "u0", "thr", "step_peak",
+    "y_trim", "ueff_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal",
 )
 (F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_COUNT, F_FIRED, F_NORMS,
  F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
- F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_MISC, F_W, F_K, F_G, F_R0,
- F_U0, F_THR, F_Y_TRIM, F_UEFF_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_STEP_PEAK, F_S_THR,
- F_SCAL) = range(len(FIELDS))
+ F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
+ F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_STEP_PEAK,
+ F_Y_TRIM, F_UEFF_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL) = range(len(FIELDS))
+#: The schedulable block: these fields, contiguous in a run's float array.
+SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "step_peak")
+#: The air-data sensors, in the order of the ``inp`` field and of the air-data fields.
+AIR_DATA = ("altitude", "kcas", "mach")
+AIR_UNITS = ("ft", "kt", "-")
 
 # "misc": run parameters and accumulators
 (M_FSTART, M_RUNSUM, M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_S_CODE, M_S_J, M_S_ONSET,
- M_S_MAG, M_ONSET, M_H0) = range(11)
-N_MISC = 11
+ M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED) = range(13)
+N_MISC = 13
 # "scal": design and run scalars
 (S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT) = range(7)
 N_SCAL = 7
@@ -96,20 +106,29 @@ N_SCAL = 7
 # ip header: dimensions, switches, then the offsets of FIELDS (len + 1), then integer fields
 (I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N, I_IDEAL, I_RATE, I_FILTER,
  I_PERSIST, I_RULE, I_WINDOW, I_ISO_PERSIST, I_SETTLE, I_ENABLED, I_USE_SMON, I_RESTART,
- I_BANK, I_ALT, I_NOISY, I_HAS_REF, I_HAS_EXC, I_CI, I_CR) = range(28)
-N_HEAD = 28
+ I_BANK, I_ALT, I_NOISY, I_HAS_REF, I_HAS_EXC, I_CI, I_CR, I_SCHED_EVERY, I_NA, I_NV,
+ I_AIR_NOISY, I_AIR_MON) = range(33)
+N_HEAD = 33
 O_F = N_HEAD  # offset table of FIELDS
-INT_FIELDS = ("ch_of", "tracked", "blocks")
+INT_FIELDS = ("ch_of", "tracked", "blocks", "rec")
 O_INT = O_F + len(FIELDS) + 1  # offset table of INT_FIELDS
 N_FAULTY_INPUT = 1  # the fault-noise column of an input row
+#: the blocks of a record row, in order (their first columns are the int field "rec")
+RECORD = ("y_true", "y_used", "y_primary", "y_redundant", "u_cmd", "u_known", "norms",
+          "reference", "segments", "u_eff", "air", "air_used", "bank_abs_rad", "track",
+          "fired_bits", "detected", "label", "gains", "switched")
+(R_Y_TRUE, R_Y_USED, R_Y_PRIMARY, R_Y_REDUNDANT, R_U_CMD, R_U_KNOWN, R_NORMS, R_REFERENCE,
+ R_SEGMENTS, R_U_EFF, R_AIR, R_AIR_USED, R_BANK, R_TRACK, R_FIRED_BITS, R_DETECTED, R_LABEL,
+ R_GAINS, R_SWITCHED) = range(len(RECORD))
 
 
 def record_columns(p: int, m: int, n_res: int, S: int, q: int) -> dict[str, int]:
-    """The record row's columns in order, with their widths."""
-    return {"y_true": p, "y_used": p, "y_primary": p, "y_redundant": p, "u_cmd": m,
-            "u_known": m, "norms": n_res, "reference": q, "segments": S, "u_eff": m,
-            "air": 3, "bank_abs_rad": 1, "track": 1, "fired_bits": 1, "detected": 1,
-            "label": 1, "gains": S, "switched": p}
+    """The record row's blocks (:data:`RECORD`) in order, with their widths."""
+    w = {"y_true": p, "y_used": p, "y_primary": p, "y_redundant": p, "u_cmd": m,
+         "u_known": m, "norms": n_res, "reference": q, "segments": S, "u_eff": m, "air": 3,
+         "air_used": 3, "bank_abs_rad": 1, "track": 1, "fired_bits": 1, "detected": 1,
+         "label": 1, "gains": S, "switched": p}
+    return {name: w[name] for name in RECORD}
 
 
 @dataclass(frozen=True)
@@ -137,7 +156,14 @@ class RunLimits:
 
 @dataclass(frozen=True)
 class StepSpec:
-    """What :func:`pack` needs besides the design: the run's length, inputs and limits."""
+    """What :func:`pack` needs besides the design: the run's length, inputs and limits.
+
+    ``air_noise_std`` (3,): the air-data sensors' noise [ft, kt, -] (None: noise-free);
+    ``air_monitor_threshold`` (3,): the smoothed primary-redundant disagreement above which an
+    air-data sensor is declared faulty and its redundant twin used (None: no monitor);
+    ``schedule_every`` > 0: a scheduled run, its constants re-interpolated every that many
+    samples on the grid of ``schedule_axes`` (altitudes [ft], airspeeds [kt]).
+    """
 
     n_steps: int
     y_trim: np.ndarray
@@ -147,6 +173,42 @@ class StepSpec:
     has_reference: bool = False
     has_excitation: bool = False
     has_air_data: bool = False
+    air_noise_std: np.ndarray | None = None
+    air_monitor_threshold: np.ndarray | None = None
+    schedule_every: int = 0
+    schedule_axes: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
+
+
+@dataclass(frozen=True)
+class ScheduleData:
+    """A scheduled design as the step takes it (built by :mod:`ftfc.experiment.schedule`).
+
+    Attributes
+    ----------
+    grid : ndarray (n_nodes, L)
+        Each node's schedulable constants (:func:`schedulable_block`); node ``i * nv + j`` is
+        altitude ``i``, airspeed ``j``.
+    axes : ndarray (na + nv,)
+        The grid's altitudes [ft] then airspeeds [kt], increasing.
+    na, nv : int
+    every : int
+        Samples between two interpolations.
+    plant_grid : ndarray (n_nodes, n * n + n * m) or None
+        For a linear run: each node's discretised plant (Ad then Bd, row-major), interpolated
+        on the true air data the same way (the linear twin flies the scheduled models).
+    """
+
+    grid: np.ndarray
+    axes: np.ndarray
+    na: int
+    nv: int
+    every: int
+    plant_grid: np.ndarray | None = None
+
+
+#: No schedule: the arguments a point design's step takes in their place.
+NO_GRID = np.zeros((0, 0))
+NO_AXES = np.zeros(0)
 
 
 def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -169,9 +231,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     if np.asarray(spec.y_trim).size != p or np.asarray(spec.ueff_trim).size != m:
         raise ValueError("y_trim needs one value per output, ueff_trim one per input")
     act = ActuatorModel.from_layout(layout, design.dt)
-    W, blocks = pack_blocks(obs)
+    _, blocks = pack_blocks(obs)
     R0 = restart_matrix(design.model.C, design.sensor_bank.observers + design.actuator_bank.observers)
-    thr = ev.vector(sig.residuals)
     s_thr = acc.sensor_monitor_threshold
     dt = design.dt
     scal = np.zeros(N_SCAL)
@@ -185,6 +246,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     misc = np.zeros(N_MISC)
     misc[[M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT]] = -1.0
     misc[M_ONSET] = misc[M_S_ONSET] = spec.n_steps
+    misc[M_AIR_SWITCH_STEP] = misc[M_AIR_SWITCHED] = -1.0
     work = work_size(blocks)
     values = {
         "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S)]), "cmd": m,
@@ -192,15 +254,15 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "fired": no, "norms": no, "peak_before": no, "peak_after": no, "y_true": p, "y_p": p,
         "y_r": p, "y_u": p, "u": m, "u_known": m, "seg": S, "held": 2, "cos": nf,
         "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
-        "gains": layout.default_gains(), "switched": p, "misc": misc,
-        "W": W, "K": c.K, "G": c.reference_gain if q else np.zeros(0),
-        "R0": R0 if R0 is not None else np.zeros(0),
-        "u0": np.broadcast_to(np.asarray(c.u0, dtype=float), (m,)), "thr": thr,
+        "gains": layout.default_gains(), "switched": p, "air_true": 3, "air_p": 3, "air_r": 3,
+        "air_u": 3, "air_mism": 3, "air_switched": 3, "misc": misc,
+        **schedulable_values(design),
         "y_trim": spec.y_trim, "ueff_trim": spec.ueff_trim,
         "act_coef": np.concatenate([act.ca, act.cb, act.has_lag, act.max_step, act.limit]),
         "sens": sig.sensitive.astype(float), "own": sig.own_bank.astype(float),
-        "step_peak": sig.step_peak,
         "s_thr": np.zeros(p) if s_thr is None else np.asarray(s_thr, dtype=float),
+        "air_thr": (np.zeros(3) if spec.air_monitor_threshold is None
+                    else np.asarray(spec.air_monitor_threshold, dtype=float)),
         "scal": scal,
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
@@ -208,8 +270,10 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     off = np.cumsum([0] + [a.size for a in arrays])
     buf = np.concatenate(arrays)
     tracked = [design.model.index("output", n) for n in c.reference_names]
+    widths = list(record_columns(p, m, no, S, q).values())
+    rec_off = np.cumsum([0] + widths[:-1])
     ints = [np.asarray(layout.channel_of, dtype=np.int64), np.asarray(tracked, dtype=np.int64),
-            blocks.ravel()]
+            blocks.ravel(), rec_off.astype(np.int64)]
     head = np.zeros(N_HEAD, dtype=np.int64)
     head[[I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N]] = (
         p, m, no, nz, nr, S, q, nf, n_sens, spec.n_steps)
@@ -227,11 +291,36 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     head[I_ALT] = int(spec.has_air_data)
     head[I_NOISY], head[I_HAS_REF], head[I_HAS_EXC] = (
         int(spec.noisy), int(spec.has_reference), int(spec.has_excitation))
-    head[I_CI] = 2 * p + q + m + N_FAULTY_INPUT
-    head[I_CR] = sum(record_columns(p, m, no, S, q).values())
+    head[I_CI] = 2 * p + 6 + q + m + N_FAULTY_INPUT
+    head[I_CR] = sum(widths)
+    head[I_SCHED_EVERY] = int(spec.schedule_every)
+    head[I_NA], head[I_NV] = len(spec.schedule_axes[0]), len(spec.schedule_axes[1])
+    head[I_AIR_NOISY] = int(spec.air_noise_std is not None and bool(np.any(spec.air_noise_std)))
+    head[I_AIR_MON] = int(spec.air_monitor_threshold is not None)
     int_off = np.cumsum([O_INT + len(INT_FIELDS) + 1] + [a.size for a in ints])
     ip = np.concatenate([head, off, int_off, *ints]).astype(np.int64)
     return buf, ip
+
+
+def schedulable_values(design: ClosedLoopDesign) -> dict[str, np.ndarray]:
+    """A design's schedulable constants (:data:`SCHEDULED`), as :func:`pack` stores them."""
+    c = design.controller
+    q = len(c.reference_names)
+    m = design.observers.Bu.shape[1]
+    W, _ = pack_blocks(design.observers)
+    R0 = restart_matrix(design.model.C, design.sensor_bank.observers + design.actuator_bank.observers)
+    return {"W": W, "K": np.asarray(c.K, dtype=float),
+            "G": c.reference_gain if q else np.zeros(0),
+            "R0": R0 if R0 is not None else np.zeros(0),
+            "u0": np.broadcast_to(np.asarray(c.u0, dtype=float), (m,)),
+            "thr": design.evaluation.vector(design.signature.residuals),
+            "step_peak": design.signature.step_peak}
+
+
+def schedulable_block(design: ClosedLoopDesign) -> np.ndarray:
+    """The schedulable constants of a design as one flat row (a row of a schedule's grid)."""
+    v = schedulable_values(design)
+    return np.concatenate([np.ravel(np.asarray(v[f], dtype=float)) for f in SCHEDULED])
 
 
 def field(buf: np.ndarray, ip: np.ndarray, name: str) -> np.ndarray:
@@ -261,20 +350,25 @@ def fv(b, ip, f):
 
 
 @jit(inline="always")
+def _rc(ip, block):
+    """First column of record block ``block`` (an ``R_*`` index)."""
+    return ip[ip[O_INT + 3] + block]
+
+
+@jit(inline="always")
 def finish(k, b, ip, rec, rprev):
     """Finish sample ``k - 1`` with what the plant reached (in the ``inp`` field): its record
     row ``rec[rprev]`` gets the measured segment positions and effective deflections, the
     actuator position monitor compares them with the healthy replica, and the divergence
     limits are checked. Returns ``CODE_OK`` or why the run stops."""
-    p, m, no, S, q = ip[I_P], ip[I_M], ip[I_NO], ip[I_S], ip[I_Q]
+    p, m, S = ip[I_P], ip[I_M], ip[I_S]
     o = O_F
     inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
     mism, expected = ip[o + F_MISM], ip[o + F_ACT] + 3 * S
     y_trim, ueff_trim = ip[o + F_Y_TRIM], ip[o + F_UEFF_TRIM]
     c_ueff = inp + 1 + p + 3
     c_seg = c_ueff + m
-    r_seg = 4 * p + 2 * m + no + q
-    r_eff = r_seg + S
+    r_seg, r_eff = _rc(ip, R_SEGMENTS), _rc(ip, R_U_EFF)
     a = b[scal + S_M_ALPHA]
     for i in range(S):
         x = b[c_seg + i]
@@ -299,34 +393,60 @@ def finish(k, b, ip, rec, rprev):
 
 
 @jit(inline="always")
-def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk):
+def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes):
     """Sample ``k`` of one run from the plant's reads in the ``inp`` field (see the module
-    docstring): ``noise[kn]`` (2p,) this sample's scaled sensor noise, ``shared[ks]`` (q + m,)
+    docstring): ``noise[kn]`` (2p + 6,) this sample's scaled noise of the primary and redundant
+    sensors, then of the primary and redundant air-data sensors, ``shared[ks]`` (q + m, ...)
     its reference and excitation, ``fault_noise`` the standard-normal draw of a noise fault,
-    ``rec[rk]`` its record row. The channel commands are left in the ``cmd`` field."""
+    ``rec[rk]`` its record row; ``grid`` and ``axes``: a scheduled run's grid
+    (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
+    :data:`CODE_DECIDE` when the supervisor must run (then :func:`decide` finishes the sample),
+    else concludes it and returns :data:`CODE_OK`."""
     p, m, no, S, q = ip[I_P], ip[I_M], ip[I_NO], ip[I_S], ip[I_Q]
     o = O_F
     inp, scal, misc, sv = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC], ip[o + F_SV]
     y_true, y_p, y_r, y_u = ip[o + F_Y_TRUE], ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U]
     dt = b[scal + S_DT]
-    r_yu, r_yp, r_yr, r_u = p, 2 * p, 3 * p, 4 * p
-    r_uk = r_u + m
-    r_norm = r_uk + m
-    r_ref = r_norm + no
-    r_air = r_ref + q + S + m
-    r_bank = r_air + 3
     ch_of = ip[O_INT]
+    onset = int(b[misc + M_ONSET])
+    s_code, s_j = int(b[misc + M_S_CODE]), int(b[misc + M_S_J])
+    s_onset, s_mag = int(b[misc + M_S_ONSET]), b[misc + M_S_MAG]
+    a = b[scal + S_M_ALPHA]
+    # ---- air-data sensors (altitude, KCAS, Mach: a primary and a redundant each; a fault of
+    # air-data sensor i is sensor fault p + i), their pair monitor, the readings in use
+    air_t, air_p, air_r, air_u = ip[o + F_AIR_TRUE], ip[o + F_AIR_P], ip[o + F_AIR_R], ip[o + F_AIR_U]
+    air_mism, air_sw, air_thr = ip[o + F_AIR_MISM], ip[o + F_AIR_SWITCHED], ip[o + F_AIR_THR]
+    for i in range(3):
+        b[air_t + i] = b[inp + 1 + p + i]
+    measure(k, b, air_t, air_p, air_r, ip[o + F_HELD] + 1, 3, noise, kn, 2 * p,
+            ip[I_AIR_NOISY] != 0, s_code if s_j >= p else 0, s_j - p, s_onset, s_mag,
+            fault_noise, dt)
+    r_air_u = _rc(ip, R_AIR_USED)
+    for i in range(3):
+        ap, ar = b[air_p + i], b[air_r + i]
+        b[air_mism + i] += a * (abs(ap - ar) - b[air_mism + i])
+        if (ip[I_AIR_MON] != 0 and b[air_sw + i] == 0.0 and b[air_mism + i] > b[air_thr + i]
+                and b[misc + M_AIR_SWITCH_STEP] < 0.0):
+            b[air_sw + i] = 1.0  # the pair disagrees: the redundant air-data sensor from now
+            b[misc + M_AIR_SWITCH_STEP] = k
+            b[misc + M_AIR_SWITCHED] = i
+        b[air_u + i] = ar if b[air_sw + i] != 0.0 else ap
+        rec[rk, r_air_u + i] = b[air_u + i]
+    # ---- a scheduled design: its constants interpolated on the air data in use
+    every = ip[I_SCHED_EVERY]
+    if every > 0 and k % every == 0:
+        o_w = ip[o + F_W]
+        blend(b, o_w, ip[o + F_STEP_PEAK + 1] - o_w, grid, axes, ip[I_NA], ip[I_NV],
+              b[air_u], b[air_u + 1])
     # ---- sensors, sensor-pair comparison, selection
     y_trim, smism, switched = ip[o + F_Y_TRIM], ip[o + F_SMISM], ip[o + F_SWITCHED]
+    r_yu, r_yp, r_yr = _rc(ip, R_Y_USED), _rc(ip, R_Y_PRIMARY), _rc(ip, R_Y_REDUNDANT)
     for i in range(p):
         y = b[inp + 1 + i] - b[y_trim + i]
         b[y_true + i] = y
         rec[rk, i] = y
-    onset = int(b[misc + M_ONSET])
-    measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, kn, ip[I_NOISY] != 0,
-            int(b[misc + M_S_CODE]), int(b[misc + M_S_J]), int(b[misc + M_S_ONSET]),
-            b[misc + M_S_MAG], fault_noise, dt)
-    a = b[scal + S_M_ALPHA]
+    measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, kn, 0, ip[I_NOISY] != 0,
+            s_code if s_j < p else 0, s_j, s_onset, s_mag, fault_noise, dt)
     for i in range(p):
         yp, yr = b[y_p + i], b[y_r + i]
         b[smism + i] += a * (abs(yp - yr) - b[smism + i])
@@ -338,6 +458,7 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk):
     # ---- controller: u = u0 - K y + G r (+ excitation)
     K, G, u, u0, cmd = ip[o + F_K], ip[o + F_G], ip[o + F_U], ip[o + F_U0], ip[o + F_CMD]
     has_ref = ip[I_HAS_REF] != 0
+    r_u, r_ref = _rc(ip, R_U_CMD), _rc(ip, R_REFERENCE)
     for i in range(m):
         acc = 0.0
         for j in range(p):
@@ -365,6 +486,7 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk):
         b[uk + i] = 0.0
     for i in range(S):
         b[uk + ip[ch_of + i]] += b[expected + i]
+    r_uk = _rc(ip, R_U_KNOWN)
     for i in range(m):
         rec[rk, r_uk + i] = b[uk + i]
     # ---- both banks: residual norms, observer update. At the first sample and after a
@@ -380,17 +502,18 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk):
     code = evaluate(b, norms, ip[o + F_THR], ip[o + F_COUNT], ip[o + F_FIRED], no,
                     ip[I_PERSIST])
     pk = ip[o + F_PEAK_AFTER] if k >= onset else ip[o + F_PEAK_BEFORE]
+    r_norm = _rc(ip, R_NORMS)
     for i in range(no):
         x = b[norms + i]
         rec[rk, r_norm + i] = x
         if x > b[pk + i]:
             b[pk + i] = x
-    rec[rk, r_bank + 2] = code
+    rec[rk, _rc(ip, R_FIRED_BITS)] = code
     # ---- the supervisor only when something fires or a decision is under way
     if (code != 0 or b[sv + SV_IDLE] == 0.0) and k >= b[sv + SV_QUIET_UNTIL]:
         return CODE_DECIDE
-    rec[rk, r_bank + 3] = 0.0
-    rec[rk, r_bank + 4] = -1.0
+    rec[rk, _rc(ip, R_DETECTED)] = 0.0
+    rec[rk, _rc(ip, R_LABEL)] = -1.0
     conclude(k, b, ip, shared, ks, rec, rk)
     return CODE_OK
 
@@ -399,13 +522,10 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk):
 def conclude(k, b, ip, shared, ks, rec, rk):
     """The end of sample ``k`` (after the supervisor, if it ran): the tracking error (of the
     tracked outputs, else of every output) and the rest of the record row."""
-    p, m, no, S, q = ip[I_P], ip[I_M], ip[I_NO], ip[I_S], ip[I_Q]
+    p, S, q = ip[I_P], ip[I_S], ip[I_Q]
     o = O_F
     inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
     y_true, gains, switched = ip[o + F_Y_TRUE], ip[o + F_GAINS], ip[o + F_SWITCHED]
-    r_air = 4 * p + 2 * m + no + q + S + m
-    r_bank = r_air + 3
-    r_gain = r_bank + 5
     tracked = ip[O_INT + 1]
     acc = 0.0
     if ip[I_HAS_REF] != 0:
@@ -416,26 +536,26 @@ def conclude(k, b, ip, shared, ks, rec, rk):
         for j in range(p):
             acc += b[y_true + j] * b[y_true + j]
     b[misc + M_RUNSUM] += acc * b[scal + S_DT]
+    r_air = _rc(ip, R_AIR)
     for i in range(3):
         rec[rk, r_air + i] = b[inp + 1 + p + i]
     bank = ip[I_BANK]
-    rec[rk, r_bank] = b[inp + 1 + bank] if bank >= 0 else 0.0
-    rec[rk, r_bank + 1] = b[misc + M_RUNSUM]
+    rec[rk, _rc(ip, R_BANK)] = b[inp + 1 + bank] if bank >= 0 else 0.0
+    rec[rk, _rc(ip, R_TRACK)] = b[misc + M_RUNSUM]
+    r_gain, r_sw = _rc(ip, R_GAINS), _rc(ip, R_SWITCHED)
     for i in range(S):
         rec[rk, r_gain + i] = b[gains + i]
     for i in range(p):
-        rec[rk, r_gain + S + i] = b[switched + i]
+        rec[rk, r_sw + i] = b[switched + i]
 
 
 @jit
 def decide(k, b, ip, shared, ks, rec, rk):
     """The supervisor at sample ``k`` (after :func:`sample` returned :data:`CODE_DECIDE`),
-    then :func:`conclude`. Its own compiled function, called by the drivers outside their
-    per-sample loops: inlined into a loop, its code slows every sample of it (measured: a
-    sample 0.41 -> 1.06 us with the supervisor's call merely present in the loop)."""
-    no = ip[I_NO]
+    then :func:`conclude`. Its own compiled function: it is called only on the samples where
+    something fires, and takes views of the run's fields."""
     sv, misc = fv(b, ip, F_SV), fv(b, ip, F_MISC)
-    code = int(rec[rk, 4 * ip[I_P] + 2 * ip[I_M] + no + ip[I_Q] + ip[I_S] + ip[I_M] + 3 + 2])
+    code = int(rec[rk, _rc(ip, R_FIRED_BITS)])
     iso = supervise(k, fv(b, ip, F_FIRED), code, fv(b, ip, F_NORMS), fv(b, ip, F_THR),
                     fv(b, ip, F_SENS), fv(b, ip, F_OWN), fv(b, ip, F_STEP_PEAK), ip[I_NSENS],
                     ip[ip[O_INT]:ip[O_INT + 1]], ip[I_RULE], ip[I_WINDOW], ip[I_ISO_PERSIST],
@@ -451,14 +571,13 @@ def decide(k, b, ip, shared, ks, rec, rk):
         if misc[M_ISO_AFTER] < 0.0 and iso >= 0:
             misc[M_ISO_AFTER] = k
             misc[M_ISO_AFTER_FAULT] = iso
-    r_bank = 4 * ip[I_P] + 2 * ip[I_M] + no + ip[I_Q] + ip[I_S] + ip[I_M] + 3
-    rec[rk, r_bank + 3] = sv[SV_DETECTED]
-    rec[rk, r_bank + 4] = sv[SV_LABEL]
+    rec[rk, _rc(ip, R_DETECTED)] = sv[SV_DETECTED]
+    rec[rk, _rc(ip, R_LABEL)] = sv[SV_LABEL]
     conclude(k, b, ip, shared, ks, rec, rk)
 
 
 @jit(inline="always")
-def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev):
+def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev, grid, axes):
     """One step of one run: :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row
     ``rprev``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rk``); returns a
     ``CODE_*``. After :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant
@@ -469,27 +588,29 @@ def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev):
             return code
     if k >= ip[I_N]:
         return CODE_OK
-    return sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk)
+    return sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes)
 
 
 @jit
-def advance(k, b, ip, inputs, record):
+def advance(k, b, ip, inputs, record, grid, axes):
     """:func:`step` for a driver in Python (the JSBSim loop): sample ``k`` of the run in ``b``,
-    with its per-sample ``inputs`` (n_steps, ci: the scaled noise of the 2p sensors, the
-    reference, the excitation, the fault noise) and ``record`` (n_steps + 1, cr; the last row
-    is scratch). After :data:`CODE_DECIDE` call :func:`decide_sample`."""
+    with its per-sample ``inputs`` (n_steps, ci: the scaled noise of the 2p sensors and of the
+    6 air-data sensors, the reference, the excitation, the fault noise), ``record`` (n_steps +
+    1, cr; the last row is scratch) and a scheduled run's ``grid`` and ``axes``. After
+    :data:`CODE_DECIDE` call :func:`decide_sample`."""
     p, q, m, N = ip[I_P], ip[I_Q], ip[I_M], ip[I_N]
     kk = k if k < N else N - 1
-    c = 2 * p + q + m
-    return step(k, b, ip, inputs[:, :2 * p], kk, inputs[:, 2 * p:c], kk, inputs[kk, c], record,
-                k if k < N else N, k - 1 if k > 0 else N)
+    c = 2 * p + 6
+    return step(k, b, ip, inputs[:, :c], kk, inputs[:, c:c + q + m], kk, inputs[kk, c + q + m],
+                record, k if k < N else N, k - 1 if k > 0 else N, grid, axes)
 
 
 @jit
 def decide_sample(k, b, ip, inputs, record):
     """:func:`decide` for the run of :func:`advance` at sample ``k``."""
     p, q, m = ip[I_P], ip[I_Q], ip[I_M]
-    decide(k, b, ip, inputs[:, 2 * p:2 * p + q + m], k, record, k)
+    c = 2 * p + 6
+    decide(k, b, ip, inputs[:, c:c + q + m], k, record, k)
 
 
 def warm_up() -> None:
@@ -500,5 +621,5 @@ def warm_up() -> None:
 
     sig = (types.int64, types.float64[::1], types.int64[::1], types.float64[:, ::1],
            types.float64[:, ::1])
-    advance.compile(sig)
+    advance.compile(sig + (types.float64[:, ::1], types.float64[::1]))
     decide_sample.compile(sig)
