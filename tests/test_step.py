@@ -25,7 +25,8 @@ from ftfc.loop.outcome import FAULT_NOISE_SEED_OFFSET, RunSpec, draw_noise
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
-from ftfc.loop.step import (CODE_BANK, CODE_DECIDE, CODE_OK, F_SEG, I_CR, O_F, RunLimits, StepSpec, advance,
+from ftfc.loop.step import (CODE_BANK, CODE_DECIDE, CODE_OK, F_SEG, I_CR, NO_AXES, NO_GRID, O_F,
+                            RunLimits, StepSpec, advance,
                             decide_sample, field, pack, set_run)
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, ActuatorModel, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
@@ -59,11 +60,12 @@ def _python_driver(design, spec: RunSpec, n_steps: int, std, excitation):
         model.index("output", f.component), f.kind, f.magnitude)
     set_run(buf, ip, onset, s_fault)
     q = len(design.controller.reference_names)
-    inputs = np.zeros((n_steps, 2 * p + q + m + 1))
+    c = 2 * p + 6  # sensor noise, air-data sensor noise, then reference and excitation
+    inputs = np.zeros((n_steps, c + q + m + 1))
     if noisy:
         inputs[:, :2 * p] = draw_noise([spec.seed], n_steps, 2 * p)[:, 0, :] * np.concatenate([std, std])
     if excitation is not None:
-        inputs[:, 2 * p + q:2 * p + q + m] = excitation
+        inputs[:, c + q:c + q + m] = excitation
     if s_fault is not None and f.kind == "noise":
         inputs[:, -1] = draw_noise([spec.seed + FAULT_NOISE_SEED_OFFSET], n_steps, 1)[:, 0, 0]
     record = np.zeros((n_steps + 1, int(ip[I_CR])))
@@ -86,7 +88,7 @@ def _python_driver(design, spec: RunSpec, n_steps: int, std, excitation):
         for i in range(S):  # in segment order, as the batch driver adds them
             inp[1 + p + 3 + ch[i]] += out[i]
         inp[1 + p + 3 + m:] = out
-        code = advance(k, buf, ip, inputs, record)
+        code = advance(k, buf, ip, inputs, record, NO_GRID, NO_AXES)
         if code == CODE_DECIDE:
             decide_sample(k, buf, ip, inputs, record)
         elif code != CODE_OK or k == n_steps:

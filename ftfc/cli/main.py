@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     import importlib.util
 
     modules = [importlib.import_module(f"ftfc.cli.{name}")
-               for name in ("campaign", "report", "bench")
+               for name in ("campaign", "report", "bench", "schedule")
                if importlib.util.find_spec(f"ftfc.cli.{name}") is not None]
     for module in modules:
         for name in sorted(dir(module)):

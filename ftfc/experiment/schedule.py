@@ -150,3 +150,97 @@ def build_schedule(scenario: Scenario, *, with_plants: bool = False) -> Schedule
     data = ScheduleData(grid, np.array(alts + kcas, dtype=float), len(alts), len(kcas), every,
                         plant_grid)
     return Schedule(alts, kcas, tuple(designs), data, designs[i * len(kcas) + j][0])
+
+
+def blended_constants(sch: Schedule, altitude_ft: float, kcas: float) -> dict[str, np.ndarray]:
+    """The schedulable constants the step uses at ``(altitude_ft, kcas)``, by field
+    (:data:`ftfc.loop.step.SCHEDULED`), from the compiled interpolation itself."""
+    from ftfc.ftc.schedule import blend
+    from ftfc.loop.step import SCHEDULED, schedulable_values
+
+    row = np.zeros(sch.data.grid.shape[1])
+    blend(row, 0, row.size, sch.data.grid, sch.data.axes, sch.data.na, sch.data.nv,
+          float(altitude_ft), float(kcas))
+    sizes = {f: np.size(v) for f, v in schedulable_values(sch.base).items()}
+    out, c = {}, 0
+    for f in SCHEDULED:
+        out[f] = row[c:c + sizes[f]]
+        c += sizes[f]
+    return out
+
+
+def frozen_points(sch: Schedule, between: int = 1) -> list[tuple[float, float]]:
+    """The grid's nodes and conditions between them: ``between`` points inside each interval of
+    each axis, and their combinations."""
+    def inner(ax):
+        pts = list(ax)
+        for a, b in zip(ax, ax[1:]):
+            pts += [a + (b - a) * (i + 1) / (between + 1) for i in range(between)]
+        return sorted(pts)
+
+    return [(h, v) for h in inner(sch.altitudes_ft) for v in inner(sch.kcas)]
+
+
+def check_interpolation(scenario: Scenario, between: int = 1, duration_s: float = 30.0) -> dict:
+    """What interpolating between grid nodes can break, at frozen conditions between them.
+
+    At every point of :func:`frozen_points` the aircraft is trimmed and linearised there, and
+    with the constants the step interpolates there:
+
+    * the interpolated observers' frozen-point spectral radius (each bank observer's discrete
+      ``Ad`` block: < 1 is stable);
+    * the closed loop's frozen-point spectral radius ``eig(Ad - Bd K C)`` of the aircraft there
+      with the interpolated controller;
+    * the fault-free residual floor: the linear aircraft of that point, noise-free, flying the
+      scenario's manoeuvre (its references; ``duration_s`` of it) with the interpolated banks:
+      the largest residual norm over its interpolated threshold. An exact UIO design leaves
+      only the discretisation's floor; the interpolated ``T`` and ``H`` satisfy the UIO
+      conditions (eq. 15-19) only approximately, which shows here.
+
+    The nodes themselves are evaluated too (their floor is the exact design's, for
+    comparison). Returns the worst case between nodes, where it is, the worst at the nodes,
+    and every point's values.
+    """
+    from ftfc.core.atmosphere import mach_from_kcas
+    from ftfc.experiment.build import build_model, run_limits
+    from ftfc.experiment.scenarios import reference_profile
+    from ftfc.fdi.residuals import pack_blocks, unpack_blocks
+    from ftfc.loop.batch import simulate_linear
+    from ftfc.loop.outcome import RunSpec
+
+    sch = build_schedule(scenario)
+    base = sch.base
+    p, m = base.model.n_outputs, base.model.n_inputs
+    _, blocks = pack_blocks(base.observers)
+    short = scenario.with_overrides({"simulation.duration_s": float(duration_s), "faults": [],
+                                     "manoeuvre": []})
+    N = short.n_steps
+    ref = reference_profile(short)
+    rows = []
+    for h, v in frozen_points(sch, between):
+        c = blended_constants(sch, h, v)
+        obs = unpack_blocks(c["W"], blocks, p, m)
+        rho_obs = max(float(np.max(np.abs(np.linalg.eigvals(o["Ad"])))) for o in obs)
+        model = build_model(node_scenario(scenario, h, v))
+        Ad, Bd = zoh(model.A, model.B, base.dt)
+        K = c["K"].reshape(m, p)
+        rho_cl = float(np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K @ model.C))))
+        data = ScheduleData(sch.data.grid, sch.data.axes, sch.data.na, sch.data.nv, 1)
+        air = np.tile([h, v, float(mach_from_kcas(h, v))], (N, 1))
+        b = simulate_linear(base, [RunSpec(0, None)], N, plant=model, reference=ref,
+                            record="none", limits=run_limits(short, model), air_data=air,
+                            schedule=data)
+        floor = float(np.max(b.peak_before[0] / c["thr"]))
+        node = h in sch.altitudes_ft and v in sch.kcas
+        rows.append({"altitude_ft": h, "kcas": v, "node": node, "observer_spectral_radius": rho_obs,
+                     "closed_loop_spectral_radius": rho_cl, "residual_floor_over_threshold": floor})
+    keys = ("observer_spectral_radius", "closed_loop_spectral_radius",
+            "residual_floor_over_threshold")
+    between_rows = [r for r in rows if not r["node"]] or rows
+    worst = {k: max(r[k] for r in between_rows) for k in keys}
+    at = {k: next((r["altitude_ft"], r["kcas"]) for r in between_rows if r[k] == worst[k])
+          for k in worst}
+    at_nodes = {k: max(r[k] for r in rows if r["node"]) for k in keys}
+    return {"grid": {"altitudes_ft": list(sch.altitudes_ft), "kcas": list(sch.kcas)},
+            "points": rows, "worst_between_nodes": worst, "worst_at": at,
+            "worst_at_nodes": at_nodes}

@@ -19,7 +19,8 @@ import numpy as np
 from ftfc.core.jit import jit
 from ftfc.fdi.banks import StackedObservers
 
-__all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "work_size", "restart_matrix", "bank_step"]
+__all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size", "restart_matrix",
+           "bank_step"]
 
 #: Columns of the block table: state offset, states, residual offset, residuals, W offset.
 BLOCK_COLUMNS = ("z_offset", "n_states", "r_offset", "n_residuals", "w_offset")
@@ -142,3 +143,21 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
         b[o_norms + o] = np.sqrt(s2)
         for i in range(n_o):
             b[z + i] = b[o_work + nr_o + i]
+
+
+def unpack_blocks(W: np.ndarray, blocks: np.ndarray, p: int, m: int) -> list[dict[str, np.ndarray]]:
+    """The observers' matrices from packed tiles (the inverse of :func:`pack_blocks`): per
+    observer ``My``, ``Cz`` (its own states), ``By``, ``Ad``, ``Bu``."""
+    out = []
+    for z0, n_o, r0, nr_o, w0 in np.asarray(blocks).reshape(-1, 5):
+        n_rows, nc = nr_o + n_o, p + n_o + m
+        rows = -(-n_rows // TILE) * TILE
+        full = np.zeros((rows, nc))
+        for t in range(rows // TILE):
+            tile = W[w0 + t * TILE * nc:w0 + (t + 1) * TILE * nc].reshape(nc, TILE).T
+            full[t * TILE:(t + 1) * TILE] = tile
+        full = full[:n_rows]
+        out.append({"My": full[:nr_o, :p], "Cz": -full[:nr_o, p:p + n_o],
+                    "By": full[nr_o:, :p], "Ad": full[nr_o:, p:p + n_o],
+                    "Bu": full[nr_o:, p + n_o:]})
+    return out

@@ -34,30 +34,24 @@ from ftfc.plant.linear import plant_outputs, plant_update
 __all__ = ["simulate_linear", "run_batch"]
 
 
-# run states between the calls of the batch functions
-RUNNING, NEEDS_DECISION, DECIDED, DONE = 0, 1, 2, 3
-
-
 @jit(parallel=True)
-def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec,
-              x_rec, light_cols, light, codes, grid, axes, plant_grid):
-    """Advance every run that is not done until its next decision, its end or its divergence,
-    in parallel over runs.
+def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec, x_rec,
+              light_cols, light, codes, last, grid, axes, plant_grid):
+    """Fly every run of ``bufs`` (R, L) to its end or its divergence, in parallel over runs.
 
     ``pbs`` (R, 2n + 4S + 1): each run's plant state (x, x next, its actuators, a stuck
-    output held); ``ks``: each run's current sample; ``status``: :data:`RUNNING` (compute
-    sample ``ks``), :data:`DECIDED` (sample ``ks`` was decided: step the plant, go on); set
-    here to :data:`NEEDS_DECISION` or :data:`DONE` (``codes``: why, 0 = flew to the end).
-    ``noise`` (R, N or 1, 2p + 6): scaled sensor and air-data sensor noise; ``shared`` (N or 1,
-    q + m + 3): reference, excitation and the true air data of the linear plant (a profile of
-    altitude [ft], KCAS [kt], Mach); ``fault_noise`` (R, N or 1); ``act_fault`` (R, 5): the plant actuator fault of
-    each run (code, segment, magnitude, hard-over stop, onset); the plant's actuators have the
-    design's actuator model (the replica's coefficients). ``rec`` (R, N + 1, cr) when
-    recording, else (R, 2, cr) scratch; ``x_rec`` (R, N, n) or (R, 0, n); ``light`` (R, N,
-    len(light_cols)) or (R, 0, ...): the record columns ``light_cols`` of every sample (kept
-    when the whole record is not). ``grid``, ``axes``: a scheduled design
-    (:class:`ftfc.loop.step.ScheduleData`); ``plant_grid`` (n_nodes, n n + n m) or (0, 0):
-    the scheduled plant, interpolated on the true air data every ``I_SCHED_EVERY`` samples.
+    output held). ``noise`` (R, N or 1, 2p + 6): scaled sensor and air-data sensor noise;
+    ``shared`` (N or 1, q + m + 3): reference, excitation and the true air data of the linear
+    plant (a profile of altitude [ft], KCAS [kt], Mach); ``fault_noise`` (R, N or 1);
+    ``act_fault`` (R, 5): the plant actuator fault of each run (code, segment, magnitude,
+    hard-over stop, onset); the plant's actuators have the design's actuator model (the
+    replica's coefficients). ``rec`` (R, N + 1, cr) when recording, else (R, 2, cr) scratch;
+    ``x_rec`` (R, N, n) or (R, 0, n); ``light`` (R, N, len(light_cols)) or (R, 0, ...): the
+    record columns ``light_cols`` of every sample (kept when the whole record is not).
+    ``grid``, ``axes``: a scheduled design (:class:`ftfc.loop.step.ScheduleData`);
+    ``plant_grid`` (n_nodes, n n + n m) or (0, 0): the scheduled plant, interpolated on the
+    true air data every ``I_SCHED_EVERY`` samples. Out: ``codes`` (why each run stopped,
+    0 = flew to the end) and ``last`` (its last step).
     """
     R = bufs.shape[0]
     N, p, m, S = ip[I_N], ip[I_P], ip[I_M], ip[I_S]
@@ -72,57 +66,48 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
     ideal, rate_limited = ip[I_IDEAL] != 0, ip[I_RATE] != 0
     o_act, o_held = 2 * n, 2 * n + 4 * S
     seg_out = o_act + 3 * S
+    scheduled_plant = plant_grid.shape[0] > 0
+    every = ip[I_SCHED_EVERY]
     for r in numba.prange(R):
-        if status[r] == DONE:
-            continue
         b, pb, rr, nr_, fn = bufs[r], pbs[r], rec[r], noise[r], fault_noise[r]
-        scheduled_plant = plant_grid.shape[0] > 0
         Ak, Bk = Ad.copy(), Bd.copy()  # this run's plant (rewritten when scheduled)
-        every = ip[I_SCHED_EVERY]
         a_code, a_seg = int(act_fault[r, 0]), int(act_fault[r, 1])
         a_mag, a_hard, a_onset = act_fault[r, 2], act_fault[r, 3], int(act_fault[r, 4])
-        k = ks[r]
-        decided = status[r] == DECIDED
+        k = 0
         while True:
-            if decided:
-                decided = False
-                rk = k if recording else k & 1
+            plant_outputs(C, pb, 0, b, inp + 1)  # deviations: the linear plant's trim is zero
+            for i in range(m):
+                b[c_ueff + i] = 0.0
+            for i in range(S):
+                b[c_seg + i] = pb[seg_out + i]
+                b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
+            ks_ = k if shared.shape[0] > 1 else 0
+            for i in range(3):  # the linear plant's true air data: its profile
+                b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
+            if scheduled_plant and every > 0 and k % every == 0:
+                n00, n01, n10, n11, w00, w01, w10, w11 = weights(
+                    axes, ip[I_NA], ip[I_NV], b[inp + 1 + p], b[inp + 2 + p])
+                for i in range(n):
+                    for j in range(n):
+                        c = i * n + j
+                        Ak[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
+                            w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
+                    for j in range(m):
+                        c = n * n + i * m + j
+                        Bk[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
+                            w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
+            if recording:
+                rk, rprev = k, (k - 1 if k > 0 else N)
             else:
-                plant_outputs(C, pb, 0, b, inp + 1)  # deviations: the linear plant's trim is zero
-                for i in range(m):
-                    b[c_ueff + i] = 0.0
-                for i in range(S):
-                    b[c_seg + i] = pb[seg_out + i]
-                    b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
-                ks_ = k if shared.shape[0] > 1 else 0
-                for i in range(3):  # the linear plant's true air data: its profile
-                    b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
-                if scheduled_plant and every > 0 and k % every == 0:
-                    n00, n01, n10, n11, w00, w01, w10, w11 = weights(
-                        axes, ip[I_NA], ip[I_NV], b[inp + 1 + p], b[inp + 2 + p])
-                    for i in range(n):
-                        for j in range(n):
-                            c = i * n + j
-                            Ak[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
-                                w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
-                        for j in range(m):
-                            c = n * n + i * m + j
-                            Bk[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
-                                w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
-                if recording:
-                    rk, rprev = k, (k - 1 if k > 0 else N)
-                else:
-                    rk, rprev = k & 1, (k - 1) & 1
-                kn = k if nr_.shape[0] > 1 else 0
-                kf = k if fn.shape[0] > 1 else 0
-                code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes)
-                if code == CODE_DECIDE:
-                    decide(k, b, ip, shared, ks_, rr, rk)
-                    code = CODE_OK
-                if code != CODE_OK or k >= N:
-                    status[r] = DONE
-                    codes[r] = code
-                    break
+                rk, rprev = k & 1, (k - 1) & 1
+            kn = k if nr_.shape[0] > 1 else 0
+            kf = k if fn.shape[0] > 1 else 0
+            code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes)
+            if code == CODE_DECIDE:  # error_model numpy keeps this call cheap to have here
+                decide(k, b, ip, shared, ks_, rr, rk)
+                code = CODE_OK
+            if code != CODE_OK or k >= N:
+                break
             if x_rec.shape[1] > 0:
                 for j in range(n):
                     x_rec[r, k, j] = pb[j]
@@ -134,21 +119,8 @@ def run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, 
             actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
             plant_update(Ak, Bk, pb, 0, n, pb, seg_out, ip, ch_of, S)
             k += 1
-        ks[r] = k
-
-
-@jit(parallel=True)
-def decide_batch(bufs, ip, rows, ks, status, shared, rec):
-    """:func:`ftfc.loop.step.decide` for the runs ``rows`` at their samples ``ks``; their
-    status becomes :data:`DECIDED`."""
-    N = ip[I_N]
-    recording = rec.shape[1] == N + 1
-    for i in numba.prange(rows.size):
-        r = rows[i]
-        k = ks[r]
-        ks_ = k if shared.shape[0] > 1 else 0
-        decide(k, bufs[r], ip, shared, ks_, rec[r], k if recording else k & 1)
-        status[r] = DECIDED
+        codes[r] = code
+        last[r] = k
 
 
 def _actuator_fault_table(specs: Sequence[RunSpec], model: LinearModel, design: ClosedLoopDesign,
@@ -296,24 +268,16 @@ def simulate_linear(
     rec = np.zeros((R, N + 1 if full else 2, cr))
     x_rec = np.zeros((R, N if full else 0, n))
     light = np.zeros((R, N if record is False else 0, light_cols.size))
-    codes = np.zeros(R, dtype=np.int64)
+    codes, last = np.zeros(R, dtype=np.int64), np.zeros(R, dtype=np.int64)
     pbs = np.zeros((R, 2 * n + 4 * dims["S"] + 1))
     if x0 is not None:
         pbs[:, :n] = np.asarray(x0, dtype=float)
-    ks = np.zeros(R, dtype=np.int64)
-    status = np.full(R, RUNNING, dtype=np.int64)
     act_fault = _actuator_fault_table(specs, plant, design, dt, N)
     C = np.ascontiguousarray(plant.C, dtype=float)
     grid, axes = (NO_GRID, NO_AXES) if schedule is None else (schedule.grid, schedule.axes)
     plant_grid = NO_GRID if schedule is None or schedule.plant_grid is None else schedule.plant_grid
-    while True:
-        run_batch(bufs, ip, pbs, ks, status, Ad, Bd, C, noise, shared, fault_noise, act_fault,
-                  rec, x_rec, light_cols, light, codes, grid, axes, plant_grid)
-        rows = np.flatnonzero(status == NEEDS_DECISION)
-        if rows.size == 0:
-            break
-        decide_batch(bufs, ip, rows, ks, status, shared, rec)
-    last = ks
+    run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec, x_rec,
+              light_cols, light, codes, last, grid, axes, plant_grid)
     series, light_series = None, {}
     if full:
         series = series_from_record(rec[:, :N], x_rec, last, dims)

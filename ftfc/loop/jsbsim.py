@@ -218,7 +218,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     series = series_from_record(record[None, :N], None, np.array([last]), dims)
     track = series.pop("track")
     air = series.pop("air")[:, 0, :]
-    air_used = series.pop("air_used")[:, 0, :]
+    air_used = series["air_used"][:, 0, :]
     bank = series.pop("bank_abs_rad")[:, 0]
     batch = collect([buf], ip, dt, N, np.array([code]), np.array([last]), track, series)
     extra = {"altitude_ft": np.full(N, np.nan), "kcas": np.full(N, np.nan),

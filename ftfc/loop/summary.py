@@ -19,7 +19,7 @@ from ftfc.analysis.metrics import NO_COMPONENT, run_metrics
 from ftfc.core.faults import FaultSpec
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import BatchResult
-from ftfc.loop.step import DIVERGED_REASONS
+from ftfc.loop.step import AIR_DATA, AIR_UNITS, DIVERGED_REASONS
 
 __all__ = ["outcome_summary", "accommodation_summary", "fault_dict", "magnitude_unit", "timeseries_frame", "column_unit",
            "true_component"]
@@ -37,12 +37,25 @@ def magnitude_unit(fault: FaultSpec, design: ClosedLoopDesign) -> str:
     """The unit of a fault's magnitude (SI, radians): the faulty output's unit for a sensor
     bias or noise, per second for a drift, rad for an actuator bias, "fraction" (left) for a
     loss of effectiveness, "sign" for a hard-over, "-" where the magnitude is unused."""
+    if fault.target == "sensor" and fault.component in AIR_DATA:
+        u = AIR_UNITS[AIR_DATA.index(fault.component)]
+        return {"bias": u, "noise": u, "drift": f"{u}/s"}.get(fault.kind, "-")
     if fault.target == "sensor":
         u = design.model.output_units[design.model.index("output", fault.component)]
         return {"bias": u, "noise": u, "drift": f"{u}/s"}.get(fault.kind, "-")
     if fault.target == "actuator":
         return {"bias": "rad", "loe": "fraction", "hardover": "sign"}.get(fault.kind, "-")
     return "-"
+
+
+def _fault_name(component: str, sig) -> str | None:
+    """The signature-table row of an isolated component (``sensor:<air-data sensor>`` for an
+    air-data switch), None when nothing was isolated."""
+    if not component:
+        return None
+    if component in AIR_DATA:
+        return f"sensor:{component}"
+    return next(f for f in sig.faults if f.split(":", 1)[1] == component)
 
 
 def fault_dict(fault: FaultSpec | None, design: ClosedLoopDesign) -> dict | None:
@@ -116,14 +129,32 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
     iso_first = int(batch.isolated_fault[r])
     iso_after = int(batch.isolated_after_onset_fault[r])
     truth = true_component(fault)
+    # decisions of the banks' supervisor, and of the air-data pair monitor (a switch of an
+    # air-data sensor is a detection and an isolation of that sensor)
+    first_det = int(batch.first_detection_step[r])
+    det_after = int(batch.detected_after_onset_step[r])
+    iso_after_step = int(batch.isolated_after_onset_step[r])
+    iso_after_comp = comp(iso_after)
+    iso_first_step, iso_first_comp = int(batch.isolation_step[r]), comp(iso_first)
+    acc_first = int(batch.accommodation_step[r])
+    air_k = int(batch.air_switch_step[r]) if batch.air_switch_step.size else -1
+    air_name = AIR_DATA[int(batch.air_switched[r])] if air_k >= 0 else None
+    if air_k >= 0:
+        earlier = lambda a, b: b if a < 0 or (0 <= b < a) else a  # noqa: E731
+        first_det = earlier(first_det, air_k)
+        if iso_first_step < 0 or air_k < iso_first_step:
+            iso_first_step, iso_first_comp = air_k, air_name
+        if onset is not None and air_k >= onset:
+            det_after = earlier(det_after, air_k)
+            if iso_after_step < 0 or air_k < iso_after_step:
+                iso_after_step, iso_after_comp = air_k, air_name
+        acc_first = earlier(acc_first, air_k + 1)
     metrics = run_metrics(
-        dt, onset if fdi_fault else None, truth, int(batch.first_detection_step[r]),
-        int(batch.detected_after_onset_step[r]), int(batch.isolated_after_onset_step[r]),
-        comp(iso_after), comp(iso_first), int(batch.isolation_step[r]),
-        int(batch.accommodation_step[r]))
+        dt, onset if fdi_fault else None, truth, first_det, det_after, iso_after_step,
+        iso_after_comp, iso_first_comp, iso_first_step, acc_first)
     names = sig.residuals
     thr = design.evaluation.vector(names)
-    acc_step = int(batch.accommodation_step[r])
+    acc_step = acc_first
     seg_names = design.layout.segment_names()
     failed = int(batch.failed_segment[r])
     unacc = int(batch.unaccommodated_fault[r])
@@ -135,17 +166,14 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
         "fault": fault_dict(fault, design),
         "fault_onset_step": onset,
         "fault_onset_time_s": _t(onset, dt),
-        "first_detection_step": _s(int(batch.first_detection_step[r])),
-        "first_detection_time_s": _t(int(batch.first_detection_step[r]), dt),
-        "detected_step": _s(int(batch.detected_after_onset_step[r])) if f else None,
-        "detected_time_s": _t(int(batch.detected_after_onset_step[r]), dt) if f else None,
-        "isolated": (comp(iso_after) if f else comp(iso_first)) or None,
-        "isolated_fault": (sig.faults[iso_after] if f and iso_after >= 0 else
-                           (sig.faults[iso_first] if not f and iso_first >= 0 else None)),
-        "isolated_step": (_s(int(batch.isolated_after_onset_step[r])) if f
-                          else _s(int(batch.isolation_step[r]))),
-        "isolated_time_s": (_t(int(batch.isolated_after_onset_step[r]), dt) if f
-                            else _t(int(batch.isolation_step[r]), dt)),
+        "first_detection_step": _s(first_det),
+        "first_detection_time_s": _t(first_det, dt),
+        "detected_step": _s(det_after) if f else None,
+        "detected_time_s": _t(det_after, dt) if f else None,
+        "isolated": (iso_after_comp if f else iso_first_comp) or None,
+        "isolated_fault": _fault_name(iso_after_comp if f else iso_first_comp, sig),
+        "isolated_step": _s(iso_after_step) if f else _s(iso_first_step),
+        "isolated_time_s": _t(iso_after_step, dt) if f else _t(iso_first_step, dt),
         "isolation_correct": bool(metrics.isolation_correct),
         "accommodated_step": _s(acc_step),
         "accommodated_time_s": _t(acc_step, dt),
@@ -166,6 +194,9 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
                             f"t = {(int(batch.diverged_step[r]) - 1) * dt:.2f} s"
                             if batch.diverged[r] else None),
         "metrics": metrics.as_dict(),
+        "air_data_switch": (None if air_k < 0 else
+                            {"sensor": air_name, "step": air_k, "time_s": air_k * dt,
+                             "why": "its primary and redundant readings disagreed"}),
     }
     if fault is not None:
         q = summary["accommodation_quality"] = accommodation_summary(design, batch, r, twin_r,
@@ -233,4 +264,7 @@ def timeseries_frame(design: ClosedLoopDesign, series: dict[str, np.ndarray], r:
     cols["isolated"] = labels[series["label"][:, r].astype(int) + 1]
     for i, n in enumerate(model.output_names):
         cols[f"redundant_in_use_{n}"] = series["sensor_switched"][:, r, i]
+    if "air_used" in series:
+        for i, (n, u) in enumerate(zip(AIR_DATA, AIR_UNITS)):
+            cols[f"{n}_used" + ("" if u == "-" else f"_{u}")] = series["air_used"][:, r, i]
     return pd.DataFrame(cols)
