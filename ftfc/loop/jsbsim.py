@@ -14,6 +14,7 @@ allocation with the supervisor's gains after a reconfiguration, and steps JSBSim
 
 from __future__ import annotations
 
+import gc
 import math
 from dataclasses import dataclass
 
@@ -26,7 +27,8 @@ from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, B
                                collect, draw_noise, sensor_index, series_from_record)
 from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
                             CODE_STEP_FAILED, I_CR, NO_AXES, NO_GRID, RunLimits, ScheduleData,
-                            StepSpec, advance, decide_sample, field, pack, set_run)
+                            StepSpec, advance_packed, decide_packed, field, pack, packed_run,
+                            set_run)
 
 __all__ = ["JsbsimRun", "fly_jsbsim", "LATERAL_STATES", "LATERAL_INPUTS"]
 
@@ -97,6 +99,55 @@ def _inject(plant, fault: FaultSpec) -> None:
         plant.inject_actuator_fault(fault.component, fault.segment, fault.kind, fault.magnitude)
     else:
         plant.inject_actuator_fault(fault.component, fault.segment, fault.kind)
+
+
+def _reader(getters, out: np.ndarray, start: int):
+    """One function reading every getter into ``out[start:]``: the bound reads as the
+    arguments of one ``struct.pack_into`` (measured for the 13 reads of the B747 loop: the
+    assignment of a tuple to a numpy slice costs 0.42 us, the packing 0.20 us)."""
+    import struct
+
+    names = [f"g{i}" for i in range(len(getters))]
+    scope = dict(zip(names, getters))
+    scope.update(pack=struct.Struct(f"{len(getters)}d").pack_into,
+                 mv=memoryview(out).cast("B"), off=start * out.itemsize)
+    src = (f"def reads(pack=pack, mv=mv, off=off, {', '.join(n + '=' + n for n in names)}):\n"
+           f"    pack(mv, off, {', '.join(n + '()' for n in names)})\n")
+    exec(src, scope)  # noqa: S102 - built from our own names only
+    return scope["reads"]
+
+
+def _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud, cmd, injections,
+         step, div, inp, reads, advance=advance_packed, decide=decide_packed):
+    """The per-sample loop of :func:`fly_jsbsim`, every name a local. Returns the last code and
+    the sample it stopped at."""
+    k = 0
+    while True:
+        code = advance(k, big, ipx)
+        if code == CODE_DECIDE:
+            n_reconf = sv[SV_N_RECONF]
+            decide(k, big, ipx)
+            if sv[SV_N_RECONF] != n_reconf:  # the new allocation drives the actuators from now
+                for i, c in enumerate(channels):
+                    plant.set_allocation(c, gains[layout.channel_of == i])
+        elif code != CODE_OK or k >= N:
+            return code, k
+        set_ail(cmd[0])
+        set_rud(cmd[1])
+        if k in injections:
+            for f in injections[k]:
+                _inject(plant, f)
+        if div == 1:
+            inp[0] = 1.0 if step() else 0.0
+        else:
+            ok = True
+            for _ in range(div):
+                if not step():
+                    ok = False
+                    break
+            inp[0] = 1.0 if ok else 0.0
+        reads()
+        k += 1
 
 
 def _reason(code: int, t: float, phi: float, loss: float, run: JsbsimRun, plant) -> str:
@@ -172,44 +223,40 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     for f in ((fault,) if fault is not None and fault.target == "actuator" else ()) + tuple(
             run.engine_faults):
         injections.setdefault(int(round(f.onset_s / dt)), []).append(f)
-    inp, cmd = field(buf, ip, "inp"), field(buf, ip, "cmd")
-    sv, gains = field(buf, ip, "sv"), field(buf, ip, "gains")
+    grid, axes = (NO_GRID, NO_AXES) if sch is None else (sch.grid, sch.axes)
+    # the run's arrays as one (three arguments per compiled call), views into it
+    big, ipx = packed_run(buf, ip, inputs, record, grid, axes)
+    L = buf.size
+    b = big[:L]
+    inputs = big[L:L + inputs.size].reshape(inputs.shape)
+    record = big[L + inputs.size:L + inputs.size + record.size].reshape(record.shape)
+    inp, cmd = field(b, ip, "inp"), field(b, ip, "cmd")
+    sv, gains = field(b, ip, "sv"), field(b, ip, "gains")
+    buf = b
     channels = layout.channels
     getters = plant.hot_getters() + tuple(g for c in channels for g in plant.segment_getters(c))
     n_read = len(getters)  # inp[1:]: beta, p, r, phi, h, kcas, mach, aileron, rudder, segments
     if n_read != p + 3 + m + S:
         raise ValueError("the plant's reads do not match the exchange field")
+    if not inp.flags.c_contiguous:
+        raise ValueError("the exchange field must be contiguous")
+    reads = _reader(getters, inp, 1)
     set_ail, set_rud = plant.command_setters()
-    step = plant.stepper()
-    div = int(run.rate_divisor)
-    code = CODE_OK
-    k = 0
-    inp[1:] = [g() for g in getters]
-    grid, axes = (NO_GRID, NO_AXES) if sch is None else (sch.grid, sch.axes)
-    while True:
-        code = advance(k, buf, ip, inputs, record, grid, axes)
-        if code == CODE_DECIDE:
-            n_reconf = sv[SV_N_RECONF]
-            decide_sample(k, buf, ip, inputs, record)
-            if sv[SV_N_RECONF] != n_reconf:  # the new allocation drives the actuators from now
-                for i, c in enumerate(channels):
-                    plant.set_allocation(c, gains[layout.channel_of == i])
-        elif code != CODE_OK or k >= N:
-            break
-        set_ail(cmd[0])
-        set_rud(cmd[1])
-        if k in injections:
-            for f in injections[k]:
-                _inject(plant, f)
-        ok = True
-        for _ in range(div):
-            if not step():
-                ok = False
-                break
-        inp[0] = 1.0 if ok else 0.0
-        inp[1:] = [g() for g in getters]
-        k += 1
-    last = k
+    # the step's own checks (non-finite outputs, bank, altitude loss) replace the plant's
+    step = plant.stepper(checked=False)
+    reads()
+    # The loop makes no reference cycles: the cyclic garbage collector, which its allocations
+    # would otherwise wake every few hundred samples, is paused for the flight (measured: 8 %
+    # of the loop's time went to gc_collect_main).
+    gc_was_on = gc.isenabled()
+    gc.disable()
+    try:
+        code, last = _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud,
+                          cmd, injections, step, int(run.rate_divisor), inp, reads)
+    finally:
+        if gc_was_on:
+            gc.enable()
+    k = last
     reason = None
     if code != CODE_OK:
         reason = _reason(code, (k - 1) * dt, float(inp[1 + 3]), h0 - float(inp[1 + p]), run,

@@ -50,7 +50,8 @@ from ftfc.plant.actuators import ActuatorModel, actuator_step
 from ftfc.plant.sensors import SENSOR_FAULT_CODES, measure
 
 __all__ = ["ScheduleData", "NO_GRID", "NO_AXES", "FIELDS", "SCHEDULED", "AIR_DATA", "AIR_UNITS", "RECORD", "RunLimits", "StepSpec",
-           "pack", "schedulable_block", "step", "decide", "conclude", "advance",
+           "pack", "schedulable_block", "step", "decide", "conclude", "advance", "packed_run",
+           "advance_packed", "decide_packed",
            "decide_sample", "record_columns", "CODE_OK", "CODE_DECIDE", "CODE_STEP_FAILED", "CODE_BANK", "CODE_ALTITUDE", "CODE_NON_FINITE",
            "CODE_STATE_LIMIT", "DIVERGED_REASONS", "fv"]
 
@@ -605,6 +606,41 @@ def advance(k, b, ip, inputs, record, grid, axes):
                 record, k if k < N else N, k - 1 if k > 0 else N, grid, axes)
 
 
+def packed_run(buf: np.ndarray, ip: np.ndarray, inputs: np.ndarray, record: np.ndarray,
+               grid: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One run's float array, inputs, record and schedule as ONE array, and ``ip`` with their
+    offsets appended, for :func:`advance_packed`: the call from Python then costs three
+    arguments instead of seven (measured 0.23 against 0.43 us a call)."""
+    parts = [buf, inputs.ravel(), record.ravel(), grid.ravel(), axes.ravel()]
+    off = np.cumsum([0] + [a.size for a in parts])
+    tail = np.array([*off, inputs.shape[1], record.shape[1], grid.shape[0], grid.shape[1]],
+                    dtype=np.int64)
+    return np.concatenate(parts), np.concatenate([ip, tail]).astype(np.int64)
+
+
+@jit
+def advance_packed(k, big, ipx):
+    """:func:`advance` on a :func:`packed_run` array; returns a ``CODE_*``."""
+    t = ipx.size - 10
+    o = ipx[t:t + 6]
+    ci, cr, gr, gc = ipx[t + 6], ipx[t + 7], ipx[t + 8], ipx[t + 9]
+    N = (o[2] - o[1]) // ci
+    return advance(k, big[o[0]:o[1]], ipx, big[o[1]:o[2]].reshape((N, ci)),
+                   big[o[2]:o[3]].reshape((N + 1, cr)), big[o[3]:o[4]].reshape((gr, gc)),
+                   big[o[4]:o[5]])
+
+
+@jit
+def decide_packed(k, big, ipx):
+    """:func:`decide_sample` on a :func:`packed_run` array."""
+    t = ipx.size - 10
+    o = ipx[t:t + 6]
+    ci, cr = ipx[t + 6], ipx[t + 7]
+    N = (o[2] - o[1]) // ci
+    decide_sample(k, big[o[0]:o[1]], ipx, big[o[1]:o[2]].reshape((N, ci)),
+                  big[o[2]:o[3]].reshape((N + 1, cr)))
+
+
 @jit
 def decide_sample(k, b, ip, inputs, record):
     """:func:`decide` for the run of :func:`advance` at sample ``k``."""
@@ -614,12 +650,10 @@ def decide_sample(k, b, ip, inputs, record):
 
 
 def warm_up() -> None:
-    """Load the compiled :func:`advance` and :func:`decide_sample` now (from the on-disk cache,
+    """Load the compiled :func:`advance_packed` and :func:`decide_packed` now (from the on-disk cache,
     or compile them on the first use after an install), e.g. in a new worker process before
     its first run."""
     from numba import types
 
-    sig = (types.int64, types.float64[::1], types.int64[::1], types.float64[:, ::1],
-           types.float64[:, ::1])
-    advance.compile(sig + (types.float64[:, ::1], types.float64[::1]))
-    decide_sample.compile(sig)
+    advance_packed.compile((types.int64, types.float64[::1], types.int64[::1]))
+    decide_packed.compile((types.int64, types.float64[::1], types.int64[::1]))

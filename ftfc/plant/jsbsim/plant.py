@@ -370,10 +370,30 @@ class JsbsimPlant:
         """
         return self._step()
 
-    def stepper(self):
+    def stepper(self, checked: bool = True):
         """:meth:`step` as a plain function (bound to the current FDM; take it again after a
-        :meth:`reset`), for loops that call it at every JSBSim step."""
-        return self._step
+        :meth:`reset`), for loops that call it at every JSBSim step.
+
+        ``checked=False``: the hold and JSBSim's step only, for a caller that checks the
+        state itself every step (the closed loop checks non-finite outputs, bank angle and
+        altitude loss in its per-sample step); a failed JSBSim step still returns False and
+        sets :attr:`failure_reason`. Saves the three reads and tests of the checked step
+        (0.9 us of a 7.9 us step measured on the B747).
+        """
+        if checked:
+            return self._step
+        hold, run, get_t = self._hold_step, self._run, self._t
+        plant = self
+
+        def step() -> bool:
+            if hold is not None:
+                hold()
+            if run():
+                return True
+            plant.failure_reason = f"JSBSim run() failed at t = {get_t():.3f} s"
+            return False
+
+        return step
 
     def _make_step(self):
         hold, run, get_vt, get_phi, get_agl, get_t = (self._hold_step, self._run, self._vt,
