@@ -32,11 +32,18 @@ from ftfc.experiment.limits import check_fits, record_width, run_bytes
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
            "excitation_profile", "noise_std", "tracked_outputs", "manoeuvres",
-           "longitudinal_profile", "check_flyable", "model_names", "output_units", "magnitude_unit",
+           "longitudinal_profile", "air_data_noise", "AIR_DATA_SENSORS", "check_flyable", "model_names", "output_units", "magnitude_unit",
            "scenario_record_width", "SCHEMA",
            "Bound", "OneOf", "NAMES", "MATRIX", "FILE_NAME", "REQUIRED"]
 
 DEG = math.pi / 180.0
+#: The air-data sensors and the units of their readings and faults (``[sensors] air_data_noise``
+#: keys are ``<sensor>_<unit>``).
+AIR_DATA_SENSORS = {"altitude": "ft", "kcas": "kt", "mach": "-"}
+AIR_DATA_NOISE_KEYS = ("altitude_ft", "kcas_kt", "mach")
+#: Largest air-data fault magnitude accepted, in the sensor's unit (ft, kt, -) or per second
+#: for a drift: beyond any physical air-data error, and below it nothing overflows.
+MAX_AIR_DATA_MAGNITUDE = {"altitude": 20000.0, "kcas": 300.0, "mach": 1.0}
 
 # The schema: section -> key -> (type, default[, check]). A default of REQUIRED must be given;
 # None means optional (absent). Types: float, int, str, bool, list (of numbers or names), dict,
@@ -139,6 +146,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
         "monitor_tau_s": (float, 0.2, NON_NEGATIVE),
         "monitor_threshold_deg": (float, 0.2, POSITIVE),
         "sensor_monitor_sigma": (float, 0.0, NON_NEGATIVE),
+        "air_data_monitor_sigma": (float, 0.0, NON_NEGATIVE),
     },
     "actuators": {
         "per_channel": (int, 2, Bound(1.0, 8.0)), "lag_s": (list, None, Bound(0.0, 10.0)),
@@ -146,7 +154,13 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
         "limit_deg": (list, None, Bound(0.0, 180.0, lo_open=True)),
     },
     "sensors": {"noise_std": (dict, None, Bound(0.0, MAX_FAULT_MAGNITUDE)),
-                "noise_std_deg": (dict, None, Bound(0.0, MAX_FAULT_MAGNITUDE / DEG))},
+                "noise_std_deg": (dict, None, Bound(0.0, MAX_FAULT_MAGNITUDE / DEG)),
+                "air_data_noise": (dict, None, NON_NEGATIVE)},
+    # a scheduled design: a grid of point designs over pressure altitude x KCAS, interpolated
+    # on the air data in use every `every_s` (ftfc.ftc.schedule; the grid itself is checked
+    # there: increasing, covering the flight, every node trimmable)
+    "schedule": {"altitudes_ft": (list, None, Bound(1000.0, 45000.0)),
+                 "kcas": (list, None, Bound(100.0, 500.0)), "every_s": (float, 0.1, POSITIVE)},
     "turbulence": {"kind": (str, "none", OneOf(("none", "milspec", "tustin"))),
                    "severity": (int, 3, Bound(0.0, 7.0)),
                    "windspeed_20ft_kt": (float, 15.0, Bound(0.0, 200.0))},
@@ -707,6 +721,11 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> Fault
     if f["target"] == "engine":
         _check_engine_fault(raw, f, origin, where)
     kind = f["kind"]
+    air = f["target"] == "sensor" and f["component"] in AIR_DATA_SENSORS
+    if air and f["magnitude_deg"] is not None:
+        raise _bad(origin, f"{where}.magnitude_deg", "cannot be given: an air-data sensor's "
+                   f"magnitude is in its own unit ({AIR_DATA_SENSORS[f['component']]}); use "
+                   "magnitude", f["magnitude_deg"])
     if f["magnitude_deg"] is not None:
         if kind in ("loe", "hardover"):
             what = "a fraction" if kind == "loe" else "a sign (-1 or +1)"
@@ -723,7 +742,11 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> Fault
                    "(0 = +1)", shown)
     if kind == "noise" and not mag > 0:
         raise _bad(origin, mkey, "must be > 0 (the standard deviation a noise fault adds)", shown)
-    if kind in ("bias", "drift", "noise") and abs(mag) > MAX_FAULT_MAGNITUDE:
+    if air and kind in ("bias", "drift", "noise") and abs(mag) > MAX_AIR_DATA_MAGNITUDE[f["component"]]:
+        raise _bad(origin, mkey, f"is beyond any physical air-data fault; give at most "
+                   f"{MAX_AIR_DATA_MAGNITUDE[f['component']]:g} {AIR_DATA_SENSORS[f['component']]} "
+                   "in size", shown)
+    if not air and kind in ("bias", "drift", "noise") and abs(mag) > MAX_FAULT_MAGNITUDE:
         limit = (f"{MAX_FAULT_MAGNITUDE / DEG:.0f} deg" if f["magnitude_deg"] is not None
                  else f"{MAX_FAULT_MAGNITUDE:g} rad")
         raise _bad(origin, mkey, f"is beyond any physical {f['target']} fault; give at most "
@@ -794,7 +817,10 @@ def magnitude_unit(raw: Mapping[str, Any], fault: FaultSpec) -> str:
     if fault.target == "actuator":
         return {"bias": "rad", "loe": "fraction", "hardover": "sign"}[fault.kind]
     _, _, outputs = model_names(raw)
-    unit = output_units(raw)[outputs.index(fault.component)]
+    if fault.component in AIR_DATA_SENSORS:
+        unit = AIR_DATA_SENSORS[fault.component]
+    else:
+        unit = output_units(raw)[outputs.index(fault.component)]
     if fault.kind != "drift":
         return unit
     if unit == "-":
@@ -832,7 +858,7 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
     for i, f in enumerate(raw["faults"]):
         if f["target"] == "engine":
             continue  # engine_1..engine_n, checked with the fault
-        names = outputs if f["target"] == "sensor" else inputs
+        names = (outputs + tuple(AIR_DATA_SENSORS)) if f["target"] == "sensor" else inputs
         what = "sensor (output)" if f["target"] == "sensor" else "actuator channel (input)"
         if f["component"] not in names:
             raise _bad(origin, f"faults[{i + 1}].component", f"is not a {what} of the model; use "
@@ -845,6 +871,10 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
             raise _bad(origin, f"excitation[{i + 1}].channel", "is not an input of the model; use "
                        f"one of {', '.join(inputs)}", e["channel"])
     s = raw["sensors"]
+    for name in s["air_data_noise"] or {}:
+        if name not in AIR_DATA_NOISE_KEYS:
+            raise _bad(origin, f"sensors.air_data_noise.{name}", "is not an air-data sensor; use "
+                       f"{', '.join(AIR_DATA_NOISE_KEYS)}")
     for key in ("noise_std", "noise_std_deg"):
         for name in s[key] or {}:
             if name not in outputs:
@@ -1019,3 +1049,13 @@ def noise_std(scenario: Scenario, output_names: Sequence[str]) -> np.ndarray | N
             raise ScenarioError(f"{scenario.path}: sensors.noise_std.{n} must be >= 0")
         out[i] = v * scale
     return out
+
+
+def air_data_noise(scenario: Scenario) -> np.ndarray | None:
+    """``[sensors] air_data_noise``: the air-data sensors' noise standard deviations
+    [ft, kt, -] (altitude, KCAS, Mach), None when noise-free (keys and values are checked when
+    the scenario is read)."""
+    table = scenario.raw["sensors"]["air_data_noise"]
+    if table is None:
+        return None
+    return np.array([float(table.get(k, 0.0)) for k in AIR_DATA_NOISE_KEYS])
