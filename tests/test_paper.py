@@ -13,7 +13,8 @@ import pytest
 import scipy.io
 
 from ftfc.analysis.metrics import summarise_decisions
-from ftfc.experiment.results import read_run, write_run
+from ftfc.experiment.results import read_run
+from ftfc.report.figures import write_run_folder as write_run
 from ftfc.experiment.runner import run_scenario
 from ftfc.experiment.scenarios import load_scenario
 

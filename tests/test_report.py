@@ -548,7 +548,7 @@ def paper_run(tmp_path_factory) -> Path:
     from ftfc.experiment.runner import run_scenario
 
     out = tmp_path_factory.mktemp("paper_run") / "act"
-    write_run(run_scenario(load_scenario(PAPER_ACT)), out, figures=False)
+    write_run(run_scenario(load_scenario(PAPER_ACT)), out)
     return out
 
 
@@ -590,7 +590,7 @@ def test_jsbsim_run_report_shows_saturation_and_says_what_is_not_stored(tmp_path
 
     sc = load_scenario(AILERON_STUCK).with_overrides({"simulation.duration_s": 34.0,
                                                        "simulation.iterations": None})
-    write_run(run_scenario(sc), tmp_path / "ail", figures=False)
+    write_run(run_scenario(sc), tmp_path / "ail")
     rep = build_report(tmp_path / "ail")
     s, page = check_report(rep.folder)
     use = table(s, "surface_usage").set_index("segment")

@@ -35,7 +35,7 @@ def _describe(summary: dict) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ftfc.experiment.results import write_run
+    from ftfc.report.figures import write_run_folder as write_run
     from ftfc.experiment.runner import run_scenario
     from ftfc.experiment.scenarios import load_scenario
 

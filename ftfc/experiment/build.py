@@ -27,7 +27,7 @@ from ftfc.loop.step import RunLimits
 
 __all__ = ["flight_condition", "build_model", "build_layout", "build_controller",
            "unknown_input_matrix", "thresholds", "design_key", "cached_design",
-           "remember_design", "build_design", "design_for", "air_data_monitor", "air_profile",
+           "remember_design", "build_design", "air_data_monitor", "air_profile",
            "run_limits", "build_jsbsim_run", "build_plant",
            "DEFAULT_LATERAL_Q", "DEFAULT_LATERAL_R", "KT_TO_FPS"]
 
@@ -256,24 +256,6 @@ def run_limits(scenario: Scenario, model: LinearModel) -> RunLimits:
     return RunLimits(bank_output=model.index("output", "phi") if aircraft else -1,
                      max_bank_rad=sim["max_bank_deg"] * DEG if aircraft else math.inf,
                      max_altitude_loss_ft=sim["max_altitude_loss_ft"], state_limit=1e3)
-
-
-def design_for(scenario: Scenario):
-    """``(design, info, schedule)`` of a scenario: its point design (schedule None), or for a
-    ``[schedule]`` grid the node nearest the start, its info and the built
-    :class:`~ftfc.experiment.schedule.Schedule` (with the nodes' plants in linear mode)."""
-    from ftfc.experiment.schedule import build_schedule, schedule_axes
-
-    if schedule_axes(scenario) is None:
-        design, info = cached_design(scenario)
-        return design, info, None
-    sch = build_schedule(scenario, with_plants=scenario.mode == "linear")
-    i = [d for d, _ in sch.designs].index(sch.base)
-    info = dict(sch.designs[i][1])
-    info["schedule"] = {"altitudes_ft": list(sch.altitudes_ft), "kcas": list(sch.kcas),
-                        "every_s": sch.data.every * scenario.dt_s,
-                        "interpolated_on": "air data in use (pressure altitude, KCAS)"}
-    return sch.base, info, sch
 
 
 def air_data_monitor(scenario: Scenario) -> np.ndarray | None:

@@ -1,4 +1,4 @@
-"""Result folders: one run's time series, summary and figures on disk.
+"""Result folders: one run's time series, summary and design record on disk.
 
 A run folder holds ``timeseries.csv`` (one row per iteration), ``twin_timeseries.csv`` (the
 fault-free twin), ``unaccommodated_timeseries.csv`` (linear runs with a fault: the same fault with
@@ -18,7 +18,6 @@ import numpy as np
 import pandas as pd
 
 from ftfc.core.errors import ReportError
-from ftfc.report.figures import write_run_figures
 
 __all__ = ["write_run", "write_run_record", "read_run", "json_ready", "write_json", "RUN_RECORD_NAME"]
 
@@ -49,8 +48,9 @@ def write_json(path: Path, obj: Any) -> Path:
     return path
 
 
-def write_run(result, folder: str | Path, figures: bool = True) -> Path:
-    """Write a :class:`ftfc.experiment.runner.RunResult` into ``folder`` (created if needed)."""
+def write_run(result, folder: str | Path) -> Path:
+    """Write a :class:`ftfc.experiment.runner.RunResult` into ``folder`` (created if needed):
+    the data; its figures are the report layer's (:func:`ftfc.report.figures.write_run_folder`)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     result.timeseries.to_csv(folder / "timeseries.csv", index=False)
@@ -63,8 +63,6 @@ def write_run(result, folder: str | Path, figures: bool = True) -> Path:
     write_json(folder / "scenario.json", {"path": result.scenario.path, "hash": result.scenario.digest(),
                                           "scenario": result.scenario.raw})
     write_run_record(result, folder)
-    if figures:
-        write_run_figures(folder, result.timeseries, result.summary, result.twin, result.unaccommodated)
     return folder
 
 

@@ -20,7 +20,8 @@ import pandas as pd
 from ftfc import __version__
 from ftfc.core.errors import ScenarioError
 from ftfc.experiment.build import (air_data_monitor, air_profile, build_jsbsim_run, build_plant,
-                                   design_for, run_limits)
+                                   run_limits)
+from ftfc.experiment.schedule import design_for, schedule_axes
 from ftfc.experiment.scenarios import air_data_noise
 from ftfc.experiment.scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
 from ftfc.ftc.closed_loop import ClosedLoopDesign
@@ -226,8 +227,6 @@ def run_linear_batch(scenarios: Sequence[Scenario], design: ClosedLoopDesign | N
     base = scenarios[0]
     if any(s.mode != "linear" for s in scenarios):
         raise ScenarioError("run_linear_batch flies linear-mode scenarios only")
-    from ftfc.experiment.schedule import schedule_axes
-
     sch = None
     if design is None or schedule_axes(base) is not None:  # a scheduled design: its grid
         design, _, sch = design_for(base)

@@ -25,7 +25,8 @@ from ftfc.experiment.scenarios import Scenario
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.step import ScheduleData, schedulable_block
 
-__all__ = ["Schedule", "schedule_axes", "build_schedule", "node_scenario"]
+__all__ = ["Schedule", "design_for", "schedule_axes", "build_schedule", "node_scenario",
+           "check_interpolation"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,24 @@ class Schedule:
     designs: tuple[tuple[ClosedLoopDesign, dict], ...]
     data: ScheduleData
     base: ClosedLoopDesign
+
+
+def design_for(scenario: Scenario):
+    """``(design, info, schedule)`` of a scenario: its point design (schedule None), or for a
+    ``[schedule]`` grid the node nearest the start, its info and the built
+    :class:`~ftfc.experiment.schedule.Schedule` (with the nodes' plants in linear mode)."""
+    from ftfc.experiment.build import cached_design
+
+    if schedule_axes(scenario) is None:
+        design, info = cached_design(scenario)
+        return design, info, None
+    sch = build_schedule(scenario, with_plants=scenario.mode == "linear")
+    i = [d for d, _ in sch.designs].index(sch.base)
+    info = dict(sch.designs[i][1])
+    info["schedule"] = {"altitudes_ft": list(sch.altitudes_ft), "kcas": list(sch.kcas),
+                        "every_s": sch.data.every * scenario.dt_s,
+                        "interpolated_on": "air data in use (pressure altitude, KCAS)"}
+    return sch.base, info, sch
 
 
 def schedule_axes(scenario: Scenario) -> tuple[tuple[float, ...], tuple[float, ...]] | None:

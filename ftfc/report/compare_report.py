@@ -556,7 +556,7 @@ def compare_scenario(scenario, output: str | Path, *, figures: bool = True) -> R
     ReportError
         The scenario is not a JSBSim-mode scenario.
     """
-    from ftfc.experiment.results import write_run
+    from ftfc.report.figures import write_run_folder as write_run
     from ftfc.experiment.runner import run_scenario
     from ftfc.experiment.scenarios import Scenario, load_scenario
 

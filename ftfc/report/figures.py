@@ -17,7 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-__all__ = ["plot_outputs", "plot_residuals", "plot_reconfiguration", "write_run_figures", "to_display",
+__all__ = ["plot_outputs", "plot_residuals", "plot_reconfiguration", "write_run_figures", "write_run_folder",
+           "to_display",
            "iteration_axis", "RAD2DEG"]
 
 RAD2DEG = 180.0 / np.pi
@@ -189,3 +190,17 @@ def write_run_figures(folder: Path, ts: pd.DataFrame, summary: dict, twin: pd.Da
         plot_reconfiguration(ts, summary, folder / "reconfiguration.png", twin, unaccommodated, by_it),
     ]
     return out
+
+
+def write_run_folder(result, folder, figures: bool = True):
+    """A run's folder: its data (:func:`ftfc.experiment.results.write_run`) and, unless
+    ``figures`` is False, its figures."""
+    from pathlib import Path
+
+    from ftfc.experiment.results import write_run
+
+    folder = write_run(result, Path(folder))
+    if figures:
+        write_run_figures(folder, result.timeseries, result.summary, result.twin,
+                          result.unaccommodated)
+    return folder
