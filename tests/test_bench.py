@@ -41,13 +41,17 @@ def _check_results(result: dict, names: set[str]) -> None:
 
 def test_in_process_benchmarks_on_tiny_sizes_write_valid_json(tmp_path):
     out = tmp_path / "bench.json"
-    result = run_benchmarks(scenarios=SC, only=["nonlinear", "linear"], jsbsim_duration_s=1.0,
+    result = run_benchmarks(scenarios=SC, only=["nonlinear", "scheduled", "linear"],
+                            jsbsim_duration_s=1.0,
                             repeats=1, linear_runs=12, linear_steps=150, baseline_runs=3,
                             output=out)
     on_disk = json.loads(out.read_text())  # strict JSON: no NaN
     assert on_disk["results"] == result["results"]
     _check_results(on_disk, {"nonlinear loop / bare fdm.run()", "linear batch throughput",
-                             "linear batch / python-control per-run loop"})
+                             "linear batch / python-control per-run loop",
+                             "scheduled loop / point-design loop (JSBSim)"})
+    sch = next(r for r in on_disk["results"] if r["name"].startswith("scheduled loop"))
+    assert sch["details"]["grid"]["kcas"] == [250.0, 300.0, 350.0]
     lin = next(r for r in on_disk["results"] if r["name"] == "linear batch throughput")
     assert lin["details"]["baseline_first_detections_agree"] == "3/3"
     assert lin["details"]["ceiling_runs_per_s"] > 0 and lin["details"]["flops_per_run_step"] > 0

@@ -169,6 +169,45 @@ def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
 # ---------------------------------------------------------------------------------------------
 # 2. linear throughput and the per-run baseline
 # ---------------------------------------------------------------------------------------------
+def bench_scheduled(scenarios: Path, duration_s: float, repeats: int,
+                    scenario: str = "b747_accelerate_scheduled") -> BenchLine:
+    """What scheduling costs the nonlinear loop: closed-loop JSBSim steps per second of a
+    scheduled scenario over those of the same scenario with its start condition's point
+    design, alternated, best of each. Target >= 0.8 (issue 10: at most 20 % of the loop's
+    speed)."""
+    from ftfc.experiment.build import build_jsbsim_run, build_plant
+    from ftfc.experiment.schedule import design_for
+    from ftfc.loop.jsbsim import fly_jsbsim
+
+    sc = _load(scenarios, scenario)
+    over: dict[str, Any] = {"simulation.duration_s": float(duration_s)}
+    # a short flight keeps what falls inside it: the manoeuvres that start in it
+    over["manoeuvre"] = [m for m in sc.raw["manoeuvre"] if m["start_s"] < duration_s]
+    sc = sc.with_overrides(over)
+    point = sc.with_overrides({"schedule.altitudes_ft": None, "schedule.kcas": None})
+    runs = []
+    for s in (sc, point):
+        design, _, sch = design_for(s)
+        runs.append((s, design, build_jsbsim_run(s, design, None, (), sch)))
+    for s, design, run in runs:  # untimed: load the compiled step
+        fly_jsbsim(run, build_plant(s, design))
+    rates: list[list[float]] = [[], []]
+    for _ in range(max(1, repeats)):
+        for i, (s, design, run) in enumerate(runs):
+            plant = build_plant(s, design)
+            t0 = time.perf_counter()
+            _, extra, _ = fly_jsbsim(run, plant)
+            rates[i].append(int(extra["steps_flown"]) / (time.perf_counter() - t0))
+    sched, pt = max(rates[0]), max(rates[1])
+    return BenchLine("scheduled loop / point-design loop (JSBSim)", sched / pt, "ratio", 0.8,
+                     ">=", {"scenario": sc.name, "duration_s": duration_s, "repeats": repeats,
+                            "scheduled_steps_per_s": sched, "point_steps_per_s": pt,
+                            "scheduled_us_per_step": 1e6 / sched, "point_us_per_step": 1e6 / pt,
+                            "grid": {"altitudes_ft": sc.raw["schedule"]["altitudes_ft"],
+                                     "kcas": sc.raw["schedule"]["kcas"]},
+                            "every_s": sc.raw["schedule"]["every_s"]})
+
+
 def random_fault_specs(design, n_runs: int, duration_s: float, seed: int = 6,
                        fault_free_share: float = 0.2) -> list:
     """Seeded runs with random faults: every sensor and actuator kind that makes sense here.
@@ -577,7 +616,7 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
     ----------
     scenarios : path
         Folder of the shipped scenario files.
-    only : sequence of {"nonlinear", "linear", "scaling", "memory"}, optional
+    only : sequence of {"nonlinear", "scheduled", "linear", "scaling", "memory"}, optional
         Which benchmarks (default all).
     jsbsim_duration_s, repeats
         Length of the closed-loop flight [s] and how often loop and bare FDM are alternated.
@@ -598,7 +637,7 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
     dict
         ``{"machine": ..., "results": [...], "all_met": bool}``.
     """
-    kinds = ("nonlinear", "linear", "scaling", "memory")
+    kinds = ("nonlinear", "scheduled", "linear", "scaling", "memory")
     only = tuple(only) if only else kinds
     bad = [k for k in only if k not in kinds]
     if bad:
@@ -613,6 +652,10 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
             say(f"nonlinear loop: {jsbsim_duration_s:g} s of JSBSim flight x {repeats}, "
                 "alternated with bare fdm.run()")
             lines.append(bench_nonlinear(scenarios, jsbsim_duration_s, repeats))
+        if "scheduled" in only:
+            say(f"scheduled loop: {jsbsim_duration_s:g} s of JSBSim flight x {repeats}, "
+                "alternated with the point design")
+            lines.append(bench_scheduled(scenarios, jsbsim_duration_s, repeats))
         if "linear" in only:
             say(f"linear batch: {linear_runs} runs x {linear_steps} iterations, baseline on "
                 f"{baseline_runs} runs")

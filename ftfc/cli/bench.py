@@ -37,7 +37,8 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("-o", "--output", default=None, metavar="FILE",
                    help="write the results as JSON to FILE (machine, values, targets, met)")
-    p.add_argument("--only", nargs="+", choices=("nonlinear", "linear", "scaling", "memory"),
+    p.add_argument("--only", nargs="+",
+                   choices=("nonlinear", "scheduled", "linear", "scaling", "memory"),
                    default=None, metavar="NAME",
                    help="run only these: nonlinear, linear, scaling, memory (default all)")
     p.add_argument("--scenarios", default=str(DEFAULT_SCENARIOS), metavar="DIR",
