@@ -173,17 +173,16 @@ def bench_scheduled(scenarios: Path, duration_s: float, repeats: int,
                     scenario: str = "b747_accelerate_scheduled") -> BenchLine:
     """What scheduling costs the nonlinear loop: closed-loop JSBSim steps per second of a
     scheduled scenario over those of the same scenario with its start condition's point
-    design, alternated, best of each. Target >= 0.8 (issue 10: at most 20 % of the loop's
-    speed)."""
+    design, on the same flight (the start condition held, so that neither design's supervisor
+    has more to do), alternated, best of each. Target >= 0.8 (issue 10: at most 20 % of the
+    loop's speed)."""
     from ftfc.experiment.build import build_jsbsim_run, build_plant
     from ftfc.experiment.schedule import design_for
     from ftfc.loop.jsbsim import fly_jsbsim
 
-    sc = _load(scenarios, scenario)
-    over: dict[str, Any] = {"simulation.duration_s": float(duration_s)}
-    # a short flight keeps what falls inside it: the manoeuvres that start in it
-    over["manoeuvre"] = [m for m in sc.raw["manoeuvre"] if m["start_s"] < duration_s]
-    sc = sc.with_overrides(over)
+    # The same flight for both, at the start condition (no manoeuvre): a point design away from
+    # its point false-alarms, and its supervisor's work would be counted against it.
+    sc = _load(scenarios, scenario, {"simulation.duration_s": float(duration_s), "manoeuvre": []})
     point = sc.with_overrides({"schedule.altitudes_ft": None, "schedule.kcas": None})
     runs = []
     for s in (sc, point):
