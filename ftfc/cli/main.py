@@ -85,8 +85,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                           "folder, or choose another one")
     check_folder(out, "-o")
     # the flying code only now: a refused input loads (and compiles, and caches) nothing
-    from ftfc.experiment.results import write_run
     from ftfc.experiment.runner import run_scenario
+    from ftfc.report.figures import write_run_folder as write_run
 
     cleared = state == "empty"
     for i, sc in enumerate(scenarios, start=1):

@@ -1,4 +1,4 @@
-"""Result folders: one run's time series, summary and figures on disk.
+"""Result folders: one run's time series, summary and design record on disk.
 
 A run folder holds ``timeseries.csv`` (one row per iteration), ``twin_timeseries.csv`` (the
 fault-free twin), ``unaccommodated_timeseries.csv`` (linear runs with a fault: the same fault with
@@ -19,7 +19,6 @@ import pandas as pd
 
 from ftfc.core.errors import ReportError
 from ftfc.experiment.outputs import RUN_FILES
-from ftfc.report.figures import write_run_figures
 
 __all__ = ["write_run", "write_run_record", "read_run", "json_ready", "write_json", "RUN_RECORD_NAME"]
 
@@ -50,11 +49,12 @@ def write_json(path: Path, obj: Any) -> Path:
     return path
 
 
-def write_run(result, folder: str | Path, figures: bool = True) -> Path:
-    """Write a :class:`ftfc.experiment.runner.RunResult` into ``folder`` (created if needed).
+def write_run(result, folder: str | Path) -> Path:
+    """Write a :class:`ftfc.experiment.runner.RunResult` into ``folder`` (created if needed):
+    the data; its figures are the report layer's (:func:`ftfc.report.figures.write_run_folder`).
 
     The files of an earlier run in ``folder`` (:data:`ftfc.experiment.outputs.RUN_FILES` and
-    the figures) are removed first, so that no file of another run (a twin's time series that
+    its figures) are removed first, so that no file of another run (a twin's time series that
     this run does not have, say) is left beside this run's and read as its own.
     """
     folder = Path(folder)
@@ -74,8 +74,6 @@ def write_run(result, folder: str | Path, figures: bool = True) -> Path:
     write_json(folder / "scenario.json", {"path": result.scenario.path, "hash": result.scenario.digest(),
                                           "scenario": result.scenario.raw})
     write_run_record(result, folder)
-    if figures:
-        write_run_figures(folder, result.timeseries, result.summary, result.twin, result.unaccommodated)
     return folder
 
 
