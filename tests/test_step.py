@@ -21,13 +21,14 @@ from ftfc.core.models import zoh
 from ftfc.experiment.build import build_design, run_limits
 from ftfc.experiment.scenarios import DEG, load_scenario
 from ftfc.loop.batch import simulate_linear
-from ftfc.loop.outcome import FAULT_NOISE_SEED_OFFSET, RunSpec, draw_noise
+from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, RunSpec, draw_noise,
+                               sensor_index, split_record)
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
-from ftfc.loop.step import (CODE_BANK, CODE_DECIDE, CODE_OK, F_SEG, I_CR, NO_AXES, NO_GRID, O_F,
-                            RunLimits, StepSpec, advance,
-                            decide_sample, field, pack, set_run)
+from ftfc.loop.step import (CODE_BANK, CODE_DECIDE, CODE_NON_FINITE, CODE_OK, CODE_STATE_LIMIT,
+                            F_SEG, I_CR, NO_AXES, NO_GRID, O_F, SCHEDULED, RunLimits,
+                            ScheduleData, StepSpec, advance, decide_sample, field, pack, set_run)
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, ActuatorModel, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
 
@@ -43,68 +44,123 @@ SETTINGS = {  # the B747 scenarios' evaluation on the paper's model: filter, per
 }
 
 
-def _python_driver(design, spec: RunSpec, n_steps: int, std, excitation):
-    """The linear plant flown one sample at a time from Python through advance/decide_sample,
-    as the JSBSim driver flies JSBSim: the test's own plant (zoh, actuators with the fault)."""
-    model = design.model
-    p, m, n = model.n_outputs, model.n_inputs, model.n_states
-    layout = design.layout
-    S = layout.n_segments
-    noisy = std is not None and bool(np.any(std))
-    buf, ip = pack(design, StepSpec(n_steps, np.zeros(p), np.zeros(m),
-                                    run_limits_for(design), noisy=noisy,
-                                    has_excitation=excitation is not None))
-    f = spec.fault
-    onset = n_steps if f is None else int(round(f.onset_s / design.dt))
-    s_fault = None if f is None or f.target != "sensor" else (
-        model.index("output", f.component), f.kind, f.magnitude)
-    set_run(buf, ip, onset, s_fault)
-    q = len(design.controller.reference_names)
-    c = 2 * p + 6  # sensor noise, air-data sensor noise, then reference and excitation
-    inputs = np.zeros((n_steps, c + q + m + 1))
-    if noisy:
-        inputs[:, :2 * p] = draw_noise([spec.seed], n_steps, 2 * p)[:, 0, :] * np.concatenate([std, std])
-    if excitation is not None:
-        inputs[:, c + q:c + q + m] = excitation
-    if s_fault is not None and f.kind == "noise":
-        inputs[:, -1] = draw_noise([spec.seed + FAULT_NOISE_SEED_OFFSET], n_steps, 1)[:, 0, 0]
-    record = np.zeros((n_steps + 1, int(ip[I_CR])))
-    Ad, Bd = zoh(model.A, model.B, design.dt)
-    act = ActuatorModel.from_layout(layout, design.dt)
-    co = np.concatenate([act.ca, act.cb, act.has_lag, act.max_step, act.limit])
-    st = np.zeros(4 * S + 1)
-    a = (0, -1, 0.0, 0.0, n_steps)
-    if f is not None and f.target == "actuator":
-        s = layout.flat_index(model.index("input", f.component), f.segment)
-        a = (ACTUATOR_FAULT_CODES[f.kind], s, f.magnitude,
-             (-1.0 if f.magnitude < 0 else 1.0) * layout.segment_limits()[s], onset)
-    x = np.zeros(2 * n)  # the state and scratch
-    inp = field(buf, ip, "inp")
-    ch = layout.channel_of
-    out = st[3 * S:4 * S]
-    for k in range(n_steps + 1):
-        plant_outputs(model.C, x, 0, buf, int(ip[O_F]) + 1)
-        inp[1 + p + 3:1 + p + 3 + m] = 0.0
-        for i in range(S):  # in segment order, as the batch driver adds them
-            inp[1 + p + 3 + ch[i]] += out[i]
-        inp[1 + p + 3 + m:] = out
-        code = advance(k, buf, ip, inputs, record, NO_GRID, NO_AXES)
-        if code == CODE_DECIDE:
-            decide_sample(k, buf, ip, inputs, record)
-        elif code != CODE_OK or k == n_steps:
-            break
-        actuator_step(buf, int(ip[O_F + F_SEG]), st, 0, co, 0, S, act.ideal, act.rate_limited)
-        actuator_fault(k, a[4], a[0], a[1], a[2], a[3], st, 3 * S, 4 * S)
-        plant_update(Ad, Bd, x, 0, n, st, 3 * S, ch.astype(np.int64), 0, S)
-    return buf, ip, record[:n_steps]
+class Case:
+    """One run both drivers fly: its design, fault, inputs, limits and schedule."""
+
+    def __init__(self, design, fault=None, N=600, std=None, excitation=None, reference=None,
+                 air=None, air_std=None, air_thr=None, schedule=None, limits=None):
+        self.design, self.spec, self.N = design, RunSpec(7, fault), N
+        self.std, self.excitation, self.reference = std, excitation, reference
+        self.air = np.zeros((N, 3)) if air is None else air
+        self.air_std, self.air_thr, self.schedule = air_std, air_thr, schedule
+        self.limits = limits or RunLimits(state_limit=1e3)
+
+    def batch(self):
+        return simulate_linear(self.design, [self.spec], self.N, noise_std=self.std,
+                               excitation=self.excitation, reference=self.reference,
+                               limits=self.limits, air_data=self.air,
+                               air_noise_std=self.air_std, air_monitor_threshold=self.air_thr,
+                               schedule=self.schedule)
+
+    def python_driver(self):
+        """The linear plant flown one sample at a time from Python through advance and
+        decide_sample, as the JSBSim driver flies JSBSim: the test's own plant loop (the
+        compiled plant and actuator functions, the run's actuator fault)."""
+        design, spec, n_steps = self.design, self.spec, self.N
+        model = design.model
+        p, m, n = model.n_outputs, model.n_inputs, model.n_states
+        layout = design.layout
+        S = layout.n_segments
+        std = self.std
+        noisy = std is not None and bool(np.any(std))
+        air_noisy = self.air_std is not None and bool(np.any(self.air_std))
+        sch = self.schedule
+        buf, ip = pack(design, StepSpec(
+            n_steps, np.zeros(p), np.zeros(m), self.limits, noisy=noisy,
+            has_reference=self.reference is not None, has_excitation=self.excitation is not None,
+            air_noise_std=self.air_std, air_monitor_threshold=self.air_thr,
+            schedule_every=0 if sch is None else sch.every,
+            schedule_axes=((), ()) if sch is None else (tuple(sch.axes[:sch.na]),
+                                                        tuple(sch.axes[sch.na:]))))
+        f = spec.fault
+        onset = n_steps if f is None else int(round(f.onset_s / design.dt))
+        s_fault = None if f is None or f.target != "sensor" else (
+            sensor_index(model, f.component), f.kind, f.magnitude)
+        set_run(buf, ip, onset, s_fault)
+        q = len(design.controller.reference_names)
+        c = 2 * p + 6  # sensor noise, air-data sensor noise, then reference and excitation
+        inputs = np.zeros((n_steps, c + q + m + 1))
+        if noisy:
+            inputs[:, :2 * p] = (draw_noise([spec.seed], n_steps, 2 * p)[:, 0, :]
+                                 * np.concatenate([std, std]))
+        if air_noisy:
+            inputs[:, 2 * p:c] = (draw_noise([spec.seed + AIR_NOISE_SEED_OFFSET], n_steps, 6)[:, 0, :]
+                                  * np.concatenate([self.air_std, self.air_std]))
+        if self.reference is not None:
+            inputs[:, c:c + q] = self.reference
+        if self.excitation is not None:
+            inputs[:, c + q:c + q + m] = self.excitation
+        if s_fault is not None and f.kind == "noise":
+            inputs[:, -1] = draw_noise([spec.seed + FAULT_NOISE_SEED_OFFSET], n_steps, 1)[:, 0, 0]
+        record = np.zeros((n_steps + 1, int(ip[I_CR])))
+        Ad, Bd = zoh(model.A, model.B, design.dt)
+        act = ActuatorModel.from_layout(layout, design.dt)
+        co = np.concatenate([act.ca, act.cb, act.has_lag, act.max_step, act.limit])
+        st = np.zeros(4 * S + 1)
+        a = (0, -1, 0.0, 0.0, n_steps)
+        if f is not None and f.target == "actuator":
+            s = layout.flat_index(model.index("input", f.component), f.segment)
+            a = (ACTUATOR_FAULT_CODES[f.kind], s, f.magnitude,
+                 (-1.0 if f.magnitude < 0 else 1.0) * layout.segment_limits()[s], onset)
+        x = np.zeros(2 * n)  # the state and scratch
+        inp = field(buf, ip, "inp")
+        ch = layout.channel_of
+        out = st[3 * S:4 * S]
+        grid, axes = (NO_GRID, NO_AXES) if sch is None else (sch.grid, sch.axes)
+        last, code = n_steps, CODE_OK
+        for k in range(n_steps + 1):
+            plant_outputs(model.C, x, 0, buf, int(ip[O_F]) + 1)
+            inp[1 + p:1 + p + 3] = self.air[min(k, n_steps - 1)]
+            inp[1 + p + 3:1 + p + 3 + m] = 0.0
+            for i in range(S):  # in segment order, as the batch driver adds them
+                inp[1 + p + 3 + ch[i]] += out[i]
+            inp[1 + p + 3 + m:] = out
+            code = advance(k, buf, ip, inputs, record, grid, axes)
+            if code == CODE_DECIDE:
+                decide_sample(k, buf, ip, inputs, record)
+            elif code != CODE_OK or k == n_steps:
+                last = k
+                break
+            actuator_step(buf, int(ip[O_F + F_SEG]), st, 0, co, 0, S, act.ideal, act.rate_limited)
+            actuator_fault(k, a[4], a[0], a[1], a[2], a[3], st, 3 * S, 4 * S)
+            plant_update(Ad, Bd, x, 0, n, st, 3 * S, ch.astype(np.int64), 0, S)
+        return buf, ip, record[:n_steps], code, last
 
 
 def run_limits_for(design):
     return RunLimits(state_limit=1e3)
 
 
-@pytest.mark.parametrize("settings", [{}, SETTINGS], ids=["paper", "b747-like"])
-@pytest.mark.parametrize("fault", [
+def _paper(settings=None):
+    sc = load_scenario(ROOT / "scenarios/paper_sensor_fault.toml").without_faults()
+    return build_design(sc.with_overrides(settings or {}))[0]
+
+
+def _grid(design):
+    """A synthetic three-node schedule along KCAS (250, 300, 350 kt) of the paper's design:
+    each node's controller 5 % stronger and thresholds 10 % lower than the last, so the
+    interpolation shows in every number."""
+    from ftfc.loop.step import schedulable_values
+
+    v = schedulable_values(design)
+    rows = []
+    for i in range(3):
+        vi = dict(v, K=np.asarray(v["K"]) * 1.05 ** i, thr=np.asarray(v["thr"]) * 0.9 ** i)
+        rows.append(np.concatenate([np.ravel(vi[f]) for f in SCHEDULED]))
+    return ScheduleData(np.array(rows), np.array([20000.0, 250.0, 300.0, 350.0]), 1, 3, 5)
+
+
+FAULTS = [
     None,
     FaultSpec("sensor", "beta", "bias", 3.0, 0.1),
     FaultSpec("sensor", "p", "drift", 3.0, 0.05),
@@ -115,43 +171,93 @@ def run_limits_for(design):
     FaultSpec("actuator", "aileron", "loe", 3.0, 0.3),
     FaultSpec("actuator", "rudder", "bias", 3.0, 0.05),
     FaultSpec("actuator", "aileron", "hardover", 3.0, -1.0),
-], ids=lambda f: "none" if f is None else f"{f.component}-{f.kind}")
-def test_both_drivers_give_the_same_record(settings, fault):
-    sc = load_scenario(ROOT / "scenarios/paper_sensor_fault.toml").without_faults().with_overrides(settings)
-    design, _ = build_design(sc)
-    if fault is not None and fault.kind == "hardover" and not settings:
-        pytest.skip("the paper's actuators have no stop: a hard-over diverges at once")
-    N = 600
-    std = None
-    if settings:
-        std = np.radians([0.1, 0.03, 0.03, 0.05])
-    excitation = np.zeros((N, 2))
-    excitation[100:150, 0] = 0.05  # an aileron pulse: something for the observers to follow
-    spec = RunSpec(7, fault)
-    batch = simulate_linear(design, [spec], N, noise_std=std, excitation=excitation,
-                            limits=run_limits_for(design))
-    buf, ip, rec = _python_driver(design, spec, N, std, excitation)
-    a = np.swapaxes(batch.series["norms"], 0, 1)[0]
-    from ftfc.loop.outcome import split_record
+]
 
-    cols = split_record(rec, dict(p=4, m=2, no=6, S=4, q=0))
-    np.testing.assert_array_equal(cols["norms"], a)
-    np.testing.assert_array_equal(cols["u_cmd"], batch.series["u_cmd"][:, 0])
-    np.testing.assert_array_equal(cols["segments"], batch.series["segments"][:, 0])
-    np.testing.assert_array_equal(cols["gains"], batch.series["gains"][:, 0])
-    np.testing.assert_array_equal(cols["label"][:, 0], batch.series["label"][:, 0])
+
+def _cases():
+    paper, b747 = _paper(), _paper(SETTINGS)
+    exc = np.zeros((600, 2))
+    exc[100:150, 0] = 0.05  # an aileron pulse: something for the observers to follow
+    std = np.radians([0.1, 0.03, 0.03, 0.05])
+    out = {}
+    for f in FAULTS:
+        name = "none" if f is None else f"{f.component}-{f.kind}"
+        out[f"paper/{name}"] = lambda f=f: Case(paper, f, excitation=exc)
+        out[f"b747-like/{name}"] = lambda f=f: Case(b747, f, std=std, excitation=exc)
+    tracking = _paper({"controller.track": "phi"})
+    ref = np.zeros((600, 1))
+    ref[50:250, 0] = 0.1
+    out["tracking/beta-bias"] = lambda: Case(tracking, FAULTS[1], reference=ref)
+    ramp = np.column_stack([np.full(600, 20000.0), np.linspace(250.0, 350.0, 600),
+                            np.full(600, 0.7)])
+    air_std = np.array([10.0, 0.5, 0.001])
+    out["air-data/kcas-bias"] = lambda: Case(
+        b747, FaultSpec("sensor", "kcas", "bias", 3.0, 20.0), std=std, air=ramp,
+        air_std=air_std, air_thr=6.0 * air_std, schedule=_grid(b747))
+    out["scheduled/aileron-float"] = lambda: Case(
+        paper, FAULTS[5], excitation=exc, air=ramp, schedule=_grid(paper))
+    out["bank-limit/none"] = lambda: Case(paper, None, limits=RunLimits(3, 0.5, np.inf, 1e3))
+    out["state-limit/none"] = lambda: Case(paper, None, limits=RunLimits(state_limit=1.0))
+    # thresholds far below the floor: decisions before the onset (false alarms); actuators
+    # with a lag and no rate limit
+    touchy = _paper({"evaluation.thresholds": {"sensor": 1e-4, "actuator": 1e-4},
+                     "actuators.lag_s": [0.05, 0.05]})
+    out["false-alarm/beta-bias"] = lambda: Case(touchy, FAULTS[1], excitation=exc)
+    return out
+
+
+CASES = _cases()
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_both_drivers_give_the_same_record(name):
+    """Every case flown by the batch driver and sample by sample from Python: the same record,
+    the same decisions, the same stop, bit for bit.
+
+    Coverage of the compiled step, checked with ``NUMBA_DISABLE_JIT=1 coverage run --branch -m
+    pytest tests/test_step.py -k same_record``: every line and branch of the per-sample
+    functions of ftfc/loop/step.py (finish, sample, conclude, decide, step, advance),
+    ftfc/plant/sensors.py, ftfc/plant/linear.py, ftfc/plant/actuators.py, ftfc/fdi/evaluation.py,
+    ftfc/fdi/residuals.py's bank_step and ftfc/ftc/schedule.py runs in these cases, except the
+    altitude-loss and failed-plant-step exits of ``finish`` (a JSBSim plant's:
+    tests/test_manoeuvres.py) and the packed entry the JSBSim driver calls
+    (tests/test_closed_loop_jsbsim.py). The supervisor's and the isolation rules' branches are
+    pinned on the compiled functions themselves by tests/test_evaluation.py. (The one branch
+    not taken in ``actuator_fault``, past its last ``elif``, has no fault code to take it.)
+    """
+    case = CASES[name]()
+    batch = case.batch()
+    buf, ip, rec, code, last = case.python_driver()
+    d = case.design
+    cols = split_record(rec, dict(p=4, m=2, no=6, S=d.layout.n_segments,
+                                  q=len(d.controller.reference_names)))
+    assert batch.diverged_code[0] == code and batch.diverged_step[0] == (last if code else -1)
+    n = int(last if code else case.N)
+    for key, series in (("norms", "norms"), ("u_cmd", "u_cmd"), ("segments", "segments"),
+                        ("gains", "gains"), ("y_used", "y_used"), ("air_used", "air_used")):
+        np.testing.assert_array_equal(cols[key][:n - 1], batch.series[series][:n - 1, 0], key)
+    np.testing.assert_array_equal(cols["label"][:n, 0], batch.series["label"][:n, 0])
     sv = field(buf, ip, "sv")
     for key, i in (("first_detection_step", SV_FIRST_DETECTION), ("isolation_step", SV_ISOLATION_STEP),
                    ("isolated_fault", SV_ISOLATED_FAULT), ("accommodation_step", SV_ACCOMMODATION_STEP),
                    ("failed_segment", SV_FAILED_SEGMENT), ("n_reconfigurations", SV_N_RECONF),
                    ("unaccommodated_fault", SV_UNACCOMMODATED)):
         assert sv[i] == getattr(batch, key)[0], key
-    # the cases that exercise a reconfiguration of each kind in each setting (measured)
-    expected = {("beta", "bias"): 0, ("aileron", "float"): 4 if not settings else None,
-                ("aileron", "hardover"): 4}
-    key = None if fault is None else (fault.component, fault.kind)
-    if expected.get(key) is not None:
-        assert batch.isolated_fault[0] == expected[key] and batch.accommodation_step[0] > 0
+    # the cases that exercise each kind of decision (measured)
+    if name in ("paper/beta-bias", "b747-like/beta-bias", "tracking/beta-bias"):
+        assert batch.isolated_fault[0] == 0 and batch.accommodation_step[0] > 0
+    if name in ("paper/aileron-float", "b747-like/aileron-hardover", "scheduled/aileron-float"):
+        assert batch.failed_segment[0] >= 0
+    if name == "air-data/kcas-bias":
+        assert batch.air_switched[0] == 1 and batch.air_switch_step[0] >= 300
+    if name == "bank-limit/none":
+        assert code == CODE_BANK
+    if name == "state-limit/none":  # the paper's own case banks to 1.53 rad
+        assert code == CODE_STATE_LIMIT
+    if name == "false-alarm/beta-bias":
+        assert 0 <= batch.first_detection_step[0] < 300
+    if name == "paper/aileron-hardover":  # the paper's actuators have no stop
+        assert code in (CODE_NON_FINITE, CODE_STATE_LIMIT)
 
 
 def test_observers_start_consistent_with_the_first_measurement():

@@ -81,7 +81,8 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
             for i in range(S):
                 b[c_seg + i] = pb[seg_out + i]
                 b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
-            ks_ = k if shared.shape[0] > 1 else 0
+            kk = k if k < N else N - 1  # the last step only finishes sample N - 1
+            ks_ = kk if shared.shape[0] > 1 else 0
             for i in range(3):  # the linear plant's true air data: its profile
                 b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
             if scheduled_plant and every > 0 and k % every == 0:
@@ -100,8 +101,8 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
                 rk, rprev = k, (k - 1 if k > 0 else N)
             else:
                 rk, rprev = k & 1, (k - 1) & 1
-            kn = k if nr_.shape[0] > 1 else 0
-            kf = k if fn.shape[0] > 1 else 0
+            kn = kk if nr_.shape[0] > 1 else 0
+            kf = kk if fn.shape[0] > 1 else 0
             code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes)
             if code == CODE_DECIDE:  # error_model numpy keeps this call cheap to have here
                 decide(k, b, ip, shared, ks_, rr, rk)
