@@ -25,7 +25,8 @@ from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, B
                                series_from_record)
 from ftfc.ftc.schedule import weights
 from ftfc.loop.step import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR, I_IDEAL, I_M,
-                            I_N, I_NA, I_NV, I_P, I_RATE, I_S, I_SCHED_EVERY, NO_AXES, NO_GRID,
+                            I_N, I_NA, I_NO, I_NV, I_P, I_Q, I_RATE, I_S, I_SCHED_EVERY, NO_AXES,
+                            NO_GRID,
                             O_F, O_INT, RunLimits, ScheduleData, StepSpec, decide, pack, set_run,
                             step)
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, actuator_fault, actuator_step
@@ -36,7 +37,7 @@ __all__ = ["simulate_linear", "run_batch"]
 
 @jit(parallel=True)
 def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec, x_rec,
-              light_cols, light, codes, last, grid, axes, plant_grid):
+              light_cols, light, codes, last, grid, axes, plant_grid, P, M, NO, S_, Q):
     """Fly every run of ``bufs`` (R, L) to its end or its divergence, in parallel over runs.
 
     ``pbs`` (R, 2n + 4S + 1): each run's plant state (x, x next, its actuators, a stuck
@@ -51,10 +52,11 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     ``grid``, ``axes``: a scheduled design (:class:`ftfc.loop.step.ScheduleData`);
     ``plant_grid`` (n_nodes, n n + n m) or (0, 0): the scheduled plant, interpolated on the
     true air data every ``I_SCHED_EVERY`` samples. Out: ``codes`` (why each run stopped,
-    0 = flew to the end) and ``last`` (its last step).
+    0 = flew to the end) and ``last`` (its last step). ``P, M, NO, S_, Q``: the numbers of
+    outputs, inputs, residuals, actuators and tracked outputs.
     """
     R = bufs.shape[0]
-    N, p, m, S = ip[I_N], ip[I_P], ip[I_M], ip[I_S]
+    N, p, m, S = ip[I_N], P, M, S_
     n = Ad.shape[0]
     recording = rec.shape[1] == N + 1
     inp = ip[O_F + F_INP]
@@ -103,7 +105,8 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
                 rk, rprev = k & 1, (k - 1) & 1
             kn = kk if nr_.shape[0] > 1 else 0
             kf = kk if fn.shape[0] > 1 else 0
-            code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes)
+            code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes, P, M, NO,
+                        S_, Q)
             if code == CODE_DECIDE:  # error_model numpy keeps this call cheap to have here
                 decide(k, b, ip, shared, ks_, rr, rk)
                 code = CODE_OK
@@ -278,7 +281,8 @@ def simulate_linear(
     grid, axes = (NO_GRID, NO_AXES) if schedule is None else (schedule.grid, schedule.axes)
     plant_grid = NO_GRID if schedule is None or schedule.plant_grid is None else schedule.plant_grid
     run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec, x_rec,
-              light_cols, light, codes, last, grid, axes, plant_grid)
+              light_cols, light, codes, last, grid, axes, plant_grid, int(ip[I_P]), int(ip[I_M]),
+              int(ip[I_NO]), int(ip[I_S]), int(ip[I_Q]))
     series, light_series = None, {}
     if full:
         series = series_from_record(rec[:, :N], x_rec, last, dims)

@@ -357,12 +357,12 @@ def _rc(ip, block):
 
 
 @jit(inline="always")
-def finish(k, b, ip, rec, rprev):
+def finish(k, b, ip, rec, rprev, p, m, S):
     """Finish sample ``k - 1`` with what the plant reached (in the ``inp`` field): its record
     row ``rec[rprev]`` gets the measured segment positions and effective deflections, the
     actuator position monitor compares them with the healthy replica, and the divergence
-    limits are checked. Returns ``CODE_OK`` or why the run stops."""
-    p, m, S = ip[I_P], ip[I_M], ip[I_S]
+    limits are checked. Returns ``CODE_OK`` or why the run stops. ``p, m, S``: the numbers
+    of outputs, inputs and actuators (literal constants where a driver can give them)."""
     o = O_F
     inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
     mism, expected = ip[o + F_MISM], ip[o + F_ACT] + 3 * S
@@ -394,7 +394,7 @@ def finish(k, b, ip, rec, rprev):
 
 
 @jit(inline="always")
-def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes):
+def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p, m, no, S, q):
     """Sample ``k`` of one run from the plant's reads in the ``inp`` field (see the module
     docstring): ``noise[kn]`` (2p + 6,) this sample's scaled noise of the primary and redundant
     sensors, then of the primary and redundant air-data sensors, ``shared[ks]`` (q + m, ...)
@@ -402,8 +402,8 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes):
     ``rec[rk]`` its record row; ``grid`` and ``axes``: a scheduled run's grid
     (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
     :data:`CODE_DECIDE` when the supervisor must run (then :func:`decide` finishes the sample),
-    else concludes it and returns :data:`CODE_OK`."""
-    p, m, no, S, q = ip[I_P], ip[I_M], ip[I_NO], ip[I_S], ip[I_Q]
+    else concludes it and returns :data:`CODE_OK`. ``p, m, no, S, q``: the numbers of outputs,
+    inputs, residuals, actuators and tracked outputs."""
     o = O_F
     inp, scal, misc, sv = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC], ip[o + F_SV]
     y_true, y_p, y_r, y_u = ip[o + F_Y_TRUE], ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U]
@@ -515,15 +515,14 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes):
         return CODE_DECIDE
     rec[rk, _rc(ip, R_DETECTED)] = 0.0
     rec[rk, _rc(ip, R_LABEL)] = -1.0
-    conclude(k, b, ip, shared, ks, rec, rk)
+    conclude(k, b, ip, shared, ks, rec, rk, p, S, q)
     return CODE_OK
 
 
 @jit(inline="always")
-def conclude(k, b, ip, shared, ks, rec, rk):
+def conclude(k, b, ip, shared, ks, rec, rk, p, S, q):
     """The end of sample ``k`` (after the supervisor, if it ran): the tracking error (of the
     tracked outputs, else of every output) and the rest of the record row."""
-    p, S, q = ip[I_P], ip[I_S], ip[I_Q]
     o = O_F
     inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
     y_true, gains, switched = ip[o + F_Y_TRUE], ip[o + F_GAINS], ip[o + F_SWITCHED]
@@ -574,22 +573,25 @@ def decide(k, b, ip, shared, ks, rec, rk):
             misc[M_ISO_AFTER_FAULT] = iso
     rec[rk, _rc(ip, R_DETECTED)] = sv[SV_DETECTED]
     rec[rk, _rc(ip, R_LABEL)] = sv[SV_LABEL]
-    conclude(k, b, ip, shared, ks, rec, rk)
+    conclude(k, b, ip, shared, ks, rec, rk, ip[I_P], ip[I_S], ip[I_Q])
 
 
 @jit(inline="always")
-def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev, grid, axes):
+def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev, grid, axes, p, m, no, S,
+         q):
     """One step of one run: :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row
     ``rprev``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rk``); returns a
     ``CODE_*``. After :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant
-    steps."""
+    steps. ``p, m, no, S, q``: the dimensions (as ``ip`` holds them; the batch driver gives
+    them as literal constants, so the loops over them compile to straight-line code)."""
     if k > 0:
-        code = finish(k, b, ip, rec, rprev)
+        code = finish(k, b, ip, rec, rprev, p, m, S)
         if code != CODE_OK:
             return code
     if k >= ip[I_N]:
         return CODE_OK
-    return sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes)
+    return sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p, m, no, S,
+                  q)
 
 
 @jit
@@ -603,7 +605,8 @@ def advance(k, b, ip, inputs, record, grid, axes):
     kk = k if k < N else N - 1
     c = 2 * p + 6
     return step(k, b, ip, inputs[:, :c], kk, inputs[:, c:c + q + m], kk, inputs[kk, c + q + m],
-                record, k if k < N else N, k - 1 if k > 0 else N, grid, axes)
+                record, k if k < N else N, k - 1 if k > 0 else N, grid, axes, p, m, ip[I_NO],
+                ip[I_S], q)
 
 
 def packed_run(buf: np.ndarray, ip: np.ndarray, inputs: np.ndarray, record: np.ndarray,
