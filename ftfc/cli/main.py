@@ -43,7 +43,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     for sc in scenarios:
         folder = out if len(scenarios) == 1 else out / sc.name
-        result = run_scenario(sc, twin=not args.no_twin)
+        result = run_scenario(sc, twin=not args.no_twin, counterfactual=True)
         write_run(result, folder, figures=not args.no_figures)
         print(f"{_describe(result.summary)}\n  -> {folder}")
     return 0

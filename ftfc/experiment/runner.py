@@ -113,8 +113,13 @@ def _add_deviation(summary: dict, design: ClosedLoopDesign, ts: pd.DataFrame, tw
     summary["deviation_from_fault_free_last_20pct"] = dev
 
 
-def run_scenario(scenario: Scenario, *, twin: bool = True) -> RunResult:
+def run_scenario(scenario: Scenario, *, twin: bool = True,
+                 counterfactual: bool | None = None) -> RunResult:
     """Fly a scenario (with its fault-free twin) and summarise it.
+
+    ``counterfactual``: also fly the same fault with accommodation off (the reconfiguration
+    figure and the run report show what accommodation saved); default: in linear mode, where it
+    is cheap, and not in JSBSim mode (``ftfc run`` asks for it in both).
 
     Linear mode flies the design model (the paper's, the given matrices, or the B747 linearised
     at the flight condition, :mod:`ftfc.loop.batch`); JSBSim mode flies the nonlinear B747
@@ -122,7 +127,7 @@ def run_scenario(scenario: Scenario, *, twin: bool = True) -> RunResult:
     (:func:`ftfc.experiment.build.run_limits`).
     """
     if scenario.mode == "jsbsim":
-        return _run_jsbsim(scenario, twin=twin)
+        return _run_jsbsim(scenario, twin=twin, counterfactual=bool(counterfactual))
     design, info, sch = design_for(scenario)
     fault = fdi_fault(scenario)
     if engine_faults(scenario):
@@ -137,7 +142,7 @@ def run_scenario(scenario: Scenario, *, twin: bool = True) -> RunResult:
     ts = timeseries_frame(design, batch.series, 0)
     twin_ts = timeseries_frame(design, batch.series, 1) if len(specs) > 1 else None
     unacc = None
-    if fault is not None and design.accommodation.enabled:
+    if fault is not None and design.accommodation.enabled and counterfactual is not False:
         off = dataclasses.replace(design, accommodation=dataclasses.replace(design.accommodation, enabled=False))
         b2 = simulate_linear(off, specs[:1], scenario.n_steps, **kw)
         unacc = timeseries_frame(off, b2.series, 0)
@@ -159,7 +164,7 @@ def _linear_inputs(scenario: Scenario, design: ClosedLoopDesign, sch) -> dict:
                 schedule=None if sch is None else sch.data)
 
 
-def _run_jsbsim(scenario: Scenario, *, twin: bool = True) -> RunResult:
+def _run_jsbsim(scenario: Scenario, *, twin: bool = True, counterfactual: bool = False) -> RunResult:
     """Fly a JSBSim-mode scenario (and its fault-free twin, which keeps any engine failure: the
     twin differs from the run by the banks' fault only)."""
     from ftfc.loop.jsbsim import fly_jsbsim
@@ -212,7 +217,14 @@ def _run_jsbsim(scenario: Scenario, *, twin: bool = True) -> RunResult:
         "bank_max_deg": float(np.nanmax(np.abs(extra["phi_abs_rad"])) / DEG),
     }
     summary["design"] = _design_notes(info)
-    return RunResult(scenario, summary, ts, twin_ts, None, info)
+    unacc = None
+    if counterfactual and fault is not None and design.accommodation.enabled:
+        off = dataclasses.replace(design, accommodation=dataclasses.replace(
+            design.accommodation, enabled=False))
+        off_run = dataclasses.replace(run, design=off)
+        off_batch, off_extra, _ = fly_jsbsim(off_run, build_plant(scenario, off))
+        unacc = frame(off_batch, off_extra)
+    return RunResult(scenario, summary, ts, twin_ts, unacc, info)
 
 
 def run_linear_batch(scenarios: Sequence[Scenario], design: ClosedLoopDesign | None = None,
