@@ -94,9 +94,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         t0 = time.monotonic()
         if not args.no_progress:
             twin = " and its fault-free twin" if sc.faults and not args.no_twin else ""
+            also = (", then the same fault not accommodated" if sc.faults
+                    and sc.section("accommodation")["enabled"] else "")
             print(f"ftfc run: flying {sc.name} ({i}/{len(scenarios)}: {sc.mode}, "
-                  f"{sc.n_steps * sc.dt_s:g} s of flight{twin}) ...", file=sys.stderr, flush=True)
-        result = run_scenario(sc, twin=not args.no_twin)
+                  f"{sc.n_steps * sc.dt_s:g} s of flight{twin}{also}) ...", file=sys.stderr,
+                  flush=True)
+        result = run_scenario(sc, twin=not args.no_twin, counterfactual=True)
         if not cleared:  # --force: the earlier run goes only once this one has flown
             replace_run_folder(out)
             cleared = True

@@ -952,7 +952,8 @@ def _check_size(raw: dict[str, Any], origin: str) -> None:
     """Refuse a run whose record could not fit in memory (``ftfc.experiment.limits``)."""
     width = scenario_record_width(raw)
     faulty = bool(raw["faults"])
-    flights = 1 + faulty + (faulty and raw["mode"] == "linear" and raw["accommodation"]["enabled"])
+    # the run, its fault-free twin and (ftfc run, both modes) the same fault not accommodated
+    flights = 1 + faulty + (faulty and raw["accommodation"]["enabled"])
     sim = raw["simulation"]
     check_fits(run_bytes(sim["iterations"], width, flights), origin,
                f"simulation.iterations = {sim['iterations']} ({sim['duration_s']:.4g} s): a run "
