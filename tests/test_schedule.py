@@ -133,3 +133,21 @@ def test_bad_grids_are_refused_in_one_line(speed_change, over, words):
         run_scenario(sc, twin=False)
     msg = str(err.value)
     assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+def test_a_node_left_out_gives_its_weight_to_its_cell():
+    # blend (the step's interpolation) on a 2 x 2 grid whose node (1, 1) is left out (a row of
+    # NaN, [schedule] leave_out): the other three share its weight in proportion to theirs
+    from ftfc.ftc.schedule import blend
+
+    grid = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [np.nan, np.nan]])
+    axes = np.array([0.0, 1000.0, 200.0, 300.0])  # altitudes 0, 1000 ft; KCAS 200, 300
+    out = np.zeros(2)
+    blend(out, 0, 2, grid, axes, 2, 2, 500.0, 250.0)  # the centre: 1/4 each, 3/4 present
+    np.testing.assert_allclose(out, [2.0, 20.0])
+    blend(out, 0, 2, grid, axes, 2, 2, 0.0, 200.0)  # at node (0, 0): that node alone
+    np.testing.assert_allclose(out, [1.0, 10.0])
+    full = np.vstack([grid[:3], [4.0, 40.0]])
+    blend(out, 0, 2, full, axes, 2, 2, 750.0, 225.0)  # bilinear where all four are there
+    w = np.array([0.25 * 0.75, 0.25 * 0.25, 0.75 * 0.75, 0.75 * 0.25])
+    np.testing.assert_allclose(out, w @ full)

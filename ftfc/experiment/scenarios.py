@@ -82,7 +82,8 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
                 "air_data_noise": (dict, None)},
     # a scheduled design: a grid of point designs over pressure altitude x KCAS, interpolated
     # on the air data in use every `every_s` (ftfc.ftc.schedule)
-    "schedule": {"altitudes_ft": (list, None), "kcas": (list, None), "every_s": (float, 0.1)},
+    "schedule": {"altitudes_ft": (list, None), "kcas": (list, None), "every_s": (float, 0.1),
+                 "leave_out": (list, None)},
     "turbulence": {"kind": (str, "none"), "severity": (int, 3), "windspeed_20ft_kt": (float, 15.0)},
     "reference": {"kind": (str, REQUIRED), "start_s": (float, 0.0), "amplitude_deg": (float, REQUIRED),
                   "width_s": (float, 5.0), "variable": (str, None)},

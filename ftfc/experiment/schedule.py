@@ -37,9 +37,10 @@ class Schedule:
     ----------
     altitudes_ft, kcas : tuple of float
         The grid's axes.
-    designs : tuple of (ClosedLoopDesign, dict)
+    designs : tuple of (ClosedLoopDesign, dict) or None
         The node designs and their infos, node ``i * len(kcas) + j`` at altitude ``i``,
-        airspeed ``j``.
+        airspeed ``j``; None for a node left out (``[schedule] leave_out``: its cell's other
+        nodes share its weight, :func:`ftfc.ftc.schedule.blend`).
     data : ScheduleData
         What the step takes (grid constants, axes, interpolation period, the plants' grid).
     base : ClosedLoopDesign
@@ -64,7 +65,7 @@ def design_for(scenario: Scenario):
         design, info = cached_design(scenario)
         return design, info, None
     sch = build_schedule(scenario, with_plants=scenario.mode == "linear")
-    i = [d for d, _ in sch.designs].index(sch.base)
+    i = [None if dd is None else dd[0] for dd in sch.designs].index(sch.base)
     info = dict(sch.designs[i][1])
     info["schedule"] = {"altitudes_ft": list(sch.altitudes_ft), "kcas": list(sch.kcas),
                         "every_s": sch.data.every * scenario.dt_s,
@@ -125,6 +126,43 @@ def _check_within(scenario: Scenario, alts, kcas) -> None:
                 f"{unit}, outside the grid {ax[0]:.0f}-{ax[-1]:.0f} {unit}; widen the grid")
 
 
+def _left_out(scenario: Scenario, alts, kcas) -> set[tuple[float, float]]:
+    """``[schedule] leave_out``: grid nodes the aircraft is not flown at (e.g. beyond its Mach
+    limit), as ``[[altitude_ft, kcas], ...]``; each must be a node of the grid."""
+    raw = scenario.raw["schedule"].get("leave_out") or []
+    out = set()
+    for i, node in enumerate(raw, start=1):
+        try:
+            h, v = (float(x) for x in node)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{scenario.path}: schedule.leave_out[{i}] = {node!r}: give "
+                                "[altitude_ft, kcas] of a grid node") from None
+        if h not in alts or v not in kcas:
+            raise ScenarioError(f"{scenario.path}: schedule.leave_out[{i}] = [{h:g}, {v:g}] is not "
+                                f"a node of the grid {list(alts)} ft x {list(kcas)} kt")
+        out.add((h, v))
+    return out
+
+
+def _check_cells(scenario: Scenario, alts, kcas, designs) -> None:
+    """With nodes left out, every condition of the flight must still have a node of its cell."""
+    from ftfc.experiment.scenarios import longitudinal_profile
+
+    prof = longitudinal_profile(scenario)
+    t = np.linspace(0.0, scenario.section("simulation")["duration_s"], 2001)
+    hs, _ = prof.altitude(t)
+    vs, _ = prof.airspeed(t)
+    nv = len(kcas)
+    for h, v in zip(hs, vs):
+        i = min(max(int(np.searchsorted(alts, h, side="right")) - 1, 0), max(len(alts) - 2, 0))
+        j = min(max(int(np.searchsorted(kcas, v, side="right")) - 1, 0), max(nv - 2, 0))
+        cell = {(i + a) * nv + (j + c) for a in (0, 1) for c in (0, 1)
+                if i + a < len(alts) and j + c < nv}
+        if all(designs[n] is None for n in cell):
+            raise ScenarioError(f"{scenario.path}: [schedule] the flight reaches {h:.0f} ft / "
+                                f"{v:.0f} KCAS, where no node of its grid cell can be trimmed")
+
+
 def build_schedule(scenario: Scenario, *, with_plants: bool = False) -> Schedule:
     """Design every node of the scenario's grid and pack them for the step.
 
@@ -138,17 +176,34 @@ def build_schedule(scenario: Scenario, *, with_plants: bool = False) -> Schedule
         raise ScenarioError(f"{scenario.path}: no [schedule] grid")
     alts, kcas = axes
     _check_within(scenario, alts, kcas)
-    designs = []
+    from ftfc.core.errors import TrimError
+
+    left_out = _left_out(scenario, alts, kcas)
+    designs: list = []
     for h in alts:
         for v in kcas:
+            if (h, v) in left_out:
+                designs.append(None)
+                continue
             node = node_scenario(scenario, h, v)
             try:
                 designs.append(cached_design(node))
+            except TrimError as exc:
+                raise ScenarioError(
+                    f"{scenario.path}: schedule node {h:.0f} ft / {v:.0f} KCAS cannot be "
+                    f"trimmed ({' '.join(str(exc).split())}); drop it from the grid, or name it "
+                    "in schedule.leave_out") from None
             except FtfcError as exc:
                 raise ScenarioError(f"{scenario.path}: schedule node {h:.0f} ft / {v:.0f} KCAS: "
                                     f"{' '.join(str(exc).split())}") from None
-    ref = designs[0][0]
-    for (d, _), (h, v) in zip(designs, [(h, v) for h in alts for v in kcas]):
+    present = [d for d in designs if d is not None]
+    if not present:
+        raise ScenarioError(f"{scenario.path}: [schedule] no node of the grid can be trimmed")
+    ref = present[0][0]
+    for dd, (h, v) in zip(designs, [(h, v) for h in alts for v in kcas]):
+        if dd is None:
+            continue
+        d = dd[0]
         same = (d.signature.residuals == ref.signature.residuals
                 and d.signature.faults == ref.signature.faults
                 and np.array_equal(d.signature.sensitive, ref.signature.sensitive)
@@ -157,18 +212,31 @@ def build_schedule(scenario: Scenario, *, with_plants: bool = False) -> Schedule
             raise ScenarioError(f"{scenario.path}: schedule node {h:.0f} ft / {v:.0f} KCAS: its "
                                 "banks' structure (residuals, signature, actuators) differs "
                                 "from the first node's; the grid must share one structure")
-    grid = np.array([schedulable_block(d) for d, _ in designs])
+    width = schedulable_block(ref).size
+    grid = np.array([schedulable_block(dd[0]) if dd is not None else np.full(width, np.nan)
+                     for dd in designs])
     plant_grid = None
     if with_plants:
-        plant_grid = np.array([np.concatenate([a.ravel(), b.ravel()]) for a, b in
-                               (zoh(d.model.A, d.model.B, d.dt) for d, _ in designs)])
+        n, m = ref.model.n_states, ref.model.n_inputs
+        rows = []
+        for dd in designs:
+            if dd is None:
+                rows.append(np.full(n * n + n * m, np.nan))
+            else:
+                a, b = zoh(dd[0].model.A, dd[0].model.B, dd[0].dt)
+                rows.append(np.concatenate([a.ravel(), b.ravel()]))
+        plant_grid = np.array(rows)
+    if left_out:
+        _check_cells(scenario, alts, kcas, designs)
     f = scenario.section("flight")
-    i = int(np.argmin(np.abs(np.asarray(alts) - f["altitude_ft"])))
-    j = int(np.argmin(np.abs(np.asarray(kcas) - f["kcas"])))
+    nodes = [(h, v) for h in alts for v in kcas]
+    start = min((k for k, dd in enumerate(designs) if dd is not None),
+                key=lambda k: (abs(nodes[k][0] - f["altitude_ft"]) / 10000.0
+                               + abs(nodes[k][1] - f["kcas"]) / 100.0))
     every = max(1, int(round(scenario.raw["schedule"]["every_s"] / scenario.dt_s)))
     data = ScheduleData(grid, np.array(alts + kcas, dtype=float), len(alts), len(kcas), every,
                         plant_grid)
-    return Schedule(alts, kcas, tuple(designs), data, designs[i * len(kcas) + j][0])
+    return Schedule(alts, kcas, tuple(designs), data, designs[start][0])
 
 
 def blended_constants(sch: Schedule, altitude_ft: float, kcas: float) -> dict[str, np.ndarray]:
@@ -221,6 +289,7 @@ def check_interpolation(scenario: Scenario, between: int = 1, duration_s: float 
     and every point's values.
     """
     from ftfc.core.atmosphere import mach_from_kcas
+    from ftfc.core.errors import TrimError
     from ftfc.experiment.build import build_model, run_limits
     from ftfc.experiment.scenarios import reference_profile
     from ftfc.fdi.residuals import pack_blocks, unpack_blocks
@@ -240,7 +309,10 @@ def check_interpolation(scenario: Scenario, between: int = 1, duration_s: float 
         c = blended_constants(sch, h, v)
         obs = unpack_blocks(c["W"], blocks, p, m)
         rho_obs = max(float(np.max(np.abs(np.linalg.eigvals(o["Ad"])))) for o in obs)
-        model = build_model(node_scenario(scenario, h, v))
+        try:
+            model = build_model(node_scenario(scenario, h, v))
+        except TrimError:
+            continue  # a condition the aircraft cannot fly (a node left out, or beside one)
         Ad, Bd = zoh(model.A, model.B, base.dt)
         K = c["K"].reshape(m, p)
         rho_cl = float(np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K @ model.C))))

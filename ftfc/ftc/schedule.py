@@ -18,6 +18,8 @@ are carried over unchanged, so nothing jumps when their matrices change.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ftfc.core.jit import jit
 
 __all__ = ["weights", "blend"]
@@ -56,8 +58,34 @@ def weights(axes, na, nv, altitude_ft, kcas):
 @jit(inline="always")
 def blend(b, o, n, grid, axes, na, nv, altitude_ft, kcas):
     """``b[o:o + n]`` = the grid's schedulable constants (rows of ``grid``) interpolated at
-    ``(altitude_ft, kcas)``."""
+    ``(altitude_ft, kcas)``.
+
+    A node the aircraft cannot fly (a row of NaN: untrimmable, e.g. beyond its Mach limit)
+    takes no weight: the others of its cell share it in proportion to theirs. A cell with no
+    node at all leaves the constants as they are.
+    """
     n00, n01, n10, n11, w00, w01, w10, w11 = weights(axes, na, nv, altitude_ft, kcas)
+    if np.isnan(grid[n00, 0]):
+        w00 = 0.0
+    if np.isnan(grid[n01, 0]):
+        w01 = 0.0
+    if np.isnan(grid[n10, 0]):
+        w10 = 0.0
+    if np.isnan(grid[n11, 0]):
+        w11 = 0.0
+    total = (w00 + w01) + (w10 + w11)
+    if total <= 0.0:
+        return
+    if total != 1.0:
+        w00, w01, w10, w11 = w00 / total, w01 / total, w10 / total, w11 / total
     for i in range(n):
-        b[o + i] = (w00 * grid[n00, i] + w01 * grid[n01, i]) + (w10 * grid[n10, i]
-                                                              + w11 * grid[n11, i])
+        x = 0.0
+        if w00 != 0.0:
+            x += w00 * grid[n00, i]
+        if w01 != 0.0:
+            x += w01 * grid[n01, i]
+        if w10 != 0.0:
+            x += w10 * grid[n10, i]
+        if w11 != 0.0:
+            x += w11 * grid[n11, i]
+        b[o + i] = x

@@ -23,7 +23,7 @@ from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
                                RunSpec, collect, draw_noise, record_starts, sensor_index,
                                series_from_record)
-from ftfc.ftc.schedule import weights
+from ftfc.ftc.schedule import blend
 from ftfc.loop.step import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR, I_IDEAL, I_M,
                             I_N, I_NA, I_NO, I_NV, I_P, I_Q, I_RATE, I_S, I_SCHED_EVERY, NO_AXES,
                             NO_GRID,
@@ -72,7 +72,11 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     every = ip[I_SCHED_EVERY]
     for r in numba.prange(R):
         b, pb, rr, nr_, fn = bufs[r], pbs[r], rec[r], noise[r], fault_noise[r]
-        Ak, Bk = Ad.copy(), Bd.copy()  # this run's plant (rewritten when scheduled)
+        pm = np.empty(n * n + n * m)  # this run's plant Ad, Bd (rewritten when scheduled)
+        Ak = pm[:n * n].reshape((n, n))
+        Bk = pm[n * n:].reshape((n, m))
+        Ak[:, :] = Ad
+        Bk[:, :] = Bd
         a_code, a_seg = int(act_fault[r, 0]), int(act_fault[r, 1])
         a_mag, a_hard, a_onset = act_fault[r, 2], act_fault[r, 3], int(act_fault[r, 4])
         k = 0
@@ -88,17 +92,8 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
             for i in range(3):  # the linear plant's true air data: its profile
                 b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
             if scheduled_plant and every > 0 and k % every == 0:
-                n00, n01, n10, n11, w00, w01, w10, w11 = weights(
-                    axes, ip[I_NA], ip[I_NV], b[inp + 1 + p], b[inp + 2 + p])
-                for i in range(n):
-                    for j in range(n):
-                        c = i * n + j
-                        Ak[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
-                            w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
-                    for j in range(m):
-                        c = n * n + i * m + j
-                        Bk[i, j] = (w00 * plant_grid[n00, c] + w01 * plant_grid[n01, c]) + (
-                            w10 * plant_grid[n10, c] + w11 * plant_grid[n11, c])
+                blend(pm, 0, pm.size, plant_grid, axes, ip[I_NA], ip[I_NV], b[inp + 1 + p],
+                      b[inp + 2 + p])
             if recording:
                 rk, rprev = k, (k - 1 if k > 0 else N)
             else:
