@@ -160,7 +160,8 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
     # on the air data in use every `every_s` (ftfc.ftc.schedule; the grid itself is checked
     # there: increasing, covering the flight, every node trimmable)
     "schedule": {"altitudes_ft": (list, None, Bound(1000.0, 45000.0)),
-                 "kcas": (list, None, Bound(100.0, 500.0)), "every_s": (float, 0.1, POSITIVE)},
+                 "kcas": (list, None, Bound(100.0, 500.0)), "every_s": (float, 0.1, POSITIVE),
+                 "leave_out": (list, None, MATRIX)},
     "turbulence": {"kind": (str, "none", OneOf(("none", "milspec", "tustin"))),
                    "severity": (int, 3, Bound(0.0, 7.0)),
                    "windspeed_20ft_kt": (float, 15.0, Bound(0.0, 200.0))},
