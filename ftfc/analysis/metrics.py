@@ -493,7 +493,7 @@ _BOOL_COLUMNS = ("detected", "isolation_correct", "false_alarm", "missed_detecti
 
 def _as_bool(series: pd.Series, name: str) -> pd.Series:
     mapping = {True: True, False: False, "True": True, "False": False, "true": True,
-               "false": False, 1: True, 0: False}
+               "false": False}  # 1 and 0 are the same keys as True and False
     try:
         out = series.map(lambda v: mapping[v.item() if hasattr(v, "item") else v])
     except (KeyError, TypeError) as exc:

@@ -234,7 +234,9 @@ def build_design(scenario: Scenario, model: LinearModel | None = None,
                                   _sensor_monitor_threshold(scenario, model)),
         )
     except ScenarioError as exc:
-        raise ScenarioError(f"{scenario.path}: {exc}") from None
+        msg = str(exc)
+        raise ScenarioError(msg if msg.startswith(str(scenario.path)) else
+                            f"{scenario.path}: {msg}") from None
 
 
 

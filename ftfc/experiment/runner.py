@@ -22,7 +22,7 @@ from ftfc.core.errors import ScenarioError
 from ftfc.experiment.build import (air_data_monitor, air_profile, build_jsbsim_run, build_plant,
                                    run_limits)
 from ftfc.experiment.schedule import design_for, schedule_axes
-from ftfc.experiment.scenarios import air_data_noise
+from ftfc.experiment.scenarios import air_data_noise, magnitude_unit
 from ftfc.experiment.scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.batch import simulate_linear
@@ -89,7 +89,8 @@ def summarise_batch_run(scenario: Scenario, design: ClosedLoopDesign, batch: Bat
     }
     amplitude = max((abs(x["amplitude_deg"]) for x in scenario.raw["reference"] or []),
                     default=0.0) * DEG
-    summary.update(outcome_summary(design, batch, r, fault, twin_r, amplitude))
+    summary.update(outcome_summary(design, batch, r, fault, twin_r, amplitude,
+                                   "" if fault is None else magnitude_unit(scenario.raw, fault)))
     if scenario.faults and len(scenario.faults) > 1:
         summary["faults"] = [dict(f.__dict__) for f in scenario.faults]
     return summary

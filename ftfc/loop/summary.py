@@ -21,8 +21,8 @@ from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import BatchResult
 from ftfc.loop.step import AIR_DATA, AIR_UNITS, DIVERGED_REASONS
 
-__all__ = ["outcome_summary", "accommodation_summary", "fault_dict", "magnitude_unit", "timeseries_frame", "column_unit",
-           "true_component"]
+__all__ = ["outcome_summary", "accommodation_summary", "fault_dict", "timeseries_frame",
+           "column_unit", "true_component"]
 
 
 def _t(step: int | None, dt: float) -> float | None:
@@ -31,21 +31,6 @@ def _t(step: int | None, dt: float) -> float | None:
 
 def _s(step: int) -> int | None:
     return None if step < 0 else int(step)
-
-
-def magnitude_unit(fault: FaultSpec, design: ClosedLoopDesign) -> str:
-    """The unit of a fault's magnitude (SI, radians): the faulty output's unit for a sensor
-    bias or noise, per second for a drift, rad for an actuator bias, "fraction" (left) for a
-    loss of effectiveness, "sign" for a hard-over, "-" where the magnitude is unused."""
-    if fault.target == "sensor" and fault.component in AIR_DATA:
-        u = AIR_UNITS[AIR_DATA.index(fault.component)]
-        return {"bias": u, "noise": u, "drift": f"{u}/s"}.get(fault.kind, "-")
-    if fault.target == "sensor":
-        u = design.model.output_units[design.model.index("output", fault.component)]
-        return {"bias": u, "noise": u, "drift": f"{u}/s"}.get(fault.kind, "-")
-    if fault.target == "actuator":
-        return {"bias": "rad", "loe": "fraction", "hardover": "sign"}.get(fault.kind, "-")
-    return "-"
 
 
 def _fault_name(component: str, sig) -> str | None:
@@ -58,12 +43,13 @@ def _fault_name(component: str, sig) -> str | None:
     return next(f for f in sig.faults if f.split(":", 1)[1] == component)
 
 
-def fault_dict(fault: FaultSpec | None, design: ClosedLoopDesign) -> dict | None:
-    """A fault as a JSON-ready dict (the magnitude with its unit), None when fault-free."""
+def fault_dict(fault: FaultSpec | None, magnitude_unit: str = "") -> dict | None:
+    """A fault as a JSON-ready dict (the magnitude in SI with its unit, as the scenario layer
+    names it: :func:`ftfc.experiment.scenarios.magnitude_unit`), None when fault-free."""
     if fault is None:
         return None
     d = {"target": fault.target, "component": fault.component, "kind": fault.kind,
-         "magnitude_si": fault.magnitude, "magnitude_unit": magnitude_unit(fault, design),
+         "magnitude_si": fault.magnitude, "magnitude_unit": magnitude_unit,
          "onset_s": fault.onset_s, "name": fault.name}
     if fault.target == "actuator":
         d["segment"] = fault.segment + 1
@@ -113,7 +99,7 @@ def accommodation_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
 
 def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
                     fault: FaultSpec | None, twin_r: int | None = None,
-                    amplitude_rad: float | None = None) -> dict[str, Any]:
+                    amplitude_rad: float | None = None, magnitude_unit: str = "") -> dict[str, Any]:
     """The summary of run ``r`` of a batch (``twin_r``: its fault-free twin in the same batch).
 
     A faulty run's tracking and accommodation are judged over a fixed window after the onset
@@ -163,7 +149,7 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
         "dt_s": dt,
         "iterations": N,
         "duration_s": N * dt,
-        "fault": fault_dict(fault, design),
+        "fault": fault_dict(fault, magnitude_unit),
         "fault_onset_step": onset,
         "fault_onset_time_s": _t(onset, dt),
         "first_detection_step": _s(first_det),
