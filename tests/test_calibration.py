@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -278,3 +279,41 @@ def test_load_missing_file(tmp_path):
 def test_load_minimal_file(tmp_path):
     th = Thresholds.load(_write(tmp_path, GOOD))
     assert th.values == {"sensor:p": 0.5} and th.n_runs == 0 and th.seeds == ()
+
+
+# ------------------------------------------------- issue 13: the calibration artefact is gone
+
+SHIPPED = sorted((Path(__file__).resolve().parents[1] / "scenarios" / "thresholds").glob("b747_*.json"))
+
+
+def test_shipped_thresholds_depend_on_the_flight_condition():
+    # Before the fix, 10 of the 16 shipped files had the same sensor:beta threshold
+    # (0.004104716206444178) and 10 the same sensor:p one: a first-sample peak that did not
+    # depend on the aircraft, the condition or the design. Recalibrated, every value differs.
+    assert len(SHIPPED) == 16
+    by_residual: dict[str, list[float]] = {}
+    for path in SHIPPED:
+        for name, value in Thresholds.load(path).values.items():
+            by_residual.setdefault(name, []).append(value)
+    for name, values in by_residual.items():
+        assert len(set(values)) == len(values), (name, values)
+
+
+def test_calibrated_peaks_depend_on_the_flight_condition(tmp_path):
+    # Real JSBSim: two seeded fault-free runs at two conditions give different largest peaks for
+    # every residual. On the code before the fix, sensor:beta was 0.0020724817483829625 at both
+    # (25,000 ft / 250 KCAS and 35,000 ft / 300 KCAS): the first sample's sensor noise.
+    from ftfc.experiment.calibrate import calibrate
+
+    root = Path(__file__).resolve().parents[1]
+    peaks = []
+    for h, v in ((25000.0, 250.0), (35000.0, 300.0)):
+        out = tmp_path / f"th_{h:.0f}_{v:.0f}.json"
+        calibrate(root / "scenarios" / "b747_nominal.toml", 2, output=out, progress=False,
+                  workers=1, overrides={"flight.altitude_ft": h, "flight.kcas": v,
+                                        "simulation.duration_s": 10.0})
+        doc = json.loads(out.read_text())
+        peaks.append({k: d["max_peak"] for k, d in doc["details"].items()})
+    for name in peaks[0]:
+        assert peaks[0][name] != peaks[1][name], name
+    assert peaks[0]["sensor:beta"] != 0.0020724817483829625
