@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ftfc.core.jsonio import json_ready as _ready
 
 __all__ = [
     "DESIGN_RECORD_FORMAT",
@@ -47,28 +48,6 @@ DESIGN_RECORD_FORMAT = "ftfc-design-record/1"
 DESIGNS_DIR = "designs"
 #: Length of a design id (hex digits of the design key, :func:`ftfc.experiment.build.design_key`).
 _ID_LEN = 16
-
-
-def _ready(obj: Any) -> Any:
-    """A copy that strict JSON accepts (NaN and inf as None, numpy as Python, complex as pair)."""
-    if isinstance(obj, Mapping):
-        return {str(k): _ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_ready(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        if np.iscomplexobj(obj):
-            return [[float(v.real), float(v.imag)] for v in obj.ravel()]
-        return _ready(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    return obj
 
 
 def design_id(scenario) -> str:

@@ -10,37 +10,16 @@ figures. Reports read these files and never re-run a simulation.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from ftfc.core.errors import ReportError
+from ftfc.core.jsonio import json_ready
 from ftfc.experiment.outputs import RUN_FILES
 
-__all__ = ["write_run", "write_run_record", "read_run", "json_ready", "write_json", "RUN_RECORD_NAME"]
-
-
-def json_ready(obj: Any) -> Any:
-    """A copy of ``obj`` that strict JSON accepts (NaN and inf as null, numpy as Python)."""
-    if isinstance(obj, dict):
-        return {str(k): json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_ready(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_ready(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    return obj
+__all__ = ["write_run", "write_run_record", "read_run", "write_json", "RUN_RECORD_NAME"]
 
 
 def write_json(path: Path, obj: Any) -> Path:
