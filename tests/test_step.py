@@ -203,6 +203,18 @@ def _cases():
     touchy = _paper({"evaluation.thresholds": {"sensor": 1e-4, "actuator": 1e-4},
                      "actuators.lag_s": [0.05, 0.05]})
     out["false-alarm/beta-bias"] = lambda: Case(touchy, FAULTS[1], excitation=exc)
+    # issue 13: adaptive thresholds and the CUSUM beside the instantaneous test, alone and
+    # together, through detections, isolations and reconfigurations (the CUSUM's restart)
+    adaptive = _paper({**SETTINGS, "evaluation.adaptive_rms_factor": 3.0,
+                       "evaluation.adaptive_tau_s": 0.5})
+    cusum = _paper({**SETTINGS, "evaluation.cusum": True, "evaluation.cusum_reference": 0.3,
+                    "evaluation.cusum_h_s": 0.05})
+    both = _paper({**SETTINGS, "evaluation.cusum": True, "evaluation.cusum_h_s": 0.05,
+                   "evaluation.adaptive_rms_factor": 3.0, "evaluation.adaptive_tau_s": 0.5})
+    out["adaptive/beta-bias"] = lambda: Case(adaptive, FAULTS[1], std=std, excitation=exc)
+    out["cusum/p-drift"] = lambda: Case(cusum, FAULTS[2], std=std, excitation=exc)
+    out["cusum/aileron-loe"] = lambda: Case(cusum, FAULTS[7], std=std, excitation=exc)
+    out["adaptive-cusum/beta-bias"] = lambda: Case(both, FAULTS[1], std=std, excitation=exc)
     return out
 
 

@@ -68,7 +68,7 @@ MIN_RUNS_GUMBEL = 30
 _GUMBEL_COV = np.array([[1.1087, 0.2570], [0.2570, 0.6079]])
 
 _KEYS = ("format", "thresholds", "method", "parameters", "n_runs", "seeds", "source_scenario",
-         "details")
+         "details", "conditions", "cusum")
 
 
 def _finite_float(value: Any) -> float | None:
@@ -103,6 +103,16 @@ class Thresholds:
         Scenario or campaign the runs came from.
     details : mapping of str to mapping of str to float
         Per residual, what the calibration found (largest peak, fitted parameters, ...).
+    conditions : mapping of str to str or float
+        What the calibration runs flew in: flight condition and atmosphere (``altitude_ft``,
+        ``kcas``, ``turbulence_kind``, ``turbulence_severity``, ``windspeed_20ft_kt``), so a
+        file says which turbulence its thresholds hold in.
+    cusum_reference : float
+        The CUSUM reference level (fraction of the threshold) the levels are calibrated for
+        (0: no CUSUM levels).
+    cusum_levels : mapping of str to float
+        Per residual, the CUSUM decision level [threshold-seconds] (``ftfc calibrate --cusum``:
+        margin x the largest fault-free CUSUM statistic).
     """
 
     values: Mapping[str, float]
@@ -112,12 +122,17 @@ class Thresholds:
     seeds: tuple[int, ...] = ()
     source_scenario: str = ""
     details: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    conditions: Mapping[str, Any] = field(default_factory=dict)
+    cusum_reference: float = 0.0
+    cusum_levels: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         problem = _problem(
             {"thresholds": self.values, "method": self.method, "parameters": self.parameters,
              "n_runs": self.n_runs, "seeds": list(self.seeds),
-             "source_scenario": self.source_scenario, "details": self.details}
+             "source_scenario": self.source_scenario, "details": self.details,
+             "conditions": self.conditions,
+             "cusum": {"reference": self.cusum_reference, "levels": self.cusum_levels}}
         )
         if problem is not None:
             key, what = problem
@@ -131,6 +146,10 @@ class Thresholds:
         object.__setattr__(self, "details", MappingProxyType(
             {str(r): MappingProxyType({str(k): float(v) for k, v in d.items()})
              for r, d in self.details.items()}))
+        object.__setattr__(self, "conditions", MappingProxyType(dict(self.conditions)))
+        object.__setattr__(self, "cusum_levels", MappingProxyType(
+            {str(k): float(v) for k, v in self.cusum_levels.items()}))
+        object.__setattr__(self, "cusum_reference", float(self.cusum_reference))
 
     def __getitem__(self, residual: str) -> float:
         try:
@@ -152,6 +171,9 @@ class Thresholds:
             "seeds": list(self.seeds),
             "source_scenario": self.source_scenario,
             "details": {r: dict(d) for r, d in self.details.items()},
+            **({"conditions": dict(self.conditions)} if self.conditions else {}),
+            **({"cusum": {"reference": self.cusum_reference, "levels": dict(self.cusum_levels)}}
+               if self.cusum_levels else {}),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -216,6 +238,9 @@ class Thresholds:
             seeds=tuple(doc.get("seeds", ())),
             source_scenario=doc.get("source_scenario", ""),
             details=doc.get("details", {}),
+            conditions=doc.get("conditions", {}),
+            cusum_reference=(doc.get("cusum") or {}).get("reference", 0.0),
+            cusum_levels=(doc.get("cusum") or {}).get("levels", {}),
         )
 
 
@@ -286,6 +311,24 @@ def _problem(doc: Mapping[str, Any]) -> tuple[str, str] | None:
             for v in d.values()
         ):
             return f"details.{name}", "must be a mapping of name to number"
+    cond = doc.get("conditions", {})
+    if not isinstance(cond, Mapping) or any(
+            not isinstance(v, (str, int, float)) or isinstance(v, bool) for v in cond.values()):
+        return "conditions", "must be a mapping of name to a string or a number"
+    cus = doc.get("cusum", {"reference": 0.0, "levels": {}})
+    if not isinstance(cus, Mapping) or set(cus) != {"reference", "levels"}:
+        return "cusum", "must be a mapping with 'reference' and 'levels'"
+    ref = _finite_float(cus["reference"])
+    if ref is None or not 0 <= ref <= 1:
+        return "cusum.reference", f"is {cus['reference']!r}; a fraction of the threshold in (0, 1]"
+    if not isinstance(cus["levels"], Mapping):
+        return "cusum.levels", "must be a mapping of residual name to level"
+    for name, v in cus["levels"].items():
+        fv = _finite_float(v)
+        if fv is None or fv <= 0:
+            return f"cusum.levels.{name}", f"is {v!r}; a CUSUM level is a finite number > 0"
+    if cus["levels"] and ref == 0:
+        return "cusum.reference", "is 0 with CUSUM levels; give the reference they were calibrated for"
     return None
 
 

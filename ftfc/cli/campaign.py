@@ -90,6 +90,10 @@ def register_calibrate(subparsers: Any) -> argparse.ArgumentParser:
                    help="override a scenario key (dotted, TOML value), e.g. --set "
                         "flight.altitude_ft=5000 --set flight.kcas=200: calibrate at another "
                         "condition (into its own file when thresholds_file names the condition)")
+    p.add_argument("--cusum", action="store_true",
+                   help="calibrate the CUSUM decision levels (evaluation.cusum) into the existing "
+                        "thresholds file instead: flies with its thresholds, accommodation off; "
+                        "level = MARGIN x the largest fault-free CUSUM statistic")
     _executor_arguments(p)
     p.set_defaults(func=calibrate_command)
     return p
@@ -149,14 +153,21 @@ def calibrate_command(args: argparse.Namespace) -> int:
                                 false_alarm_per_hour=args.false_alarm_per_hour,
                                 output=args.output, workers=args.workers,
                                 scheduler=args.scheduler, progress=not args.no_progress,
-                                overrides=parse_sets(args.set))
+                                overrides=parse_sets(args.set), cusum=args.cusum)
     failed = int((table["status"] != "ok").sum())
     print(f"{args.scenario}: {th.n_runs} fault-free runs used ({failed} failed and left out), "
           f"method {th.method} {dict(th.parameters)}")
     width = max(len(n) for n in th.values)
     for name, value in th.values.items():
         peak = th.details.get(name, {}).get("max_peak", float("nan"))
-        print(f"  {name:<{width}}  threshold {value:.6g}  (largest peak {peak:.6g})")
+        line = f"  {name:<{width}}  threshold {value:.6g}  (largest peak {peak:.6g})"
+        if args.cusum:
+            line += (f"  CUSUM level {th.cusum_levels[name]:.4g} s (largest "
+                     f"{th.details[name]['cusum_max_peak_s']:.4g} s)")
+        print(line)
+    if th.conditions:
+        print("  calibrated in " + ", ".join(f"{k} = {v}" for k, v in th.conditions.items()
+                                             if not k.startswith("cusum_")))
     print(f"-> {path}")
     return 0
 

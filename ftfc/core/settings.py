@@ -43,6 +43,25 @@ class EvaluationSettings:
         in the window. Residuals of one fault respond at different speeds (a bias jumps in one
         and creeps up in another), so the union over a window shows the whole signature where a
         single sample may show only part of it.
+    adaptive_k : float
+        0 (default): fixed thresholds. > 0: adaptive thresholds, residual i is tested against
+        ``max(T_i, adaptive_k * rms_i)`` with ``rms_i`` the moving RMS of its norm (exponential
+        mean of the squared norm over ``adaptive_tau_s``): the threshold follows the residual
+        floor that turbulence raises, never below the calibrated one.
+    adaptive_tau_s : float
+        Time constant of that moving mean square [s] (> 0).
+    cusum : bool
+        Also run a one-sided CUSUM on every residual norm (Page 1954) beside the instantaneous
+        test: ``g_i = max(0, g_i + dt (|r_i| / T_i - cusum_reference))`` (``T_i`` the threshold
+        in use: the adaptive one when adaptive thresholds are on), fired while
+        ``g_i >= cusum_h[i]`` (threshold-seconds), reset at the start and after a
+        reconfiguration (:func:`ftfc.fdi.evaluation.accumulate`).
+    cusum_reference : float
+        The CUSUM's reference (drift) level as a fraction of the threshold, in (0, 1]: a norm
+        held above it accumulates; fault-free norms below it do not.
+    cusum_h : mapping of residual name to float, optional
+        The CUSUM decision level per residual [threshold-seconds] (from ``ftfc calibrate
+        --cusum``, or one value for all given in the scenario).
     """
 
     thresholds: Mapping[str, float]
@@ -51,8 +70,25 @@ class EvaluationSettings:
     isolation_persistence: int = 1
     isolation_rule: str = "bankwise"
     isolation_window_s: float = 0.0
+    adaptive_k: float = 0.0
+    adaptive_tau_s: float = 10.0
+    cusum: bool = False
+    cusum_reference: float = 0.5
+    cusum_h: Mapping[str, float] | None = None
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.adaptive_k) and self.adaptive_k >= 0):
+            raise ScenarioError(f"adaptive_k {self.adaptive_k} must be >= 0 (0 = fixed thresholds)")
+        if not (np.isfinite(self.adaptive_tau_s) and self.adaptive_tau_s > 0):
+            raise ScenarioError(f"adaptive_tau_s {self.adaptive_tau_s} must be > 0")
+        if not (np.isfinite(self.cusum_reference) and 0 < self.cusum_reference <= 1):
+            raise ScenarioError(f"cusum_reference {self.cusum_reference} must be in (0, 1] "
+                                "(a fraction of the threshold)")
+        if self.cusum_h is not None:
+            for name, v in self.cusum_h.items():
+                if not (v > 0):
+                    raise ScenarioError(f"CUSUM level of {name} is {v}; give a positive number")
+            object.__setattr__(self, "cusum_h", dict(self.cusum_h))
         for name, v in self.thresholds.items():
             if not (np.isfinite(v) and v > 0):
                 raise ScenarioError(f"threshold of {name} is {v}; give a positive number")
@@ -79,6 +115,19 @@ class EvaluationSettings:
         if missing:
             raise ScenarioError(f"no threshold for residual(s) {missing}; give one per residual")
         return np.array([self.thresholds[n] for n in names], dtype=float)
+
+    def cusum_vector(self, names: Sequence[str]) -> np.ndarray:
+        """The CUSUM decision levels in the order of ``names`` [threshold-seconds]; infinite
+        (never fires) when the CUSUM is off; a missing one is a :class:`ScenarioError`."""
+        if not self.cusum:
+            return np.full(len(names), np.inf)
+        h = self.cusum_h or {}
+        missing = [n for n in names if n not in h]
+        if missing:
+            raise ScenarioError(f"evaluation.cusum is on but there is no CUSUM level for "
+                                f"residual(s) {missing}; calibrate it (`ftfc calibrate SCENARIO "
+                                "--runs N --cusum`) or give evaluation.cusum_h_s")
+        return np.array([h[n] for n in names], dtype=float)
 
 
 @dataclass(frozen=True)

@@ -130,11 +130,15 @@ def build_controller(scenario: Scenario, model: LinearModel) -> OutputFeedback:
 
 
 def unknown_input_matrix(scenario: Scenario, model: LinearModel) -> np.ndarray | None:
-    """E of the banks: none, a side gust (``A[:, beta]``: a gust acts like side-slip), or given."""
+    """E of the banks: none, a side gust (``A[:, beta]``: a gust acts like side-slip), or given.
+
+    ``gust_where_possible``: the side gust decoupled by every observer for which the UIO exists;
+    on the B747 that is every observer but the sensor observer without beta (decoupling a gust
+    that acts like side-slip leaves beta unobservable from p, r, phi at s = 0)."""
     o = scenario.section("observers")
     if o["unknown_input"] == "none":
         return None
-    if o["unknown_input"] == "gust":
+    if o["unknown_input"] in ("gust", "gust_where_possible"):
         return model.A[:, [model.index("state", "beta")]]
     return np.asarray(o["E"], dtype=float)
 
@@ -154,6 +158,34 @@ def thresholds(scenario: Scenario) -> dict[str, float]:
         out.update(Thresholds.load(path).values)
     out.update(ev["thresholds"] or {})
     return out
+
+
+def cusum_levels(scenario: Scenario, model: LinearModel) -> dict[str, float]:
+    """The CUSUM decision levels [threshold-seconds] per residual: ``evaluation.cusum_h_s`` for
+    all, else the thresholds file's (``ftfc calibrate --cusum``), calibrated for the scenario's
+    ``cusum_reference``."""
+    ev = scenario.section("evaluation")
+    names = [f"sensor:{o}" for o in model.output_names] + [f"actuator:{u}" for u in model.input_names]
+    if ev["cusum_h_s"] is not None:
+        return {n: float(ev["cusum_h_s"]) for n in names}
+    path = scenario.thresholds_path() if ev["thresholds_file"] is not None else None
+    if path is None or not path.exists():
+        raise ScenarioError(f"{scenario.path}: evaluation.cusum is on without evaluation.cusum_h_s "
+                            "and without a thresholds file; give cusum_h_s or calibrate "
+                            f"(`ftfc calibrate {scenario.path} --runs N --cusum`)")
+    from ftfc.analysis.calibration import Thresholds
+
+    th = Thresholds.load(path)
+    if not th.cusum_levels:
+        raise ScenarioError(f"{scenario.path}: evaluation.cusum is on but thresholds file {path} "
+                            "has no CUSUM levels; calibrate them (`ftfc calibrate "
+                            f"{scenario.path} --runs N --cusum`) or give evaluation.cusum_h_s")
+    ref = th.cusum_reference
+    if abs(ref - ev["cusum_reference"]) > 1e-12:
+        raise ScenarioError(f"{scenario.path}: evaluation.cusum_reference is "
+                            f"{ev['cusum_reference']:g} but the CUSUM levels of {path} are "
+                            f"calibrated for {ref:g}; set cusum_reference = {ref:g} or recalibrate")
+    return dict(th.cusum_levels)
 
 
 _DESIGN_CACHE: dict[str, tuple[ClosedLoopDesign, dict]] = {}
@@ -228,10 +260,14 @@ def build_design(scenario: Scenario, model: LinearModel | None = None,
             {"persistence": ev["persistence"], "filter_tau_s": ev["filter_tau_s"],
              "isolation_persistence": ev["isolation_persistence"],
              "isolation_rule": ev["isolation_rule"],
-             "isolation_window_s": ev["isolation_window_s"]},
+             "isolation_window_s": ev["isolation_window_s"],
+             "adaptive_k": ev["adaptive_rms_factor"], "adaptive_tau_s": ev["adaptive_tau_s"],
+             "cusum": ev["cusum"], "cusum_reference": ev["cusum_reference"],
+             "cusum_h": cusum_levels(scenario, model) if ev["cusum"] else None},
             AccommodationSettings(acc["enabled"], acc["settle_s"], acc["monitor_tau_s"],
                                   acc["monitor_threshold_deg"] * DEG,
                                   _sensor_monitor_threshold(scenario, model)),
+            scenario.section("observers")["unknown_input"] == "gust_where_possible",
         )
     except ScenarioError as exc:
         msg = str(exc)

@@ -32,7 +32,7 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
               false_alarm_per_hour: float | None = None, output: str | Path | None = None,
               workers: int | None = None, scheduler: str | None = None, progress: bool = True,
               stream: TextIO | None = None, chunk_size: int = DEFAULT_CHUNK_SIZE,
-              overrides: Mapping[str, Any] | None = None):
+              overrides: Mapping[str, Any] | None = None, cusum: bool = False):
     """Fly N seeded fault-free runs of a scenario and write thresholds from their peaks.
 
     ``overrides`` (dotted scenario keys, e.g. ``{"flight.kcas": 250.0}``) calibrate the scenario
@@ -58,6 +58,17 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
         Gumbel rule for this bank false-alarm rate [1/h]; exclusive with ``margin``.
     output : str or Path, optional
         Thresholds file; see above for the default.
+    cusum : bool
+        Calibrate the CUSUM decision levels instead (:mod:`ftfc.fdi.evaluation`): the
+        thresholds file must exist (calibrated first); the runs fly with its thresholds, the
+        CUSUM on (reference ``evaluation.cusum_reference``) and accommodation off (so firing
+        changes nothing of the flight), and each residual's level is the margin times the
+        largest CUSUM statistic of the runs (at least the margin times one sample ``dt``). The
+        file keeps its thresholds and gets the levels.
+
+    The file records the conditions the runs flew in (``conditions``: altitude, KCAS and the
+    turbulence: kind, severity, wind at 20 ft), so ``--set turbulence.severity=4`` calibrates in
+    moderate turbulence and the file says so.
 
     Returns
     -------
@@ -84,17 +95,32 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
         raise ScenarioError(f"calibrate {path}: --{option.replace('_', '-')} {what}")
     if scheduler is not None:
         check_scheduler_address(scheduler)
+    if cusum and false_alarm_per_hour is not None:
+        raise ScenarioError(f"calibrate {path}: --cusum takes --margin (the max-peak rule), not "
+                            "--false-alarm-per-hour")
     sc = load_scenario(path)
     if overrides:
         sc = sc.with_overrides(overrides)
     target = _target(sc, path, output)
+    if cusum:
+        from ftfc.analysis.calibration import Thresholds
+
+        if not target.exists():
+            raise ScenarioError(f"calibrate {path}: --cusum needs the thresholds first: {target} "
+                                f"does not exist; run `ftfc calibrate {path} --runs N` (same --set) "
+                                "first")
+        base_th = Thresholds.load(target)
+        fly = {"evaluation.thresholds_file": None, "evaluation.thresholds": dict(base_th.values),
+               "evaluation.cusum": True, "evaluation.cusum_h_s": 3600.0,
+               "accommodation.enabled": False}
+    else:
+        fly = {"evaluation.thresholds_file": None,
+               "evaluation.thresholds": {"sensor": _NEVER, "actuator": _NEVER}}
     spec = CampaignSpec(
         name=f"calibrate {sc.name}", origin=str(path),
         base=load_scenario(path.resolve()).with_overrides(dict(overrides or {})),
         master_seed=sc.seed, runs_per_point=runs, chunk_size=chunk_size,
-        set={"evaluation.thresholds_file": None,
-             "evaluation.thresholds": {"sensor": _NEVER, "actuator": _NEVER}},
-        faults=(FaultCase("none", None),))
+        set=fly, faults=(FaultCase("none", None),))
     plan = plan_campaign(spec)
     n_workers = workers or default_workers()
     check_plan_memory(plan, 1 if scheduler else n_workers)
@@ -112,18 +138,58 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
         reasons = "; ".join(sorted(set(table["reason"]))[:3])
         raise CampaignError(f"calibrate {path}: none of the {len(table)} fault-free runs finished "
                             f"ok ({reasons}); fix the scenario first")
+    source = f"{path} ({len(ok)} fault-free runs, master seed {sc.seed})"
+    conditions = _conditions(sc)
+    if cusum:
+        import dataclasses
+
+        import numpy as np
+
+        g = pd.DataFrame([json.loads(e)["cusum_peak_before_fault"] for e in ok["extra"]],
+                         index=pd.Index(ok["seed"].astype(int), name="seed"))
+        m = DEFAULT_MARGIN if margin is None else float(margin)
+        floor = sc.dt_s
+        levels = {n: m * max(float(v), floor) for n, v in g.max(axis=0).items()}
+        details = {n: {**dict(base_th.details.get(n, {})), "cusum_max_peak_s": float(v)}
+                   for n, v in g.max(axis=0).items()}
+        th = dataclasses.replace(
+            base_th, details=details, cusum_reference=float(sc.section("evaluation")["cusum_reference"]),
+            cusum_levels=levels,
+            conditions={**dict(base_th.conditions),
+                        **{f"cusum_{k}": v for k, v in conditions.items()},
+                        "cusum_margin": m, "cusum_n_runs": len(ok),
+                        "cusum_source": source})
+        assert np.all(np.isfinite(list(levels.values())))
+        th.save(target)
+        return th, target, table
     peaks = pd.DataFrame([json.loads(p) for p in ok["residual_peak_before_fault"]],
                          index=pd.Index(ok["seed"].astype(int), name="seed"))
-    source = f"{path} ({len(ok)} fault-free runs, master seed {sc.seed})"
     if false_alarm_per_hour is not None:
         th = thresholds_for_false_alarm_rate(peaks, sc.n_steps * sc.dt_s, false_alarm_per_hour,
                                              source_scenario=source)
     else:
         th = thresholds_from_peaks(peaks, DEFAULT_MARGIN if margin is None else margin,
                                    source_scenario=source)
+    import dataclasses
+
+    th = dataclasses.replace(th, conditions=conditions)
     target.parent.mkdir(parents=True, exist_ok=True)
     th.save(target)
     return th, target, table
+
+
+def _conditions(sc: Any) -> dict[str, Any]:
+    """What a calibration's runs flew in: flight condition and atmosphere."""
+    out: dict[str, Any] = {"mode": sc.raw["mode"]}
+    if sc.raw["mode"] == "jsbsim":
+        fl = sc.section("flight")
+        out.update(altitude_ft=float(fl["altitude_ft"]), kcas=float(fl["kcas"]))
+        tu = sc.section("turbulence")
+        out.update(turbulence_kind=str(tu["kind"]))
+        if tu["kind"] != "none":
+            out.update(turbulence_severity=int(tu["severity"]),
+                       windspeed_20ft_kt=float(tu["windspeed_20ft_kt"]))
+    return out
 
 
 def _target(sc: Any, path: Path, output: str | Path | None) -> Path:

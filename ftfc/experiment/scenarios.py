@@ -132,7 +132,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
         "reference_tau_s": (float, 0.0, NON_NEGATIVE),
     },
     "observers": {"poles": (list, [-10.0], MATRIX),
-                  "unknown_input": (str, "none", OneOf(("none", "gust", "matrix"))),
+                  "unknown_input": (str, "none", OneOf(("none", "gust", "gust_where_possible", "matrix"))),
                   "E": (list, None, MATRIX)},
     "evaluation": {
         "thresholds": (dict, None, POSITIVE), "thresholds_file": (str, None),
@@ -140,6 +140,14 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
         "isolation_persistence": (int, 1, Bound(1.0)),
         "isolation_rule": (str, "bankwise", OneOf(("bankwise", "strict", "directional"))),
         "isolation_window_s": (float, 0.0, NON_NEGATIVE),
+        # adaptive thresholds (0 = fixed, the default): max(T, factor x moving RMS of the norm)
+        "adaptive_rms_factor": (float, 0.0, Bound(0.0, 100.0)),
+        "adaptive_tau_s": (float, 10.0, Bound(0.0, 3600.0, lo_open=True)),
+        # CUSUM beside the instantaneous test (off by default): reference level as a fraction
+        # of the threshold; decision level [threshold-seconds], else the thresholds file's
+        "cusum": (bool, False),
+        "cusum_reference": (float, 0.5, Bound(0.0, 1.0, lo_open=True)),
+        "cusum_h_s": (float, None, Bound(0.0, 3600.0, lo_open=True)),
     },
     "accommodation": {
         "enabled": (bool, True), "settle_s": (float, 0.5, NON_NEGATIVE),
@@ -291,10 +299,12 @@ def _thresholds_path(raw: Mapping[str, Any], origin: str, folder: str | None) ->
     if name is None:
         return None
     try:
-        name = name.format(**raw["flight"])
+        name = name.format(**raw["flight"],
+                           turbulence_severity=(raw.get("turbulence") or {}).get("severity", 0))
     except (KeyError, ValueError, IndexError, AttributeError, TypeError) as exc:
         raise ScenarioError(f"{origin}: evaluation.thresholds_file = {name!r}: bad placeholder "
-                            f"({exc}); use {{altitude_ft}}, {{kcas}} or {{gamma_deg}}") from None
+                            f"({exc}); use {{altitude_ft}}, {{kcas}}, {{gamma_deg}} or "
+                            "{turbulence_severity}") from None
     if "\x00" in name:
         raise ScenarioError(f"{origin}: evaluation.thresholds_file = {_short(name)}: not a file "
                             "name (it holds a NUL byte)")

@@ -14,6 +14,8 @@ Both banks are stored with run-time matrices that take the *full* input and outp
 
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -164,14 +166,21 @@ class ObserverBank:
 
 
 def _make(model: LinearModel, bank: str, component: str, outputs: Sequence[int],
-          known: Sequence[int], E: np.ndarray, poles: np.ndarray) -> BankObserver:
+          known: Sequence[int], E: np.ndarray, poles: np.ndarray,
+          fallback: np.ndarray | None = None) -> BankObserver:
     C_sel = model.C[list(outputs), :]
     if model.D.any():
         raise DesignError("the banks need D = 0 (no feedthrough); the model has a non-zero D")
     try:
         obs, info = design_uio(model.A, C_sel, E, poles, dt=model.dt, state_names=model.state_names)
     except DesignError as exc:
-        raise DesignError(f"{bank} bank, observer for {component!r}: {exc}") from None
+        if fallback is None:
+            raise DesignError(f"{bank} bank, observer for {component!r}: {exc}") from None
+        # decouple where possible: this observer without the extra unknown inputs
+        obs, info = design_uio(model.A, C_sel, fallback, poles, dt=model.dt,
+                               state_names=model.state_names)
+        info = dataclasses.replace(info, notes=info.notes + (
+            f"the unknown inputs given to the bank are not decoupled here: {exc}",))
     m, p = model.n_inputs, model.n_outputs
     S_y = np.eye(p)[list(outputs), :]
     S_u = np.eye(m)[list(known), :]
@@ -217,7 +226,8 @@ def _unknown_inputs(model: LinearModel, E: np.ndarray | None) -> np.ndarray:
 
 
 def sensor_bank(model: LinearModel, poles: Sequence[complex] | float,
-                E: np.ndarray | None = None) -> tuple[ObserverBank, BankInfo]:
+                E: np.ndarray | None = None,
+                where_possible: bool = False) -> tuple[ObserverBank, BankInfo]:
     """Design the sensor-fault bank of the generalized observer scheme, paper eq. (20)-(22).
 
     Parameters
@@ -229,6 +239,9 @@ def sensor_bank(model: LinearModel, poles: Sequence[complex] | float,
         Observer poles [1/s], one per state or a single value repeated (eq. 32 asks -10).
     E : ndarray (n, q), optional
         Unknown input distribution matrix decoupled by every observer.
+    where_possible : bool
+        An observer for which no UIO decoupling E exists is designed without it (its info's
+        notes say why) instead of failing the bank.
 
     Returns
     -------
@@ -249,7 +262,7 @@ def sensor_bank(model: LinearModel, poles: Sequence[complex] | float,
     p, m = model.n_outputs, model.n_inputs
     obs = tuple(
         _make(model, "sensor", model.output_names[j], [k for k in range(p) if k != j],
-              range(m), E, poles)
+              range(m), E, poles, np.zeros((model.n_states, 0)) if where_possible else None)
         for j in range(p)
     )
     bank = ObserverBank("sensor", model, E, obs)
@@ -257,7 +270,8 @@ def sensor_bank(model: LinearModel, poles: Sequence[complex] | float,
 
 
 def actuator_bank(model: LinearModel, poles: Sequence[complex] | float,
-                  E: np.ndarray | None = None) -> tuple[ObserverBank, BankInfo]:
+                  E: np.ndarray | None = None,
+                  where_possible: bool = False) -> tuple[ObserverBank, BankInfo]:
     """Design the actuator-fault bank, paper eq. (23)-(27).
 
     Observer i treats input channel i as unknown, ``E^i = [E b_i]`` (eq. 25), is driven by the
@@ -289,7 +303,8 @@ def actuator_bank(model: LinearModel, poles: Sequence[complex] | float,
     m, p = model.n_inputs, model.n_outputs
     obs = tuple(
         _make(model, "actuator", model.input_names[i], range(p),
-              [k for k in range(m) if k != i], np.hstack([E, model.B[:, [i]]]), poles)
+              [k for k in range(m) if k != i], np.hstack([E, model.B[:, [i]]]), poles,
+              model.B[:, [i]] if where_possible else None)
         for i in range(m)
     )
     bank = ObserverBank("actuator", model, E, obs)

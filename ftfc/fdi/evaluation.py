@@ -5,19 +5,69 @@ its own" as the paper says, :func:`ftfc.fdi.residuals.bank_step`) *fires* when i
 or above its threshold for ``persistence`` consecutive samples (1 = the paper's instantaneous
 test). The settings are :class:`ftfc.core.settings.EvaluationSettings`. Vectors are a flat float
 array and offsets into it (see :mod:`ftfc.plant.actuators` for why).
+
+Two options beside the paper's fixed instantaneous test, both in :func:`accumulate` (run
+before :func:`evaluate` every sample):
+
+- **adaptive thresholds**: residual i is tested against ``max(T_i, k * rms_i)``, ``rms_i`` the
+  moving RMS of its norm (``ms_i += a (|r_i|^2 - ms_i)``, ``a = 1 - exp(-dt / tau)``), so the
+  threshold rises with the residual floor turbulence raises and never falls below the
+  calibrated ``T_i``;
+- **CUSUM** (E. S. Page, "Continuous inspection schemes", Biometrika 41, 1954; M. Basseville
+  and I. V. Nikiforov, *Detection of Abrupt Changes*, 1993, sec. 2.2): the one-sided cumulative
+  sum of the norm in units of its threshold in use (``T_i``, or the adaptive one) above a
+  reference level ``c``,
+  ``g_i = max(0, g_i + dt (|r_i| / T_i - c))`` [threshold-seconds]; residual i also fires while
+  ``g_i >= h_i``. A norm held at ``x T_i`` (``x > c``) from zero fires after
+  ``h_i / (x - c)`` seconds (rounded up to samples): a small persistent fault the instantaneous
+  test never sees (``x < 1``) is detected, a slow one (a drift) earlier than by the threshold.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from ftfc.core.jit import jit
 
-__all__ = ["evaluate"]
+__all__ = ["evaluate", "accumulate"]
 
 
 @jit(inline="always")
-def evaluate(b, o_norms, o_threshold, o_count, o_fired, n, persistence):
+def accumulate(b, o_norms, o_threshold, o_eff, o_ms, o_g, o_gpeak, n, adaptive, a_alpha,
+               a_k, cusum, c_ref, dt, restart, before_onset):
+    """The adaptive thresholds and the CUSUM of one sample (see the module docstring).
+
+    ``b[o_eff:]`` gets the thresholds :func:`evaluate` tests against (the calibrated
+    ``b[o_threshold:]``, or with ``adaptive`` the larger of it and ``a_k`` times the moving RMS
+    ``sqrt(b[o_ms:])``); with ``cusum`` the statistics ``b[o_g:]`` are advanced (reset to zero
+    first when ``restart``) and their largest value before the fault onset kept in
+    ``b[o_gpeak:]``. The CUSUM counts in units of the threshold in use (the adaptive one when
+    adaptive thresholds are on).
+    """
+    for i in range(n):
+        x = b[o_norms + i]
+        t = b[o_threshold + i]
+        if adaptive:
+            b[o_ms + i] += a_alpha * (x * x - b[o_ms + i])
+            e = a_k * np.sqrt(b[o_ms + i])
+            t = e if e > t else t
+        b[o_eff + i] = t
+        if cusum:
+            g = 0.0 if restart else b[o_g + i]
+            g += dt * (x / t - c_ref)
+            g = g if g > 0.0 else 0.0
+            b[o_g + i] = g
+            if before_onset and g > b[o_gpeak + i]:
+                b[o_gpeak + i] = g
+
+
+@jit(inline="always")
+def evaluate(b, o_norms, o_threshold, o_count, o_fired, n, persistence, cusum=False, o_g=0,
+             o_h=0):
     """Threshold and persistence of one sample of ``n`` residual norms; ``b[o_fired:]`` (1.0 /
-    0.0) in place, ``b[o_count:]`` counting consecutive samples at or above threshold.
+    0.0) in place, ``b[o_count:]`` counting consecutive samples at or above threshold. With
+    ``cusum`` a residual also fires while its CUSUM ``b[o_g + i]`` is at or above its level
+    ``b[o_h + i]`` (:func:`accumulate`).
 
     Returns the fired pattern as an integer code (bit i = residual i fired; 0 = none fired).
     """
@@ -27,7 +77,7 @@ def evaluate(b, o_norms, o_threshold, o_count, o_fired, n, persistence):
             b[o_count + i] += 1.0
         else:
             b[o_count + i] = 0.0
-        if b[o_count + i] >= persistence:
+        if b[o_count + i] >= persistence or (cusum and b[o_g + i] >= b[o_h + i]):
             b[o_fired + i] = 1.0
             code |= 1 << i
         else:

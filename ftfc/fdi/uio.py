@@ -482,6 +482,24 @@ def design_uio(
     F = A1 - K1 @ C
     eig_F = np.linalg.eigvals(F)
     if not np.all(_is_stable(eig_F, dt)):
+        # A mode of A1 that C cannot see (PBH: [lam I - A1; C] loses rank) stays in F whatever
+        # the gain; the observability rank can miss it when decoupling leaves it exactly at the
+        # stability boundary (a side gust E = A[:, beta] decoupled by the observer that does not
+        # measure beta: A1 e_beta = T E = 0, C e_beta = 0). Name it instead of the poles.
+        names = state_names or tuple(f"x{i + 1}" for i in range(n))
+        scale = max(1.0, float(np.linalg.norm(A1, 2)), float(np.linalg.norm(C, 2)))
+        for lam in eig_F[~_is_stable(eig_F, dt)]:
+            M = np.vstack([lam * np.eye(n) - A1, C])
+            _, sv, Vt = np.linalg.svd(M)
+            if sv[-1] < 1e-8 * scale:
+                vec = Vt[-1].conj()
+                major = names[int(np.argmax(np.abs(vec)))]
+                where = "outside the unit circle" if dt else "with non-negative real part"
+                raise DesignError(
+                    f"no unknown input observer exists: (C, A1) has the unobservable mode "
+                    f"{_fmt(lam)} (mostly {major}) {where}, which no gain can move (the unknown "
+                    "input decoupled acts like that state, which these outputs do not measure); "
+                    "measure an output that sees this mode or decouple fewer unknown inputs")
         raise DesignError(f"designed F is not stable (eigenvalues {eig_F}); choose stable poles")
     if W is not None:
         # back to all p outputs: H_c y_c = H_c W y, and T = I - H_c C_c = I - (H_c W) C

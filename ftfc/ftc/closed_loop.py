@@ -69,6 +69,7 @@ def design_closed_loop(
     E: np.ndarray | None = None,
     evaluation: Mapping[str, Any] | None = None,
     accommodation: AccommodationSettings | None = None,
+    decouple_where_possible: bool = False,
 ) -> tuple[ClosedLoopDesign, dict]:
     """Design both banks on ``model`` and bundle them with the controller and the settings.
 
@@ -93,6 +94,9 @@ def design_closed_loop(
     evaluation : mapping, optional
         ``persistence``, ``filter_tau_s``, ``isolation_persistence``.
     accommodation : AccommodationSettings, optional
+    decouple_where_possible : bool
+        Observers for which no decoupling of ``E`` exists are designed without it
+        (:func:`ftfc.fdi.banks.sensor_bank`) instead of refusing the design.
 
     Returns
     -------
@@ -106,8 +110,8 @@ def design_closed_loop(
         raise DesignError(f"the controller's K is {controller.K.shape}, the model has "
                           f"{model.n_inputs} inputs and {model.n_outputs} outputs; design the "
                           "controller on this model")
-    sb, sinfo = sensor_bank(model, poles, E)
-    ab, ainfo = actuator_bank(model, poles, E)
+    sb, sinfo = sensor_bank(model, poles, E, decouple_where_possible)
+    ab, ainfo = actuator_bank(model, poles, E, decouple_where_possible)
     sig = fault_signature([sb, ab])
     per_name: dict[str, float] = {}
     for name in sig.residuals:

@@ -94,6 +94,9 @@ class BatchResult:
     #: per sample, when the whole record was not kept: ``y_true`` (N, R, p) the true output
     #: deviations and ``u_cmd`` (N, R, m) the channel commands
     light: dict[str, np.ndarray] = field(default_factory=dict)
+    #: (R, n_residuals): the largest CUSUM statistic before the onset [threshold-seconds]
+    #: (zeros when the CUSUM is off; what ``ftfc calibrate --cusum`` calibrates on)
+    cusum_peak_before: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def draw_noise(seeds: Sequence[int], n_steps: int, width: int) -> np.ndarray:
@@ -163,6 +166,7 @@ def collect(bufs: Sequence[np.ndarray], ip: np.ndarray, dt: float, n_steps: int,
         series=series or {},
         air_switch_step=ints(misc[:, M_AIR_SWITCH_STEP]),
         air_switched=ints(misc[:, M_AIR_SWITCHED]),
+        cusum_peak_before=np.array([step_field(b, ip, "cg_peak") for b in bufs]),
     )
 
 
@@ -214,7 +218,7 @@ def concat(a: BatchResult, b: BatchResult) -> BatchResult:
                  "failed_segment", "unaccommodated_fault", "n_reconfigurations", "diverged",
                  "diverged_step", "diverged_code", "onset_step", "detected_after_onset_step",
                  "isolated_after_onset_step", "isolated_after_onset_fault", "peak_before",
-                 "peak_after", "air_switch_step", "air_switched"):
+                 "peak_after", "air_switch_step", "air_switched", "cusum_peak_before"):
         out[name] = np.concatenate([getattr(a, name), getattr(b, name)])
     out["track_sq_cumsum"] = np.concatenate([a.track_sq_cumsum, b.track_sq_cumsum], axis=1)
     out["series"] = {k: np.concatenate([a.series[k], b.series[k]], axis=1) for k in a.series

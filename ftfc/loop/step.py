@@ -14,7 +14,8 @@ plant steps, for any numbers of outputs, inputs, actuators and observers:
    (:func:`ftfc.plant.actuators.actuator_step`), summed per channel: the input the observers
    take as known, so only a deviation from healthy actuator behaviour shows in the residuals;
 5. both observer banks, the residual filter and norms (:func:`ftfc.fdi.residuals.bank_step`);
-6. thresholds and persistence (:func:`ftfc.fdi.evaluation.evaluate`), the residual peaks
+6. the options adaptive thresholds and CUSUM (:func:`ftfc.fdi.evaluation.accumulate`),
+   thresholds and persistence (:func:`ftfc.fdi.evaluation.evaluate`), the residual peaks
    before and after the fault onset;
 7. the supervisor (:func:`ftfc.ftc.accommodation.supervise`), stepped only when a residual
    fires or a decision is under way; its reconfiguration acts from the next sample;
@@ -39,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftfc.core.jit import jit
-from ftfc.fdi.evaluation import evaluate
+from ftfc.fdi.evaluation import accumulate, evaluate
 from ftfc.fdi.isolation import RULE_CODES
 from ftfc.fdi.residuals import bank_step, pack_blocks, restart_matrix, work_size
 from ftfc.ftc.accommodation import (SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING, SV_QUIET_UNTIL,
@@ -72,7 +73,9 @@ DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angl
 #: Fields of a run's float array, in order: the plant exchange (``inp``: step ok, outputs,
 #: air data, effective deflections, segment positions; ``cmd``: channel commands), the state
 #: (``act``: the healthy replica's lag input, lag output, rate output and output, S each; the
-#: air-data sensors ``air_*``: true, primary, redundant, used, pair mismatch, switched, 3 each),
+#: air-data sensors ``air_*``: true, primary, redundant, used, pair mismatch, switched, 3 each;
+#: ``thr_eff`` the thresholds tested this sample, ``ms`` the norms' moving mean square, ``cg``
+#: the CUSUM statistics and ``cg_peak`` their largest value before the onset, one a residual),
 #: the supervisor's state, the design's constants (the schedulable block ``W`` .. ``step_peak``,
 #: contiguous, which a scheduled run rewrites from its grid; ``act_coef``: ca, cb, has_lag,
 #: max_step, limit, S each) and the run's own parameters and accumulators (``misc``).
@@ -81,15 +84,16 @@ FIELDS = (
     "z", "work", "fz", "act", "mism", "smism", "count", "fired", "norms", "peak_before",
     "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known", "seg", "held", "cos", "sv",
     "union", "wmax", "handled", "gains", "switched", "air_true", "air_p", "air_r", "air_u",
-    "air_mism", "air_switched", "misc",
+    "air_mism", "air_switched", "misc", "thr_eff", "ms", "cg", "cg_peak",
     "W", "K", "G", "R0", "u0", "thr", "step_peak",
-    "y_trim", "ueff_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal",
+    "y_trim", "ueff_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
 )
 (F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_COUNT, F_FIRED, F_NORMS,
  F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
  F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
- F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_STEP_PEAK,
- F_Y_TRIM, F_UEFF_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL) = range(len(FIELDS))
+ F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_STEP_PEAK,
+ F_Y_TRIM, F_UEFF_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL,
+ F_CUSUM_H) = range(len(FIELDS))
 #: The schedulable block: these fields, contiguous in a run's float array.
 SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "step_peak")
 #: The air-data sensors, in the order of the ``inp`` field and of the air-data fields.
@@ -101,15 +105,16 @@ AIR_UNITS = ("ft", "kt", "-")
  M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED) = range(13)
 N_MISC = 13
 # "scal": design and run scalars
-(S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT) = range(7)
-N_SCAL = 7
+(S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT, S_AD_ALPHA,
+ S_AD_K, S_C_REF) = range(10)
+N_SCAL = 10
 
 # ip header: dimensions, switches, then the offsets of FIELDS (len + 1), then integer fields
 (I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N, I_IDEAL, I_RATE, I_FILTER,
  I_PERSIST, I_RULE, I_WINDOW, I_ISO_PERSIST, I_SETTLE, I_ENABLED, I_USE_SMON, I_RESTART,
  I_BANK, I_ALT, I_NOISY, I_HAS_REF, I_HAS_EXC, I_CI, I_CR, I_SCHED_EVERY, I_NA, I_NV,
- I_AIR_NOISY, I_AIR_MON) = range(33)
-N_HEAD = 33
+ I_AIR_NOISY, I_AIR_MON, I_ADAPTIVE, I_CUSUM) = range(35)
+N_HEAD = 35
 O_F = N_HEAD  # offset table of FIELDS
 INT_FIELDS = ("ch_of", "tracked", "blocks", "rec")
 O_INT = O_F + len(FIELDS) + 1  # offset table of INT_FIELDS
@@ -241,6 +246,9 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     scal[S_F_ALPHA] = 1.0 - np.exp(-dt / ev.filter_tau_s) if ev.filter_tau_s > 0 else 1.0
     scal[S_M_ALPHA] = 1.0 - np.exp(-dt / acc.monitor_tau_s) if acc.monitor_tau_s > 0 else 1.0
     scal[S_MON_THR] = acc.monitor_threshold_rad
+    scal[S_AD_ALPHA] = 1.0 - np.exp(-dt / ev.adaptive_tau_s)
+    scal[S_AD_K] = ev.adaptive_k
+    scal[S_C_REF] = ev.cusum_reference
     lim = spec.limits
     scal[S_MAX_BANK], scal[S_MAX_LOSS], scal[S_STATE_LIMIT] = (
         lim.max_bank_rad, lim.max_altitude_loss_ft, lim.state_limit)
@@ -257,6 +265,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
         "gains": layout.default_gains(), "switched": p, "air_true": 3, "air_p": 3, "air_r": 3,
         "air_u": 3, "air_mism": 3, "air_switched": 3, "misc": misc,
+        "thr_eff": no, "ms": no, "cg": no, "cg_peak": no,
         **schedulable_values(design),
         "y_trim": spec.y_trim, "ueff_trim": spec.ueff_trim,
         "act_coef": np.concatenate([act.ca, act.cb, act.has_lag, act.max_step, act.limit]),
@@ -264,7 +273,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "s_thr": np.zeros(p) if s_thr is None else np.asarray(s_thr, dtype=float),
         "air_thr": (np.zeros(3) if spec.air_monitor_threshold is None
                     else np.asarray(spec.air_monitor_threshold, dtype=float)),
-        "scal": scal,
+        "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]
@@ -298,6 +307,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     head[I_NA], head[I_NV] = len(spec.schedule_axes[0]), len(spec.schedule_axes[1])
     head[I_AIR_NOISY] = int(spec.air_noise_std is not None and bool(np.any(spec.air_noise_std)))
     head[I_AIR_MON] = int(spec.air_monitor_threshold is not None)
+    head[I_ADAPTIVE] = int(ev.adaptive_k > 0)
+    head[I_CUSUM] = int(ev.cusum)
     int_off = np.cumsum([O_INT + len(INT_FIELDS) + 1] + [a.size for a in ints])
     ip = np.concatenate([head, off, int_off, *ints]).astype(np.int64)
     return buf, ip
@@ -499,9 +510,13 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
               ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m,
               fresh and ip[I_RESTART] != 0, fresh, ip[I_FILTER] != 0, b[scal + S_F_ALPHA])
     b[sv + SV_PENDING] = 0.0
-    # ---- evaluation: thresholds, persistence, peaks
-    code = evaluate(b, norms, ip[o + F_THR], ip[o + F_COUNT], ip[o + F_FIRED], no,
-                    ip[I_PERSIST])
+    # ---- evaluation: adaptive thresholds and CUSUM (options), thresholds, persistence, peaks
+    thr_eff, cg, cusum = ip[o + F_THR_EFF], ip[o + F_CG], ip[I_CUSUM] != 0
+    accumulate(b, norms, ip[o + F_THR], thr_eff, ip[o + F_MS], cg, ip[o + F_CG_PEAK], no,
+               ip[I_ADAPTIVE] != 0, b[scal + S_AD_ALPHA], b[scal + S_AD_K], cusum,
+               b[scal + S_C_REF], dt, fresh, k < onset)
+    code = evaluate(b, norms, thr_eff, ip[o + F_COUNT], ip[o + F_FIRED], no,
+                    ip[I_PERSIST], cusum, cg, ip[o + F_CUSUM_H])
     pk = ip[o + F_PEAK_AFTER] if k >= onset else ip[o + F_PEAK_BEFORE]
     r_norm = _rc(ip, R_NORMS)
     for i in range(no):

@@ -180,6 +180,9 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
                             f"t = {(int(batch.diverged_step[r]) - 1) * dt:.2f} s"
                             if batch.diverged[r] else None),
         "metrics": metrics.as_dict(),
+        **({"cusum_peak_before_fault": {n: float(v) for n, v in
+                                        zip(names, batch.cusum_peak_before[r])}}
+           if design.evaluation.cusum and batch.cusum_peak_before.size else {}),
         "air_data_switch": (None if air_k < 0 else
                             {"sensor": air_name, "step": air_k, "time_s": air_k * dt,
                              "why": "its primary and redundant readings disagreed"}),
