@@ -64,3 +64,17 @@ def test_gust_decoupling_exists_everywhere_but_in_the_side_slip_observer():
     for o in design.sensor_bank.observers + design.actuator_bank.observers:
         decoupled = o.info.n_unknown_inputs == (1 if o.bank == "sensor" else 2)
         assert decoupled == (o.name != "sensor:beta"), o.name
+
+
+def test_moderate_turbulence_run_without_false_alarm_with_thresholds_calibrated_in_it():
+    # 20,000 ft / 300 KCAS, Milspec 4, the scenario's seed, 120 s fault-free: with the
+    # thresholds calibrated in severity 4 no residual fires; the same run with the thresholds of
+    # light turbulence (severity 3) false-alarms (measured: scenarios/campaigns/turbulence.toml)
+    sc = load_scenario(SC / "b747_turbulence.toml").with_overrides({"turbulence.severity": 4})
+    s = run_scenario(sc).summary
+    assert s["thresholds"] == dict(Thresholds.load(sc.thresholds_path()).values)
+    assert "sev4" in sc.thresholds_path().name
+    assert not s["diverged"] and not s["false_alarm"] and s["first_detection_step"] is None
+    light = sc.with_overrides({"evaluation.thresholds_file":
+                               "thresholds/turbulence/b747_{altitude_ft:.0f}_{kcas:.0f}_sev3.json"})
+    assert run_scenario(light).summary["false_alarm"]
