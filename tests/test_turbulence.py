@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from ftfc.analysis.calibration import Thresholds
-from ftfc.core.errors import ScenarioError
+from ftfc.core.errors import DesignError, ScenarioError
 from ftfc.experiment.build import build_design
 from ftfc.experiment.calibrate import calibrate
 from ftfc.experiment.runner import run_scenario
@@ -55,7 +55,7 @@ def test_calibration_in_stated_turbulence_records_it_and_calibrates_the_cusum(tm
 
 def test_gust_decoupling_exists_everywhere_but_in_the_side_slip_observer():
     sc = load_scenario(SC / "b747_nominal.toml")
-    with pytest.raises(ScenarioError, match=r"observer for 'beta'.*unobservable mode 0 \(mostly beta\)"):
+    with pytest.raises(DesignError, match=r"observer for 'beta'.*unobservable mode 0 \(mostly beta\)"):
         build_design(sc.with_overrides({"observers.unknown_input": "gust"}))
     design, info = build_design(sc.with_overrides({"observers.unknown_input": "gust_where_possible"}))
     sinfo = info["sensor_bank"]
