@@ -11,7 +11,10 @@ only read that table:
 - :func:`false_alarm_rate`: false alarms per flight hour, exact Poisson (Garwood) interval;
 - :func:`missed_detection_rate`: the detectability curve, exact binomial (Clopper-Pearson) interval;
 - :func:`isolation_accuracy`: correct isolations, exact binomial interval;
-- :func:`by_flight_condition`: the main rates per (altitude, calibrated airspeed);
+- :func:`by_flight_condition`: the main rates per (altitude, calibrated airspeed), and
+  :func:`rates_by` the same rates split by any columns;
+- :func:`swept_keys`, :func:`by_swept_key`: the campaign's swept scenario keys (read from the
+  rows' ``overrides``) and the main rates per value of each (turbulence severity, magnitude, ...);
 - :func:`failed_runs`: the runs that did not finish with status ``"ok"``.
 
 Only runs with status ``"ok"`` enter the rates: a diverged or crashed run has no meaningful
@@ -60,6 +63,11 @@ __all__ = [
     "missed_detection_rate",
     "isolation_accuracy",
     "by_flight_condition",
+    "rates_by",
+    "swept_keys",
+    "with_swept_columns",
+    "by_swept_key",
+    "NOT_SWEPT",
     "failed_runs",
     "aggregate",
     "write_aggregates",
@@ -811,7 +819,17 @@ def by_flight_condition(
     by: Sequence[str] | None = ("altitude_ft", "kcas"),
     confidence: float = 0.95,
 ) -> pd.DataFrame:
-    """The main rates per flight condition (altitude [ft], calibrated airspeed [kt]).
+    """The main rates per flight condition (altitude [ft], calibrated airspeed [kt]):
+    :func:`rates_by` with that default ``by``."""
+    return rates_by(df, by, confidence)
+
+
+def rates_by(
+    df: pd.DataFrame,
+    by: Sequence[str] | None,
+    confidence: float = 0.95,
+) -> pd.DataFrame:
+    """The main rates per group of runs, split by any columns of the per-run table.
 
     Point estimates and exact intervals as in :func:`false_alarm_rate`,
     :func:`missed_detection_rate` and :func:`isolation_accuracy`, plus the median detection
@@ -873,7 +891,114 @@ def failed_runs(df: pd.DataFrame) -> pd.DataFrame:
     return prepared.loc[prepared["status"] != "ok", columns].reset_index(drop=True)
 
 
-def aggregate(df: pd.DataFrame, confidence: float = 0.95) -> dict[str, pd.DataFrame]:
+#: Override keys that vary between runs without being a swept axis: the seed (every run its
+#: own), the plant (a JSBSim run and its linear twin), the twin's sample time and the fault
+#: table (its swept keys are the fault columns of the table).
+NOT_SWEPT = ("simulation.seed", "mode", "simulation.dt_s", "faults")
+
+#: The fault magnitude as a swept key: grouped within each fault class, kind and component.
+MAGNITUDE_KEY = "fault_magnitude_si"
+_FAULT_KEYS = ("fault_class", "fault_kind", "fault_component")
+
+
+def _overrides(df: pd.DataFrame) -> list[dict[str, Any]]:
+    if "overrides" not in df.columns:
+        return [{} for _ in range(len(df))]
+    out = []
+    for v in df["overrides"]:
+        if isinstance(v, Mapping):
+            out.append(dict(v))
+        elif isinstance(v, str) and v.strip():
+            try:
+                d = json.loads(v)
+            except json.JSONDecodeError:
+                raise CampaignError(f"per-run table: overrides {v[:60]!r} is not JSON; store "
+                                    "the run's overrides as canonical JSON") from None
+            out.append(d if isinstance(d, dict) else {})
+        else:
+            out.append({})
+    return out
+
+
+def _hashable(v: Any) -> Any:
+    return json.dumps(v, sort_keys=True) if isinstance(v, (list, dict)) else v
+
+
+def swept_keys(df: pd.DataFrame, exclude: Sequence[str] = ()) -> list[str]:
+    """The campaign's swept keys, read from the per-run table alone.
+
+    A scenario key is swept when the runs' ``overrides`` give it more than one value (keys in
+    :data:`NOT_SWEPT` and in ``exclude``, e.g. the keys drawn by ``[monte_carlo]``, are not
+    axes); the fault magnitude (``fault_magnitude_si``) is swept when one fault class, kind and
+    component was flown at more than one magnitude. Keys in order of first appearance, the
+    magnitude last.
+    """
+    seen: dict[str, set] = {}
+    skip = set(NOT_SWEPT) | set(exclude)
+    for ov in _overrides(df):
+        for k, v in ov.items():
+            if k not in skip:
+                seen.setdefault(k, set()).add(_hashable(v))
+    # a key that some runs do not set takes the base value there: count that as a value
+    ovs = _overrides(df)
+    keys = [k for k, vals in seen.items()
+            if len(vals) + int(any(k not in ov for ov in ovs)) > 1]
+    if MAGNITUDE_KEY in df.columns and all(c in df.columns for c in _FAULT_KEYS):
+        faulty = df[df["fault_kind"].astype(str) != "none"]
+        mags = faulty.groupby(list(_FAULT_KEYS))[MAGNITUDE_KEY].nunique()
+        if len(mags) and int(mags.max()) > 1:
+            keys.append(MAGNITUDE_KEY)
+    return keys
+
+
+def with_swept_columns(df: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
+    """A copy of the per-run table with one column per swept scenario key (named by the key,
+    e.g. ``"turbulence.severity"``), its value from each run's overrides (None where a run does
+    not set it: the base scenario's value)."""
+    out = df.copy()
+    ovs = _overrides(df)
+    for k in keys:
+        if k in out.columns:
+            continue
+        out[k] = [_hashable(ov.get(k)) for ov in ovs]
+    return out
+
+
+def by_swept_key(df: pd.DataFrame, keys: Sequence[str] | None = None,
+                 by: Sequence[str] = ("mode",), confidence: float = 0.95) -> pd.DataFrame:
+    """The main rates (:func:`rates_by`) per value of each swept key, one block per key.
+
+    The fault magnitude is split within fault class, kind and component (magnitudes of
+    different components are not comparable and are never pooled); any other key over all
+    runs. ``keys`` default: :func:`swept_keys`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``["swept_key", "value", *by, "fault_class", "fault_kind", "fault_component",
+        ...the columns of rates_by]``; the fault columns are "all" for a scenario key.
+    """
+    keys = swept_keys(df) if keys is None else list(keys)
+    table = with_swept_columns(df, [k for k in keys if k != MAGNITUDE_KEY])
+    frames = []
+    for k in keys:
+        if k == MAGNITUDE_KEY:
+            faulty = table[table["fault_kind"].astype(str) != "none"]
+            t = rates_by(faulty, [*by, *_FAULT_KEYS, k], confidence)
+        else:
+            t = rates_by(table, [*by, k], confidence)
+            for c in _FAULT_KEYS:
+                t.insert(len(by), c, "all")
+        t = t.rename(columns={k: "value"})
+        t.insert(0, "swept_key", k)
+        frames.append(t)
+    if not frames:
+        return pd.DataFrame(columns=["swept_key", "value", *by, *_FAULT_KEYS])
+    return pd.concat(frames, ignore_index=True)
+
+
+def aggregate(df: pd.DataFrame, confidence: float = 0.95,
+              not_swept: Sequence[str] = ()) -> dict[str, pd.DataFrame]:
     """All aggregate tables of a campaign, each split by ``mode`` first.
 
     The linear and JSBSim runs have different plants and thresholds, so their rates are never
@@ -885,7 +1010,9 @@ def aggregate(df: pd.DataFrame, confidence: float = 0.95) -> dict[str, pd.DataFr
         Keys ``"confusion_matrix"``, ``"detection_delay_percentiles"`` (by mode, fault_kind),
         ``"false_alarm_rate"`` (by mode), ``"missed_detection_rate"`` (by mode, fault_kind,
         fault_magnitude_si), ``"isolation_accuracy"`` (by mode, fault_class, fault_component),
-        ``"by_flight_condition"`` (by mode, altitude_ft, kcas) and ``"failed_runs"``.
+        ``"by_flight_condition"`` (by mode, altitude_ft, kcas), ``"by_swept_key"`` (by each
+        key :func:`swept_keys` finds, ``not_swept`` left out: pass the Monte Carlo keys) and
+        ``"failed_runs"``.
     """
     m = ("mode",)
     return {
@@ -899,6 +1026,7 @@ def aggregate(df: pd.DataFrame, confidence: float = 0.95) -> dict[str, pd.DataFr
             df, by=m + ("fault_class", "fault_component"), confidence=confidence),
         "by_flight_condition": by_flight_condition(
             df, by=m + ("altitude_ft", "kcas"), confidence=confidence),
+        "by_swept_key": by_swept_key(df, swept_keys(df, not_swept), by=m, confidence=confidence),
         "failed_runs": failed_runs(df),
     }
 
