@@ -457,7 +457,7 @@ def test_aggregate_splits_by_mode():
     agg = aggregate(df)
     assert set(agg) == {"confusion_matrix", "detection_delay_percentiles", "false_alarm_rate",
                         "missed_detection_rate", "isolation_accuracy", "by_flight_condition",
-                        "failed_runs"}
+                        "by_swept_key", "failed_runs"}
     fa = agg["false_alarm_rate"].set_index("mode")
     assert fa.loc["jsbsim", "false_alarm_runs"] == 1
     assert fa.loc["jsbsim", "exposure_h"] == pytest.approx(0.25, rel=1e-12)  # stops at 900 s

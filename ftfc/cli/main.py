@@ -189,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     import importlib.util
 
     modules = [importlib.import_module(f"ftfc.cli.{name}")
-               for name in ("campaign", "report", "bench", "schedule")
+               for name in ("campaign", "report", "bench", "schedule", "detectability")
                if importlib.util.find_spec(f"ftfc.cli.{name}") is not None]
     for module in modules:
         for name in sorted(dir(module)):

@@ -218,7 +218,7 @@ def _run_in_folder(spec: CampaignSpec, plan: CampaignPlan, out: Path, n_workers:
     if len(table) != len(plan.runs):  # defensive: every task hands back all its rows
         raise CampaignError(f"{out}: {len(plan.runs) - len(table)} runs have no row; run with --resume")
     table.to_csv(out / "runs.csv", index=False)
-    aggs = aggregate(table)
+    aggs = aggregate(table, not_swept=[d.key for d in spec.monte_carlo])
     write_aggregates(aggs, out / "aggregates")
     if spec.twins:
         twin_table(table).to_csv(out / "twins.csv", index=False)

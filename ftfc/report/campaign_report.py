@@ -24,6 +24,7 @@ from ftfc.report.campaign_design import modes_table, section_signature, section_
 from ftfc.report.campaign_detection import (section_confusion, section_delays,
                                             section_detectability, section_envelope,
                                             section_false_alarms, section_isolation)
+from ftfc.report.campaign_sweeps import section_predicted_detectability, section_swept_keys
 from ftfc.report.campaign_twins import section_twins
 from ftfc.report.html import Page, Report
 from ftfc.report.tables import (MODE_NAME, as_bool, fault_of_row, format_cell, make_table,
@@ -91,7 +92,9 @@ def campaign_report(folder: str | Path, output: str | Path | None = None, *,
     section_delays(page, df)
     section_false_alarms(page, data.aggregates["false_alarm_rate"], summary)
     section_detectability(page, df)
+    section_predicted_detectability(page, data.folder)
     section_envelope(page, df, data.aggregates["by_flight_condition"])
+    section_swept_keys(page, df, meta)
     modes_table(page, data)
     section_accommodation(page, df, summary)
     if signature:
