@@ -31,14 +31,22 @@ __all__ = ["fault_free_history", "predict_scenario_faults", "campaign_detectabil
 DETECTABILITY_FORMAT = "ftfc-detectability/1"
 
 
+_HISTORIES: dict[str, pd.DataFrame] = {}
+
+
 def fault_free_history(scenario: Scenario) -> pd.DataFrame:
-    """The time series of the scenario's linear twin flown fault-free and noise-free."""
+    """The time series of the scenario's linear twin flown fault-free and noise-free (flown
+    once per fault-free scenario in a process)."""
     from ftfc.experiment.runner import run_scenario
 
     names = list(scenario.section("sensors")["noise_std_deg"] or {}) or ["beta", "p", "r", "phi"]
     quiet = scenario.without_faults().in_mode("linear").with_overrides(
-        {"sensors.noise_std_deg": {n: 0.0 for n in names}, "sensors.noise_std": None})
-    return run_scenario(quiet, twin=False, counterfactual=False).timeseries
+        {"sensors.noise_std_deg": {n: 0.0 for n in names}, "sensors.noise_std": None,
+         "simulation.seed": 0})
+    key = quiet.digest()
+    if key not in _HISTORIES:
+        _HISTORIES[key] = run_scenario(quiet, twin=False, counterfactual=False).timeseries
+    return _HISTORIES[key]
 
 
 def _history(ts: pd.DataFrame, f: FaultSpec) -> np.ndarray | None:
