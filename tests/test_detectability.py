@@ -125,6 +125,8 @@ def test_measured_minimum_known():
     assert c.loc["beta", "ratio_best_in_bracket"] == 1.0 and c.loc["beta", "within_1_5"]
     assert c.loc["p", "ratio_best_in_bracket"] == pytest.approx(2.0)
     assert not c.loc["p", "within_1_5"] and not c.loc["r", "within_1_5"]
+    # r: never detected in the sweep and predicted beyond it: both say "not detectable"
+    assert c.loc["r", "agrees"] and not c.loc["p", "agrees"]
 
 
 def test_rates_by_swept_key_known():

@@ -334,7 +334,8 @@ def compare(predicted: pd.DataFrame, measured: pd.DataFrame) -> pd.DataFrame:
     floor_size``. ``ratio`` is predicted / measured minimum; the measured minimum is only
     known to lie in ``(largest_missed_size, measured_min_size]`` (the sweep's resolution), so
     ``ratio_best_in_bracket`` is predicted over the nearest point of that bracket (1 inside
-    it), and ``within_1_5`` says whether that is within a factor 1.5 either way.
+    it), and ``within_1_5`` says whether that is within a factor 1.5 either way; ``agrees``
+    also holds where both say the fault is not detectable within the sweep.
     """
     on = [c for c in ("altitude_ft", "kcas", "fault_class", "fault_kind", "fault_component")
           if c in predicted.columns and c in measured.columns]
@@ -347,4 +348,8 @@ def compare(predicted: pd.DataFrame, measured: pd.DataFrame) -> pd.DataFrame:
     r = np.where(pred > hi, pred / hi, np.where(pred > lo, 1.0, pred / lo))
     m["ratio_best_in_bracket"] = r
     m["within_1_5"] = (r <= 1.5) & (r >= 1 / 1.5) & np.isfinite(m["measured_min_size"])
+    # both say "not detectable in the sweep": the prediction is beyond the largest size flown,
+    # and no swept size was detected often enough
+    m["agrees"] = m["within_1_5"] | ((m["status"] == "above sweep") &
+                                     (pred > m["largest_missed_size"]))
     return m

@@ -62,8 +62,14 @@ def format_comparison(comparison) -> list[str]:
         rs = "n/a" if ratio is None or not math.isfinite(float(ratio)) else f"{float(ratio):.2f}"
         lines.append(f"{r['mode']:7} {r['fault_class'] + ':' + r['fault_component']:18} "
                      f"{r['fault_kind']:5} {unit:9} {pv:>9} {meas:>17} {rs:>9} "
-                     f"{'yes' if bool(r.get('within_1_5')) else 'no':>10}  {r.get('residual', '')}")
+                     f"{_verdict(r):>10}  {r.get('residual', '')}")
     return lines
+
+
+def _verdict(r) -> str:
+    if bool(r.get("within_1_5")):
+        return "yes"
+    return "both none" if bool(r.get("agrees")) else "no"
 
 
 def detectability_command(args: argparse.Namespace) -> int:

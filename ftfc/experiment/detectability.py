@@ -97,12 +97,16 @@ def campaign_detectability(folder: str | Path, rate: float = DETECTION_RATE) -> 
     from ftfc.experiment.campaign_file import load_campaign
     from ftfc.experiment.plan import plan_campaign
 
+    from ftfc.experiment.rowlog import read_rows
+    from ftfc.experiment.rows import runs_table
+
     out = Path(folder)
     meta_path = out / "campaign.json"
     runs_path = out / "runs.csv"
-    if not meta_path.is_file() or not runs_path.is_file():
-        raise CampaignError(f"{out}: not a finished campaign folder (needs campaign.json and "
-                            "runs.csv); run `ftfc campaign FILE -o DIR` first")
+    log_path = out / "runs.jsonl"
+    if not meta_path.is_file() or not (runs_path.is_file() or log_path.is_file()):
+        raise CampaignError(f"{out}: not a campaign folder (needs campaign.json and runs.csv "
+                            "or runs.jsonl); run `ftfc campaign FILE -o DIR` first")
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
     spec = load_campaign(meta["campaign_file"])
     if spec.text_digest != meta.get("files_digest"):
@@ -123,7 +127,8 @@ def campaign_detectability(folder: str | Path, rate: float = DETECTION_RATE) -> 
         if len(p):
             frames.append(p.assign(altitude_ft=alt, kcas=kcas))
     predicted = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    df = pd.read_csv(runs_path)
+    # a campaign that has not finished: the rows on disk (the table says how many runs)
+    df = pd.read_csv(runs_path) if runs_path.is_file() else runs_table(read_rows(log_path))
     measured = measured_minimum(df, rate, by=("mode", "altitude_ft", "kcas"))
     sized = predicted[predicted["min_size"].notna()] if len(predicted) else predicted
     comparison = compare(sized.drop(columns=["onset_time_s"]), measured) if len(sized) else measured
@@ -132,6 +137,7 @@ def campaign_detectability(folder: str | Path, rate: float = DETECTION_RATE) -> 
     predicted.to_csv(folder_out / "predicted.csv", index=False)
     comparison.to_csv(folder_out / "comparison.csv", index=False)
     bundle = {"format": DETECTABILITY_FORMAT, "detection_rate": rate,
+              "campaign_status": meta.get("status"), "runs_read": int(len(df)),
               "predicted": _records(predicted), "comparison": _records(comparison)}
     (folder_out / "detectability.json").write_text(json.dumps(bundle, indent=1) + "\n",
                                                    encoding="utf-8")

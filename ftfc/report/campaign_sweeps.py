@@ -100,17 +100,20 @@ def section_predicted_detectability(page: Page, folder: Path) -> None:
         mv, _ = display_size(k, comp, r["measured_min_size"])
         lo, _ = display_size(k, comp, r["largest_missed_size"])
         rows.append([r["mode"], r["fault_class"], comp, k, unit, pv, lo, mv, r["status"],
-                     plain(r["ratio_best_in_bracket"]), bool(r["within_1_5"]), r["residual"]])
+                     plain(r["ratio_best_in_bracket"]), bool(r["within_1_5"]),
+                     bool(r["agrees"]) if "agrees" in r else bool(r["within_1_5"]), r["residual"]])
     page.table("detectability_predicted", make_table(
         "Minimum detectable fault size: predicted from the design, measured over the sweep",
         ["mode", "class", "component", "kind", "size unit", "predicted", "largest missed",
-         "measured minimum", "measured", "predicted / measured", "within 1.5", "residual"],
-        rows, ["", "", "", "", "", "", "", "", "", "-", "", ""],
+         "measured minimum", "measured", "predicted / measured", "within 1.5", "agrees",
+         "residual"],
+        rows, ["", "", "", "", "", "", "", "", "", "-", "", "", ""],
         "Predicted: threshold / gain of the residual that sees the fault best (fault response "
         "alone, through the residual filter and persistence; ftfc.analysis.detectability). "
         "Measured: the smallest swept size from which every larger one is detected in at least "
         "95 % of its runs; the minimum lies between 'largest missed' and it, and the ratio is "
-        "to the nearest end of that bracket (1 inside it)."))
+        "to the nearest end of that bracket (1 inside it); 'agrees' also where both say the fault "
+        "is not detectable within the sweep."))
     ok = [r for r in rows if r[5] is not None and r[7] is not None]
     if not ok:
         return
