@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -132,6 +133,8 @@ def section_predicted_detectability(page: Page, folder: Path) -> None:
                     label=f"{r[2]} {r[3]} [{r[4]}], {MODE_NAME.get(r[0], r[0])}")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):  # the minor labels of a log axis overlap
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlim(lim_lo, lim_hi)
     ax.set_ylim(lim_lo, lim_hi)
     ax.set_xlabel("predicted minimum size [deg, deg/s or loss, per component]")
