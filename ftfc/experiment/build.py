@@ -19,13 +19,14 @@ from ftfc.core.errors import ScenarioError
 from ftfc.core.faults import FaultSpec
 from ftfc.core.models import PAPER_K_LQR, PAPER_U, LinearModel, paper_model
 from ftfc.core.settings import AccommodationSettings
-from ftfc.experiment.scenarios import (DEG, Scenario, excitation_profile, noise_std,
-                                       reference_profile, tracked_outputs)
+from ftfc.experiment.scenarios import (DEG, Scenario, design_condition, design_given,
+                                       excitation_profile, noise_std, reference_profile,
+                                       tracked_outputs)
 from ftfc.ftc.closed_loop import ClosedLoopDesign, design_closed_loop
 from ftfc.ftc.lqr import OutputFeedback, lqr_design, output_feedback, state_feedback
 from ftfc.loop.step import RunLimits
 
-__all__ = ["flight_condition", "build_model", "build_layout", "build_controller",
+__all__ = ["flight_condition", "build_model", "flight_model", "build_layout", "build_controller",
            "unknown_input_matrix", "thresholds", "design_key", "cached_design",
            "remember_design", "build_design", "air_data_monitor", "air_profile",
            "run_limits", "build_jsbsim_run", "build_plant",
@@ -61,7 +62,9 @@ def _jsbsim_model(altitude_ft: float, kcas: float, gamma_deg: float, yaw_damper:
 
 
 def build_model(scenario: Scenario) -> LinearModel:
-    """The design model: the paper's (eq. 30), given matrices, or the B747 linearised."""
+    """The design model: the paper's (eq. 30), given matrices, or the B747 linearised at the
+    design condition (:func:`ftfc.experiment.scenarios.design_condition`: ``[design]`` for a
+    design from elsewhere, else ``[flight]``)."""
     m = scenario.section("model")
     if m["source"] == "paper":
         return paper_model()
@@ -72,8 +75,30 @@ def build_model(scenario: Scenario) -> LinearModel:
                                name=f"{scenario.name}: given matrices")
         except Exception as exc:
             raise ScenarioError(f"{scenario.path}: [model] matrices: {exc}") from None
+    d = design_condition(scenario.raw)
+    if not design_given(scenario.raw):
+        return _jsbsim_model(d["altitude_ft"], d["kcas"], d["gamma_deg"], m["yaw_damper"],
+                             scenario.section("actuators")["per_channel"])
+    from ftfc.core.errors import TrimError
+
+    try:
+        return _jsbsim_model(d["altitude_ft"], d["kcas"], d["gamma_deg"], m["yaw_damper"],
+                             scenario.section("actuators")["per_channel"])
+    except TrimError as exc:
+        raise ScenarioError(
+            f"{scenario.path}: [design] {d['altitude_ft']:.0f} ft / {d['kcas']:.0f} KCAS cannot "
+            f"be trimmed ({' '.join(str(exc).split())}); name a design condition the aircraft "
+            "can fly") from None
+
+
+def flight_model(scenario: Scenario) -> LinearModel:
+    """The B747 linearised at ``[flight]``, the condition flown: what a linear twin of a design
+    from elsewhere flies (the design model itself otherwise)."""
+    if not design_given(scenario.raw):
+        return build_model(scenario)
     f = scenario.section("flight")
-    return _jsbsim_model(f["altitude_ft"], f["kcas"], f["gamma_deg"], m["yaw_damper"],
+    return _jsbsim_model(f["altitude_ft"], f["kcas"], f["gamma_deg"],
+                         scenario.section("model")["yaw_damper"],
                          scenario.section("actuators")["per_channel"])
 
 
@@ -161,12 +186,20 @@ _DESIGN_CACHE: dict[str, tuple[ClosedLoopDesign, dict]] = {}
 
 def design_key(scenario: Scenario) -> str:
     """What a scenario's design depends on, as a hash: the scenario without its faults and seed
-    plus the bytes of its thresholds file (runs that differ only in fault and seed share it)."""
+    plus the bytes of its thresholds file (runs that differ only in fault and seed share it).
+
+    The flight condition in the key is the *design* condition
+    (:func:`~ftfc.experiment.scenarios.design_condition`): a design from elsewhere
+    (``[design]``) keys as the point design made there, whatever condition it flies, so two
+    designs made at different conditions can never share an entry, and one design flown over
+    many conditions is made once.
+    """
     import hashlib
     import json
 
-    raw = {k: v for k, v in scenario.raw.items() if k != "faults"}
+    raw = {k: v for k, v in scenario.raw.items() if k not in ("faults", "design")}
     raw["simulation"] = {k: v for k, v in raw["simulation"].items() if k != "seed"}
+    raw["flight"] = design_condition(scenario.raw)
     h = hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode())
     path = scenario.thresholds_path()
     if path is not None and path.exists():

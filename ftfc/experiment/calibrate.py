@@ -87,6 +87,13 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
     sc = load_scenario(path)
     if overrides:
         sc = sc.with_overrides(overrides)
+    from ftfc.experiment.scenarios import design_given
+
+    if design_given(sc.raw):
+        # thresholds belong to the design: calibrated where it is made, not where it is flown
+        raise ScenarioError(f"calibrate {path}: [design] flies a design made elsewhere; calibrate "
+                            "its thresholds at the design condition, on a scenario without "
+                            "[design] (--set flight.altitude_ft=H --set flight.kcas=V)")
     target = _target(sc, path, output)
     spec = CampaignSpec(
         name=f"calibrate {sc.name}", origin=str(path),

@@ -20,9 +20,10 @@ import pandas as pd
 from ftfc import __version__
 from ftfc.core.errors import ScenarioError
 from ftfc.experiment.build import (air_data_monitor, air_profile, build_jsbsim_run, build_plant,
-                                   run_limits)
-from ftfc.experiment.schedule import design_for, schedule_axes
-from ftfc.experiment.scenarios import air_data_noise, magnitude_unit
+                                   flight_model, run_limits)
+from ftfc.experiment.schedule import design_for, peak_over_threshold, schedule_axes
+from ftfc.experiment.scenarios import (air_data_noise, design_condition, design_given,
+                                       magnitude_unit)
 from ftfc.experiment.scenarios import DEG, Scenario, excitation_profile, noise_std, reference_profile
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.batch import simulate_linear
@@ -156,7 +157,9 @@ def run_scenario(scenario: Scenario, *, twin: bool = True,
 def _linear_inputs(scenario: Scenario, design: ClosedLoopDesign, sch) -> dict:
     """The keyword inputs of :func:`ftfc.loop.batch.simulate_linear` for a linear scenario."""
     model = design.model
-    return dict(reference=reference_profile(scenario),
+    # a design from elsewhere: the twin flies the aircraft linearised where it is flown
+    plant = flight_model(scenario) if sch is None and design_given(scenario.raw) else None
+    return dict(plant=plant, reference=reference_profile(scenario),
                 noise_std=noise_std(scenario, model.output_names),
                 excitation=excitation_profile(scenario, model.input_names),
                 limits=run_limits(scenario, model), air_data=air_profile(scenario),
@@ -202,6 +205,17 @@ def _run_jsbsim(scenario: Scenario, *, twin: bool = True, counterfactual: bool =
     model = design.model
     summary["flight"] = dict(scenario.section("flight"))
     summary["trim"] = dict(model.trim)
+    # Trim offsets: the design model's lateral trim is symmetric flight (beta, p, r, phi and the
+    # effective deflections all 0, whatever its condition); the loop subtracts the *flown*
+    # trim, the lateral state and deflections of the aircraft trimmed at [flight] at the start.
+    summary["design_condition"] = (design_condition(scenario.raw) if sch is None else
+                                   {"scheduled": info.get("schedule")})
+    summary["flown_lateral_trim"] = dict(zip(
+        [f"{n}_{column_unit(u)}" for n, u in zip(model.output_names, model.state_units)]
+        + [f"{n}_rad" for n in model.input_names],
+        [float(v) for v in np.concatenate([extra["trim"], extra["ueff_trim"]])]))
+    summary["residual_peak_over_threshold_before_fault"] = peak_over_threshold(
+        design, sch, batch.series, fdi_fault(scenario), scenario.dt_s)
     summary["linear_model"] = {
         "A": model.A.tolist(), "B": model.B.tolist(),
         "modes": model.lateral_modes(),

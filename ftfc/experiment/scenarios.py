@@ -33,7 +33,7 @@ from ftfc.experiment.limits import check_fits, record_width, run_bytes
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
            "excitation_profile", "noise_std", "tracked_outputs", "manoeuvres",
            "longitudinal_profile", "air_data_noise", "AIR_DATA_SENSORS", "check_flyable", "model_names", "output_units", "magnitude_unit",
-           "scenario_record_width", "SCHEMA",
+           "scenario_record_width", "SCHEMA", "design_given", "design_condition",
            "Bound", "OneOf", "NAMES", "MATRIX", "FILE_NAME", "REQUIRED"]
 
 DEG = math.pi / 180.0
@@ -116,6 +116,12 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
     "flight": {"altitude_ft": (float, 20000.0, Bound(1000.0, 45000.0)),
                "kcas": (float, 300.0, Bound(100.0, 500.0)),
                "gamma_deg": (float, 0.0, Bound(-10.0, 10.0))},
+    # a point design made at another condition than the one flown (a design from elsewhere):
+    # the LQR, both banks, signature and thresholds file of [design], the aircraft trimmed and
+    # flown at [flight]; absent (None), the design is made at [flight]
+    "design": {"altitude_ft": (float, None, Bound(1000.0, 45000.0)),
+               "kcas": (float, None, Bound(100.0, 500.0)),
+               "gamma_deg": (float, 0.0, Bound(-10.0, 10.0))},
     "simulation": {
         "dt_s": (float, None, Bound(0.0, 1.0, lo_open=True,
                                     why="the observers need several samples per time constant")),
@@ -159,7 +165,8 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
     # a scheduled design: a grid of point designs over pressure altitude x KCAS, interpolated
     # on the air data in use every `every_s` (ftfc.ftc.schedule; the grid itself is checked
     # there: increasing, covering the flight, every node trimmable)
-    "schedule": {"altitudes_ft": (list, None, Bound(1000.0, 45000.0)),
+    "schedule": {"enabled": (bool, True),
+                 "altitudes_ft": (list, None, Bound(1000.0, 45000.0)),
                  "kcas": (list, None, Bound(100.0, 500.0)), "every_s": (float, 0.1, POSITIVE),
                  "leave_out": (list, None, MATRIX)},
     "turbulence": {"kind": (str, "none", OneOf(("none", "milspec", "tustin"))),
@@ -291,7 +298,7 @@ def _thresholds_path(raw: Mapping[str, Any], origin: str, folder: str | None) ->
     if name is None:
         return None
     try:
-        name = name.format(**raw["flight"])
+        name = name.format(**design_condition(raw))
     except (KeyError, ValueError, IndexError, AttributeError, TypeError) as exc:
         raise ScenarioError(f"{origin}: evaluation.thresholds_file = {name!r}: bad placeholder "
                             f"({exc}); use {{altitude_ft}}, {{kcas}} or {{gamma_deg}}") from None
@@ -300,6 +307,21 @@ def _thresholds_path(raw: Mapping[str, Any], origin: str, folder: str | None) ->
                             "name (it holds a NUL byte)")
     p = Path(name)
     return p if p.is_absolute() else Path(folder if folder is not None else Path(origin).parent) / p
+
+
+def design_given(raw: Mapping[str, Any]) -> bool:
+    """Whether the scenario flies a point design made elsewhere (``[design]`` names a
+    condition)."""
+    d = raw.get("design") or {}
+    return d.get("altitude_ft") is not None or d.get("kcas") is not None
+
+
+def design_condition(raw: Mapping[str, Any]) -> dict[str, float]:
+    """The condition the point design is made at: ``[design]`` when it names one (a design
+    from elsewhere), else ``[flight]``; keys ``altitude_ft``, ``kcas``, ``gamma_deg``. Its
+    thresholds file is that condition's (the placeholders of ``thresholds_file``)."""
+    src = raw["design"] if design_given(raw) else raw["flight"]
+    return {k: src[k] for k in ("altitude_ft", "kcas", "gamma_deg")}
 
 
 def strip_absent(raw: Mapping[str, Any]) -> dict[str, Any]:
@@ -648,6 +670,28 @@ def _check(raw: dict[str, Any], origin: str) -> None:
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
         raise _bad(origin, "sensors.noise_std", "give noise_std (rad) or noise_std_deg, not both")
     _manoeuvres(raw, origin)
+    _check_design(raw, origin)
+
+
+def _check_design(raw: Mapping[str, Any], origin: str) -> None:
+    """``[design]``: both of altitude_ft and kcas, a B747 design, and not with a schedule."""
+    d = raw["design"]
+    if (d["altitude_ft"] is None) != (d["kcas"] is None):
+        missing = "kcas" if d["kcas"] is None else "altitude_ft"
+        raise _bad(origin, "[design]", f"needs both altitude_ft and kcas (the condition the point "
+                   f"design is made at); {missing} is missing")
+    if d["altitude_ft"] is None:
+        if d["gamma_deg"] != 0.0:
+            raise _bad(origin, "design.gamma_deg", "needs design.altitude_ft and design.kcas",
+                       d["gamma_deg"])
+        return
+    if raw["model"]["source"] != "jsbsim":
+        raise _bad(origin, "[design]", "a design made at another flight condition needs "
+                   "model.source = 'jsbsim' (the B747 linearised there)")
+    s = raw["schedule"]
+    if s["enabled"] and (s["altitudes_ft"] is not None or s["kcas"] is not None):
+        raise _bad(origin, "[design]", "names a point design, [schedule] a scheduled one; remove "
+                   "one (or set schedule.enabled = false to fly the point design)")
 
 
 #: Keys of each manoeuvre kind: (target, rate, factor from the file's rate unit to per second).
@@ -935,6 +979,14 @@ def check_flyable(scenario: Scenario, where: str | None = None) -> None:
     path = scenario.thresholds_path()
     if path is not None and not path.is_file():
         at = "" if not where else f"{where}: "
+        if design_given(scenario.raw):
+            d = design_condition(scenario.raw)
+            raise ScenarioError(f"{at}{scenario.path}: evaluation.thresholds_file: {path} (of the "
+                                f"design condition, {d['altitude_ft']:.0f} ft / {d['kcas']:.0f} "
+                                "KCAS) does not exist; calibrate there, on a scenario without "
+                                "[design]: `ftfc calibrate SCENARIO --runs N --set "
+                                f"flight.altitude_ft={d['altitude_ft']:g} --set "
+                                f"flight.kcas={d['kcas']:g}`")
         raise ScenarioError(f"{at}{scenario.path}: evaluation.thresholds_file: {path} does not "
                             f"exist; make it with `ftfc calibrate {scenario.path} --runs N` (at "
                             "this flight condition: add --set flight.altitude_ft=H --set "

@@ -26,7 +26,7 @@ from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.step import ScheduleData, schedulable_block
 
 __all__ = ["Schedule", "design_for", "schedule_axes", "build_schedule", "node_scenario",
-           "check_interpolation"]
+           "check_interpolation", "peak_over_threshold"]
 
 
 @dataclass(frozen=True)
@@ -77,8 +77,8 @@ def schedule_axes(scenario: Scenario) -> tuple[tuple[float, ...], tuple[float, .
     """The scenario's ``[schedule]`` grid axes, None for a point design."""
     s = scenario.raw.get("schedule") or {}
     alts, kcas = s.get("altitudes_ft"), s.get("kcas")
-    if alts is None and kcas is None:
-        return None
+    if (alts is None and kcas is None) or not s.get("enabled", True):
+        return None  # a point design (schedule.enabled = false: the grid kept, not flown)
     where = f"{scenario.path}: [schedule]"
     if alts is None or kcas is None:
         raise ScenarioError(f"{where} needs both altitudes_ft and kcas (one value each for a "
@@ -335,3 +335,33 @@ def check_interpolation(scenario: Scenario, between: int = 1, duration_s: float 
     return {"grid": {"altitudes_ft": list(sch.altitudes_ft), "kcas": list(sch.kcas)},
             "points": rows, "worst_between_nodes": worst, "worst_at": at,
             "worst_at_nodes": at_nodes}
+
+
+def peak_over_threshold(design: ClosedLoopDesign, sch: Schedule | None, series: dict,
+                        fault, dt: float) -> dict[str, float]:
+    """Each residual's largest norm over its threshold *at that sample*, before the banks'
+    fault (the whole run when fault-free): the robustness measure, < 1 when nothing fired.
+
+    For a point design the thresholds are constant; for a scheduled one they are those the step
+    interpolated (:func:`blended_constants` on the recorded air data in use, at the samples
+    where the step re-interpolates, ``k % every == 0``, held in between), so the ratio is the
+    step's own comparison replayed from the record. ``series``: a one-run recorded series
+    (``norms``, ``air_used``).
+    """
+    names = design.signature.residuals
+    norms = np.asarray(series["norms"])[:, 0, :]
+    n = norms.shape[0]
+    end = n if fault is None else min(n, max(0, int(round(fault.onset_s / dt))))
+    if end == 0:
+        return {nm: float("nan") for nm in names}
+    if sch is None:
+        thr = np.asarray(design.evaluation.vector(names), dtype=float)
+        worst = np.max(norms[:end] / thr, axis=0)
+    else:
+        air = np.asarray(series["air_used"])[:, 0, :]
+        every = int(sch.data.every)
+        worst = np.zeros(len(names))
+        for k0 in range(0, end, every):
+            thr = blended_constants(sch, float(air[k0, 0]), float(air[k0, 1]))["thr"]
+            worst = np.maximum(worst, np.max(norms[k0:min(k0 + every, end)] / thr, axis=0))
+    return {nm: float(v) for nm, v in zip(names, worst)}

@@ -277,5 +277,6 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     extra["altitude_used_ft"] = air_used[:, 0]
     extra["kcas_used"] = air_used[:, 1]
     extra["trim"] = spec.y_trim
+    extra["ueff_trim"] = np.asarray(spec.ueff_trim, dtype=float)
     extra["steps_flown"] = np.array(last)
     return batch, extra, reason
