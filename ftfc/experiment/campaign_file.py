@@ -36,6 +36,8 @@ __all__ = [
     "canonical",
     "DEFAULT_CHUNK_SIZE",
     "DISTRIBUTIONS",
+    "GROUP",
+    "DESIGNS",
 ]
 
 #: Linear runs per vectorised batch. Large enough that the per-step Python cost is shared by
@@ -57,6 +59,14 @@ _CAMPAIGN_KEYS = {
     "chunk_size": int, "twins": bool,
 }
 _TOP_LEVEL = ("campaign", "set", "sweep", "faults", "monte_carlo")
+#: The sweep axis whose values are tables of any dotted scenario keys set together.
+GROUP = "group"
+#: The design axis: tables of design keys (``schedule.*``, ``design.*``); every run of the
+#: campaign is flown with each of them on the same seed and Monte Carlo draws (the axis is left
+#: out of a run's seed identity), so designs are compared on the same runs.
+DESIGNS = "designs"
+#: The keys a :data:`DESIGNS` entry may set: the sections that choose the design.
+DESIGN_SECTIONS = ("schedule", "design")
 _FAULT_KEYS = tuple(SCHEMA["faults"]) + ("runs",)
 
 
@@ -321,7 +331,9 @@ def parse_campaign(data: Mapping[str, Any], origin: str = "<campaign>",
         _no_fault_key(key, origin, "[sweep]")
         if not isinstance(values, list) or not values:
             raise _fail(origin, f"sweep.{key}", "must be a non-empty list of values")
-        if all(isinstance(v, dict) for v in values) and key not in TABLE_LISTS:
+        if key in (GROUP, DESIGNS):
+            _check_group(values, origin, key)
+        elif all(isinstance(v, dict) for v in values) and key not in TABLE_LISTS:
             for i, v in enumerate(values):
                 if not v:
                     raise _fail(origin, f"sweep.{key}[{i + 1}]", "is an empty table")
@@ -333,7 +345,12 @@ def parse_campaign(data: Mapping[str, Any], origin: str = "<campaign>",
             raise _fail(origin, f"sweep.{key}", "is also in [set]; give it in one place")
         sweep.append((key, tuple(values)))
     swept = {k for k, _ in sweep} | set(set_)
-    grouped = {f"{k}.{sub}" for k, vals in sweep for v in vals if isinstance(v, dict) for sub in v}
+    grouped = {(sub if k in (GROUP, DESIGNS) else f"{k}.{sub}") for k, vals in sweep for v in vals
+               if isinstance(v, dict) for sub in v}
+    both = sorted(grouped & set(set_))
+    if both:
+        raise _fail(origin, "[sweep]", f"{both[0]!r} is swept and also in [set]; give it in one "
+                    "place")
     swept |= grouped
 
     cases = _fault_cases(data.get("faults"), origin)
@@ -365,6 +382,39 @@ def parse_campaign(data: Mapping[str, Any], origin: str = "<campaign>",
         set=dict(set_), sweep=tuple(sweep), faults=tuple(cases), monte_carlo=tuple(draws),
         text_digest=digest.hexdigest()[:16],
     )
+
+
+def _check_group(values: list, origin: str, axis: str = GROUP) -> None:
+    """``[sweep] group = [{...}, ...]``: each entry a table of dotted scenario keys set together
+    (any keys, whole ``manoeuvre`` or ``reference`` lists included), e.g. one transition: its
+    start condition, its manoeuvres and its bank doublets; ``faults`` there may only list
+    engine failures (``target = "engine"``), flown beside each fault case. ``[sweep] designs``
+    entries set design keys only (``schedule.*``, ``design.*``). Entries must be distinct."""
+    seen = set()
+    for i, v in enumerate(values, start=1):
+        where = f"sweep.{axis}[{i}]"
+        if not isinstance(v, dict) or not v:
+            raise _fail(origin, where, "must be a non-empty table of dotted scenario keys, e.g. "
+                        + ("{ \"schedule.enabled\" = false }" if axis == DESIGNS else
+                           "{ \"flight.kcas\" = 250.0, manoeuvre = [ ... ] }"))
+        for sub in v:
+            if axis == DESIGNS and sub.split(".")[0] not in DESIGN_SECTIONS:
+                raise _fail(origin, f"{where}.{sub}", "the design axis sets design keys only "
+                            "(schedule.*, design.*); put other keys in [sweep] or [set]")
+            if axis == GROUP and sub == "faults":
+                tables = v[sub]
+                if not isinstance(tables, list) or not all(
+                        isinstance(t, dict) and t.get("target") == "engine" for t in tables):
+                    raise _fail(origin, f"{where}.faults", "may list engine failures only "
+                                "(target = \"engine\"), flown beside each fault case; give "
+                                "the banks' faults as [[faults]] cases")
+                continue
+            _no_fault_key(sub, origin, where)
+            check_scenario_key(sub, origin, where)
+        c = canonical(v)
+        if c in seen:
+            raise _fail(origin, where, "repeats an earlier entry")
+        seen.add(c)
 
 
 def _no_fault_key(key: str, origin: str, where: str) -> None:

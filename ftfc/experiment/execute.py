@@ -61,6 +61,19 @@ def task_design(task: Task) -> tuple[str, Any] | None:
     from ftfc.experiment.build import cached_design, design_key
 
     run = task.runs[0]
+    from ftfc.experiment.schedule import build_schedule, schedule_axes
+
+    if schedule_axes(run.scenario) is not None:
+        # a scheduled design: its nodes are made here once (into the design cache, where the
+        # worker finds them); the grid itself is built by the worker
+        key = "schedule:" + design_key(run.scenario)
+        if key not in _FAILED_DESIGNS:
+            try:
+                build_schedule(run.scenario)
+            except Exception:  # noqa: BLE001 - the worker records it
+                pass
+            _FAILED_DESIGNS.add(key)  # made (or failed) once: not again per task
+        return None
     key = design_key(run.scenario)
     if key in _FAILED_DESIGNS:  # tried once already: do not trim a bad condition per task
         return None

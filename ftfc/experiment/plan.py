@@ -26,7 +26,7 @@ import numpy as np
 
 from ftfc import __version__
 from ftfc.core.errors import ScenarioError
-from ftfc.experiment.campaign_file import CampaignSpec, canonical
+from ftfc.experiment.campaign_file import DESIGNS, GROUP, CampaignSpec, canonical
 from ftfc.experiment.limits import (CHUNK_BYTES_PER_RUN_STEP, PLANNED_RUN_BYTES, campaign_bytes,
                                     check_fits, human_bytes, run_bytes)
 from ftfc.experiment.scenarios import (TABLE_LISTS, Scenario, check_flyable, scenario_record_width,
@@ -233,14 +233,22 @@ def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
     keys = [k for k, _ in spec.sweep]
     cases = spec.faults or (None,)
     base_faults = copy.deepcopy(_strip(spec.base.raw)["faults"])
-    entries: list[tuple[str, int, dict[str, Any]]] = []  # identity, replicate, overrides
+    # identity (unique per run), replicate, overrides, seed identity (without the design axis:
+    # the same runs flown with each design share seeds and draws)
+    entries: list[tuple[str, int, dict[str, Any], str, bool]] = []
     for point in itertools.product(*axes):
         fixed: dict[str, Any] = dict(spec.set)
+        design_keys: set[str] = set()
         for key, value in zip(keys, point):
-            if isinstance(value, dict) and key not in TABLE_LISTS:
+            if key in (GROUP, DESIGNS):
+                fixed.update(copy.deepcopy(value))
+                if key == DESIGNS:
+                    design_keys |= set(value)
+            elif isinstance(value, dict) and key not in TABLE_LISTS:
                 fixed.update({f"{key}.{sub}": v for sub, v in value.items()})
             else:
                 fixed[key] = value
+        engines = fixed.pop("faults", [])  # a group's engine failures, beside each case
         for case in cases:
             fault_tables = [base_faults] if case is None else \
                 [[] if f is None else [f] for f in case.expand()]
@@ -248,18 +256,21 @@ def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
             for faults in fault_tables:
                 for rep in range(n_runs):
                     ov = dict(fixed)
-                    ov["faults"] = copy.deepcopy(faults)
-                    entries.append((canonical([ov, rep]), rep, ov))
+                    # the case's fault first: faults.0 is the banks' fault [monte_carlo] draws
+                    ov["faults"] = copy.deepcopy(faults) + copy.deepcopy(engines)
+                    same = {k: v for k, v in ov.items() if k not in design_keys}
+                    entries.append((canonical([ov, rep]), rep, ov,
+                                    canonical([same, rep]) if design_keys else canonical([ov, rep]),
+                                    bool(faults)))
 
     runs: list[PlannedRun] = []
     seen: dict[str, int] = {}
-    for identity, rep, ov in entries:
+    for identity, rep, ov, seed_identity, faulty in entries:
         if identity in seen:
             raise _fail(origin, "expansion", f"two runs have the same configuration ({_short(ov)}, "
                         f"replicate {rep}); remove the repeated sweep value or fault case")
         seen[identity] = len(runs)
-        seed, rng = _derive_seeds(spec.master_seed, identity)
-        faulty = bool(ov["faults"])
+        seed, rng = _derive_seeds(spec.master_seed, seed_identity)
         for d in spec.monte_carlo:
             value = d.draw(rng)  # drawn for every run, so each run's stream is used the same way
             if faulty or not d.key.startswith("faults."):

@@ -62,7 +62,9 @@ def _num(v: Any) -> float:
 def make_row(run: PlannedRun, campaign: str, summary: dict | None, error: str | None = None) -> dict:
     """The run's row of the per-run table (JSON-ready; NaN for absent numbers)."""
     sc = run.scenario
-    f = sc.faults[0] if sc.faults else None
+    # the banks' fault names the row; engine failures flown beside it are in ``overrides``
+    banks = [x for x in sc.faults if x.target != "engine"]
+    f = banks[0] if banks else (sc.faults[0] if sc.faults else None)
     flight = sc.section("flight")
     row: dict[str, Any] = {
         "run_id": run.run_id, "index": run.index, "campaign": campaign,

@@ -976,6 +976,24 @@ def check_flyable(scenario: Scenario, where: str | None = None) -> None:
     ScenarioError
         Naming the file, the key and the command that makes the file.
     """
+    sch = scenario.raw["schedule"]
+    if sch["enabled"] and sch["altitudes_ft"] is not None and sch["kcas"] is not None:
+        # a scheduled design: every node's thresholds file (not the flight condition's)
+        left = {tuple(float(x) for x in n) for n in (sch["leave_out"] or [])}
+        for h in sch["altitudes_ft"]:
+            for v in sch["kcas"]:
+                if (float(h), float(v)) in left:
+                    continue
+                raw = dict(scenario.raw, flight=dict(scenario.raw["flight"], altitude_ft=h, kcas=v))
+                node = _thresholds_path(raw, scenario.path, scenario.thresholds_dir)
+                if node is not None and not node.is_file():
+                    at = "" if not where else f"{where}: "
+                    raise ScenarioError(
+                        f"{at}{scenario.path}: evaluation.thresholds_file: {node} (schedule node "
+                        f"{h:.0f} ft / {v:.0f} KCAS) does not exist; make it with `ftfc calibrate "
+                        f"{scenario.path} --runs N --set flight.altitude_ft={h:g} --set "
+                        f"flight.kcas={v:g}`, or name the node in schedule.leave_out")
+        return
     path = scenario.thresholds_path()
     if path is not None and not path.is_file():
         at = "" if not where else f"{where}: "
