@@ -281,8 +281,8 @@ def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
         runs.append(_planned(spec, index, run_id, seed, rep, ov, ""))
     if spec.twins:
         for r in list(runs):
-            if r.mode != "jsbsim":
-                continue
+            if r.mode != "jsbsim" or any(f.target == "engine" for f in r.scenario.faults):
+                continue  # (the linear model has no engines: an engine-out run has no twin)
             ov = dict(r.overrides)
             # Scenario.in_mode("linear"): the B747 linearised at the same trim (model.source
             # stays "jsbsim"), same sample time, seed and fault

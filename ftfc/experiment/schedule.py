@@ -65,7 +65,8 @@ def design_for(scenario: Scenario):
         design, info = cached_design(scenario)
         return design, info, None
     sch = build_schedule(scenario, with_plants=scenario.mode == "linear")
-    i = [None if dd is None else dd[0] for dd in sch.designs].index(sch.base)
+    # by identity: a design's == compares its arrays (ambiguous), and the base is one of them
+    i = next(k for k, dd in enumerate(sch.designs) if dd is not None and dd[0] is sch.base)
     info = dict(sch.designs[i][1])
     info["schedule"] = {"altitudes_ft": list(sch.altitudes_ft), "kcas": list(sch.kcas),
                         "every_s": sch.data.every * scenario.dt_s,

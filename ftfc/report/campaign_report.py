@@ -3,7 +3,9 @@
 Sections: a summary paragraph (what was flown, false alarms, isolations, the misses and what
 they cost), the runs per plant, confusion matrix, isolation accuracy, detection delays per fault
 class and kind, false alarms per flight hour with their exact interval, detectability per
-component, envelope maps (all faults, then per fault class and kind), accommodation per
+component, envelope maps (all faults, then per fault class and kind), for designs compared on
+the same runs the robustness map and the transitions (:mod:`ftfc.report.campaign_robustness`),
+accommodation per
 component, the banks' fault signature table, the thresholds and where they came from, the
 linear twins' verdicts (summarised, then the differing runs) and the failed runs.
 
@@ -24,6 +26,7 @@ from ftfc.report.campaign_design import modes_table, section_signature, section_
 from ftfc.report.campaign_detection import (section_confusion, section_delays,
                                             section_detectability, section_envelope,
                                             section_false_alarms, section_isolation)
+from ftfc.report.campaign_robustness import section_robustness, section_transitions
 from ftfc.report.campaign_twins import section_twins
 from ftfc.report.html import Page, Report
 from ftfc.report.tables import (MODE_NAME, as_bool, fault_of_row, format_cell, make_table,
@@ -92,6 +95,8 @@ def campaign_report(folder: str | Path, output: str | Path | None = None, *,
     section_false_alarms(page, data.aggregates["false_alarm_rate"], summary)
     section_detectability(page, df)
     section_envelope(page, df, data.aggregates["by_flight_condition"])
+    section_robustness(page, df, summary)
+    section_transitions(page, df, summary)
     modes_table(page, data)
     section_accommodation(page, df, summary)
     if signature:
