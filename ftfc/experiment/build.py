@@ -79,12 +79,12 @@ def build_model(scenario: Scenario) -> LinearModel:
     if not design_given(scenario.raw):
         return _jsbsim_model(d["altitude_ft"], d["kcas"], d["gamma_deg"], m["yaw_damper"],
                              scenario.section("actuators")["per_channel"])
-    from ftfc.core.errors import TrimError
+    from ftfc.core.errors import LinearisationError, TrimError
 
     try:
         return _jsbsim_model(d["altitude_ft"], d["kcas"], d["gamma_deg"], m["yaw_damper"],
                              scenario.section("actuators")["per_channel"])
-    except TrimError as exc:
+    except (TrimError, LinearisationError) as exc:  # the linearisation's trim failed
         raise ScenarioError(
             f"{scenario.path}: [design] {d['altitude_ft']:.0f} ft / {d['kcas']:.0f} KCAS cannot "
             f"be trimmed ({' '.join(str(exc).split())}); name a design condition the aircraft "

@@ -244,8 +244,9 @@ _JSON_OBJECT_COLUMNS = ("overrides", "thresholds", "residual_peak_before_fault",
 _WORDS = {
     "mode": ("linear", "jsbsim"),
     "status": ("ok", "diverged", "error"),
-    "fault_class": ("none", "sensor", "actuator"),
-    "fault_kind": ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover"),
+    # engine: a run with an engine failure and no fault of the banks (row named by the engine)
+    "fault_class": ("none", "sensor", "actuator", "engine"),
+    "fault_kind": ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover", "out"),
 }
 _BOOL_TEXT = {"true": True, "false": False, "1": True, "0": False}
 

@@ -101,6 +101,12 @@ def robustness_frame(df: pd.DataFrame) -> pd.DataFrame:
     ok["engine_out"] = [any(isinstance(f, dict) and f.get("target") == "engine"
                             for f in (o.get("faults") or [])) for o in ov]
     ok["ratio"] = [_worst(ex) for ex in extra_of(ok)]
+    # free of the banks' faults: fault-free, or an engine failure alone (a condition flown
+    # through, not a fault the banks isolate: any detection in such a run is a false alarm)
+    engine_only = ok["fault_class"] == "engine"
+    ok["banks_fault_free"] = (ok["fault_class"] == "none") | engine_only
+    ok["alarm"] = np.where(engine_only, ok["first_detection_time_s"].notna(),
+                           as_bool(ok["false_alarm"]))
     ok["phase"] = [phase_of(float(t), o) if isinstance(t, (int, float)) and math.isfinite(t)
                    else "" for t, o in zip(ok["onset_time_s"], ov)]
     return ok[ok["design"].notna()]
@@ -115,7 +121,7 @@ def section_robustness(page: Page, df: pd.DataFrame, summary: dict) -> None:
     if not has_design_axis(df):
         return
     rf = robustness_frame(df)
-    ff = rf[(rf["fault_kind"] == "none") & (rf["transition"] == "")]
+    ff = rf[rf["banks_fault_free"] & (rf["transition"] == "")]
     if ff.empty:
         return
     page.section("robustness", "Robustness map")
@@ -127,7 +133,7 @@ def section_robustness(page: Page, df: pd.DataFrame, summary: dict) -> None:
         for d in designs:
             g = ff[(ff["altitude_ft"] == h) & (ff["kcas"] == v) & (ff["design"] == d)]
             worst = float(g["ratio"].max()) if len(g) else None
-            fa = int(as_bool(g["false_alarm"]).sum())
+            fa = int(g["alarm"].sum())
             row += [worst, f"{fa} / {len(g)}"]
             out.append({"altitude_ft": h, "kcas": v, "design": d, "runs": len(g),
                         "false_alarms": fa, "worst_peak_over_threshold": worst})
@@ -200,20 +206,20 @@ def section_transitions(page: Page, df: pd.DataFrame, summary: dict) -> None:
         return
     page.section("transitions", "Transitions: designs compared on the same runs")
     designs = _designs(rf)
-    ff = rf[rf["fault_kind"] == "none"]
+    ff = rf[rf["banks_fault_free"]]
     rows, out = [], {}
     for t in sorted(ff["transition"].unique(), key=list(ff["transition"]).index):
         row: list = [t]
         for d in designs:
             g = ff[(ff["transition"] == t) & (ff["design"] == d)]
-            row += [len(g), int(as_bool(g["false_alarm"]).sum()),
+            row += [len(g), int(g["alarm"].sum()),
                     float(g["ratio"].max()) if len(g) else None]
         rows.append(row)
     tot: list = ["all transitions"]
     for d in designs:
         g = ff[ff["design"] == d]
         hours = float(g["duration_s"].sum()) / 3600.0
-        fa = int(as_bool(g["false_alarm"]).sum())
+        fa = int(g["alarm"].sum())
         tot += [len(g), fa, float(g["ratio"].max()) if len(g) else None]
         out[d] = {"fault_free_runs": len(g), "fault_free_flight_hours": hours, "false_alarms": fa,
                   "worst_peak_over_threshold": float(g["ratio"].max()) if len(g) else None}
@@ -229,9 +235,10 @@ def section_transitions(page: Page, df: pd.DataFrame, summary: dict) -> None:
     page.table("transitions_fault_free", make_table(
         "Fault-free transitions per design (JSBSim)", cols, rows, units,
         "The same seeds, turbulence and manoeuvres for every design. Peak / threshold as in the "
-        "robustness map, over the whole run."))
+        "robustness map, over the whole run. Runs with an engine failure alone count here (any "
+        "detection in them is a false alarm: the engine is not the banks' fault)."))
 
-    faulty = rf[rf["fault_kind"] != "none"]
+    faulty = rf[~rf["banks_fault_free"]]
     prow, pout = [], {}
     for ph in ("before", "during", "after"):
         row = [ph]
