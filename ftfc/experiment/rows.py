@@ -62,7 +62,9 @@ def _num(v: Any) -> float:
 def make_row(run: PlannedRun, campaign: str, summary: dict | None, error: str | None = None) -> dict:
     """The run's row of the per-run table (JSON-ready; NaN for absent numbers)."""
     sc = run.scenario
-    f = sc.faults[0] if sc.faults else None
+    # the banks' fault names the row; engine failures flown beside it are in ``overrides``
+    banks = [x for x in sc.faults if x.target != "engine"]
+    f = banks[0] if banks else (sc.faults[0] if sc.faults else None)
     flight = sc.section("flight")
     row: dict[str, Any] = {
         "run_id": run.run_id, "index": run.index, "campaign": campaign,
@@ -242,8 +244,9 @@ _JSON_OBJECT_COLUMNS = ("overrides", "thresholds", "residual_peak_before_fault",
 _WORDS = {
     "mode": ("linear", "jsbsim"),
     "status": ("ok", "diverged", "error"),
-    "fault_class": ("none", "sensor", "actuator"),
-    "fault_kind": ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover"),
+    # engine: a run with an engine failure and no fault of the banks (row named by the engine)
+    "fault_class": ("none", "sensor", "actuator", "engine"),
+    "fault_kind": ("none", "bias", "drift", "stuck", "noise", "float", "loe", "hardover", "out"),
 }
 _BOOL_TEXT = {"true": True, "false": False, "1": True, "0": False}
 
