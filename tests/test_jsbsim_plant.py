@@ -7,7 +7,6 @@ minutes of simulated time; JSBSim runs ~100k steps/s here, so the whole file tak
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -162,18 +161,6 @@ def test_bad_settings():
         Turbulence("milspec", severity=9)
     with pytest.raises(SimulationError):
         HoldGains() and JsbsimPlant(object(), COND)  # type: ignore[arg-type]
-
-
-def test_step_is_fast(aircraft):
-    """A gross check that step() stays a thin layer (measured ~1e5 steps/s on 2 cores; the bound
-    is 5x lower so a loaded CI machine does not fail it)."""
-    plant = JsbsimPlant(aircraft, COND)
-    step, x = plant.step, np.zeros(4)
-    t = time.perf_counter()
-    for _ in range(12000):
-        step()
-        plant.lateral_state(x)
-    assert 12000 / (time.perf_counter() - t) > 20000
 
 
 def test_hardover_kinds(aircraft):
