@@ -54,11 +54,26 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     true air data every ``I_SCHED_EVERY`` samples. Out: ``codes`` (why each run stopped,
     0 = flew to the end) and ``last`` (its last step). ``P, M, NO, S_, Q``: the numbers of
     outputs, inputs, residuals, actuators and tracked outputs.
+
+    Each run is :func:`fly_run`, its own compiled function: the parallel loop stays small, so
+    numba's parallel passes do not analyse the whole inlined step (they took minutes to).
     """
-    R = bufs.shape[0]
+    for r in numba.prange(bufs.shape[0]):
+        code, k = fly_run(bufs[r], ip, pbs[r], Ad, Bd, C, noise[r], shared, fault_noise[r],
+                          act_fault[r], rec[r], x_rec[r], light_cols, light[r], grid, axes,
+                          plant_grid, P, M, NO, S_, Q)
+        codes[r] = code
+        last[r] = k
+
+
+@jit
+def fly_run(b, ip, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light_cols, lr, grid, axes,
+            plant_grid, P, M, NO, S_, Q):
+    """One run of :func:`run_batch` (its rows of the batch's arrays); returns why it stopped
+    and its last step."""
     N, p, m, S = ip[I_N], P, M, S_
     n = Ad.shape[0]
-    recording = rec.shape[1] == N + 1
+    recording = rr.shape[0] == N + 1
     inp = ip[O_F + F_INP]
     c_ueff = inp + 1 + p + 3
     c_seg = c_ueff + m
@@ -70,56 +85,53 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     seg_out = o_act + 3 * S
     scheduled_plant = plant_grid.shape[0] > 0
     every = ip[I_SCHED_EVERY]
-    for r in numba.prange(R):
-        b, pb, rr, nr_, fn = bufs[r], pbs[r], rec[r], noise[r], fault_noise[r]
-        pm = np.empty(n * n + n * m)  # this run's plant Ad, Bd (rewritten when scheduled)
-        Ak = pm[:n * n].reshape((n, n))
-        Bk = pm[n * n:].reshape((n, m))
-        Ak[:, :] = Ad
-        Bk[:, :] = Bd
-        a_code, a_seg = int(act_fault[r, 0]), int(act_fault[r, 1])
-        a_mag, a_hard, a_onset = act_fault[r, 2], act_fault[r, 3], int(act_fault[r, 4])
-        k = 0
-        while True:
-            plant_outputs(C, pb, 0, b, inp + 1)  # deviations: the linear plant's trim is zero
-            for i in range(m):
-                b[c_ueff + i] = 0.0
-            for i in range(S):
-                b[c_seg + i] = pb[seg_out + i]
-                b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
-            kk = k if k < N else N - 1  # the last step only finishes sample N - 1
-            ks_ = kk if shared.shape[0] > 1 else 0
-            for i in range(3):  # the linear plant's true air data: its profile
-                b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
-            if scheduled_plant and every > 0 and k % every == 0:
-                blend(pm, 0, pm.size, plant_grid, axes, ip[I_NA], ip[I_NV], b[inp + 1 + p],
-                      b[inp + 2 + p])
-            if recording:
-                rk, rprev = k, (k - 1 if k > 0 else N)
-            else:
-                rk, rprev = k & 1, (k - 1) & 1
-            kn = kk if nr_.shape[0] > 1 else 0
-            kf = kk if fn.shape[0] > 1 else 0
-            code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes, P, M, NO,
-                        S_, Q)
-            if code == CODE_DECIDE:  # error_model numpy keeps this call cheap to have here
-                decide(k, b, ip, shared, ks_, rr, rk)
-                code = CODE_OK
-            if code != CODE_OK or k >= N:
-                break
-            if x_rec.shape[1] > 0:
-                for j in range(n):
-                    x_rec[r, k, j] = pb[j]
-            if light.shape[1] > 0:
-                for j in range(light_cols.size):
-                    light[r, k, j] = rr[rk, light_cols[j]]
-            # the plant's actuators with the run's fault, then the plant
-            actuator_step(b, seg, pb, o_act, b, coef, S, ideal, rate_limited)
-            actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
-            plant_update(Ak, Bk, pb, 0, n, pb, seg_out, ip, ch_of, S)
-            k += 1
-        codes[r] = code
-        last[r] = k
+    pm = np.empty(n * n + n * m)  # this run's plant Ad, Bd (rewritten when scheduled)
+    Ak = pm[:n * n].reshape((n, n))
+    Bk = pm[n * n:].reshape((n, m))
+    Ak[:, :] = Ad
+    Bk[:, :] = Bd
+    a_code, a_seg = int(af[0]), int(af[1])
+    a_mag, a_hard, a_onset = af[2], af[3], int(af[4])
+    k = 0
+    while True:
+        plant_outputs(C, pb, 0, b, inp + 1)  # deviations: the linear plant's trim is zero
+        for i in range(m):
+            b[c_ueff + i] = 0.0
+        for i in range(S):
+            b[c_seg + i] = pb[seg_out + i]
+            b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
+        kk = k if k < N else N - 1  # the last step only finishes sample N - 1
+        ks_ = kk if shared.shape[0] > 1 else 0
+        for i in range(3):  # the linear plant's true air data: its profile
+            b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
+        if scheduled_plant and every > 0 and k % every == 0:
+            blend(pm, 0, pm.size, plant_grid, axes, ip[I_NA], ip[I_NV], b[inp + 1 + p],
+                  b[inp + 2 + p])
+        if recording:
+            rk, rprev = k, (k - 1 if k > 0 else N)
+        else:
+            rk, rprev = k & 1, (k - 1) & 1
+        kn = kk if nr_.shape[0] > 1 else 0
+        kf = kk if fn.shape[0] > 1 else 0
+        code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes, P, M, NO,
+                    S_, Q)
+        if code == CODE_DECIDE:  # error_model numpy keeps this call cheap to have here
+            decide(k, b, ip, shared, ks_, rr, rk)
+            code = CODE_OK
+        if code != CODE_OK or k >= N:
+            break
+        if xr.shape[0] > 0:
+            for j in range(n):
+                xr[k, j] = pb[j]
+        if lr.shape[0] > 0:
+            for j in range(light_cols.size):
+                lr[k, j] = rr[rk, light_cols[j]]
+        # the plant's actuators with the run's fault, then the plant
+        actuator_step(b, seg, pb, o_act, b, coef, S, ideal, rate_limited)
+        actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
+        plant_update(Ak, Bk, pb, 0, n, pb, seg_out, ip, ch_of, S)
+        k += 1
+    return code, k
 
 
 def _actuator_fault_table(specs: Sequence[RunSpec], model: LinearModel, design: ClosedLoopDesign,
