@@ -32,7 +32,7 @@ from ftfc.loop.step import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
 
-__all__ = ["simulate_linear", "run_batch"]
+__all__ = ["simulate_linear", "run_batch", "warm_up"]
 
 
 @jit(parallel=True)
@@ -284,7 +284,7 @@ def simulate_linear(
     if x0 is not None:
         pbs[:, :n] = np.asarray(x0, dtype=float)
     act_fault = _actuator_fault_table(specs, plant, design, dt, N)
-    C = np.ascontiguousarray(plant.C, dtype=float)
+    C = np.array(plant.C, dtype=float, order="C")  # a writable copy: one compiled signature
     grid, axes = (NO_GRID, NO_AXES) if schedule is None else (schedule.grid, schedule.axes)
     plant_grid = NO_GRID if schedule is None or schedule.plant_grid is None else schedule.plant_grid
     run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec, x_rec,
@@ -314,3 +314,15 @@ def _hold_after_stop(light: np.ndarray, last: np.ndarray) -> None:
         k = int(last[r])
         light[r, k:, 0] = light[r, k - 1, 0] if k > 0 else 0.0
         light[r, k:, 1:] = 0.0
+
+
+def warm_up() -> None:
+    """Load the compiled :func:`run_batch` now (from the on-disk cache, or compile it on the
+    first use after an install: about 100 s), for the array types :func:`simulate_linear` gives
+    it, e.g. in a new worker process before its first run."""
+    from numba import types
+
+    f1, f2, f3, i1 = (types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1],
+                      types.int64[::1])
+    run_batch.compile((f2, i1, f2, f2, f2, f2, f3, f2, f2, f2, f3, f3, i1, f3, i1, i1, f2, f1, f2,
+                       types.int64, types.int64, types.int64, types.int64, types.int64))
