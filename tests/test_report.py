@@ -8,6 +8,9 @@ is checked first: every table of the HTML is the table of ``report.json`` cell f
 to the 4 significant digits the HTML prints), every figure is embedded as a PNG identical to
 the file beside it, and nothing is fetched from outside. Then the numbers are checked against
 the stored results they come from, computed independently here.
+
+Under pytest-xdist the tests sharing a module fixture (the tiny campaign and the paper run; the
+comparison) are one ``xdist_group`` each, so each fixture is built once, by one worker.
 """
 
 from __future__ import annotations
@@ -217,6 +220,7 @@ def tiny_report(tiny):
 
 
 # ------------------------------------------------------------------------------- campaign report
+@pytest.mark.xdist_group("report_tiny")
 def test_campaign_report_html_is_the_json(tiny_report):
     assert tiny_report.html == tiny_report.folder / HTML_NAME
     summary, page = check_report(tiny_report.folder)
@@ -231,6 +235,7 @@ def test_campaign_report_html_is_the_json(tiny_report):
     assert summary["format"] == "ftfc-report/1" and summary["kind"] == "campaign"
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_campaign_report_numbers_are_the_stored_ones(tiny, tiny_report):
     s = tiny_report.summary
     runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
@@ -266,6 +271,7 @@ def test_campaign_report_numbers_are_the_stored_ones(tiny, tiny_report):
     assert s["headline"]["linear"]["runs"] == len(runs)
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_campaign_report_lists_failed_runs_with_reasons(tiny, tiny_report):
     failed = table(tiny_report.summary, "failed_runs")
     runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
@@ -277,6 +283,7 @@ def test_campaign_report_lists_failed_runs_with_reasons(tiny, tiny_report):
     assert failed["reason"].str.len().min() > 0
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_signature_and_thresholds_sections(tiny_report):
     s = tiny_report.summary
     sig = table(s, "signature").set_index("fault \\ residual")
@@ -294,6 +301,7 @@ def test_signature_and_thresholds_sections(tiny_report):
     assert (th["largest fault-free peak here"] < th["threshold used"]).all()
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_report_without_signature_and_to_another_folder(tiny, tmp_path):
     rep = campaign_report(tiny, tmp_path / "elsewhere", signature=False)
     assert rep.folder == tmp_path / "elsewhere" and rep.html.exists()
@@ -301,6 +309,7 @@ def test_report_without_signature_and_to_another_folder(tiny, tmp_path):
     check_report(rep.folder)
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_cli_report_prints_the_path(tiny, tmp_path, capsys):
     out = tmp_path / "cli"
     assert main(["report", str(tiny), "-o", str(out), "--no-signature"]) == 0
@@ -330,6 +339,7 @@ def test_numbers_are_formatted_for_people():
     assert format_time(4.7, 0.01, by_step=True) == "4.7 s (step 470)"
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_campaign_report_new_sections(tiny, tiny_report):
     s = tiny_report.summary
     runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
@@ -413,6 +423,7 @@ def compared(tmp_path_factory):
     return out, compare_scenario(sc, out, figures=False)
 
 
+@pytest.mark.xdist_group("report_compare")
 def test_compare_writes_both_runs_and_the_report(compared):
     out, rep = compared
     assert rep.folder == out / "report"
@@ -434,6 +445,7 @@ def test_compare_writes_both_runs_and_the_report(compared):
     assert modes == {"dutch_roll", "roll", "spiral"}
 
 
+@pytest.mark.xdist_group("report_compare")
 def test_compare_numbers_recomputed_from_the_stored_series(compared):
     out, rep = compared
     s = rep.summary
@@ -457,12 +469,14 @@ def test_compare_numbers_recomputed_from_the_stored_series(compared):
     assert mm.loc["phi", "peak, with fault"] < 1.0
 
 
+@pytest.mark.xdist_group("report_compare")
 def test_compare_report_rebuilds_from_the_folders(compared, tmp_path):
     out, rep = compared
     again = build_report(out, tmp_path / "again")
     assert again.summary["tables"] == rep.summary["tables"]
 
 
+@pytest.mark.xdist_group("report_compare")
 def test_compare_refuses_what_is_not_a_twin_pair(compared, tmp_path):
     out, _ = compared
     with pytest.raises(ReportError, match="second folder must hold the linear twin"):
@@ -487,6 +501,7 @@ def test_mismatch_and_floor_helpers_on_exact_series():
 
 
 # ------------------------------------------------------------------------------- stored designs
+@pytest.mark.xdist_group("report_tiny")
 def test_campaign_stores_a_design_record_per_design(tiny):
     runs = pd.read_csv(tiny / "runs.csv", keep_default_na=False, na_values=[""])
     ids = set(runs["design_id"])
@@ -522,14 +537,12 @@ def _report_without_jsbsim(folder: Path, out: Path, cli: bool = False) -> dict:
     return json.loads((out / JSON_NAME).read_text())
 
 
-def test_campaign_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
-    s = _report_without_jsbsim(tiny, tmp_path / "nojsb")
-    assert "signature" in s["tables"] and s["kind"] == "campaign"
-
-
+@pytest.mark.xdist_group("report_tiny")
 def test_cli_report_where_jsbsim_cannot_be_imported(tiny, tmp_path):
+    """``ftfc report`` of a campaign (through the command line, so the library path
+    ``build_report`` is covered too) in a process where ``import jsbsim`` fails."""
     s = _report_without_jsbsim(tiny, tmp_path / "nojsb_cli", cli=True)
-    assert s["kind"] == "campaign"
+    assert "signature" in s["tables"] and s["kind"] == "campaign"
 
 
 # ------------------------------------------------------------------------------- run report
@@ -542,8 +555,14 @@ def paper_run(tmp_path_factory) -> Path:
     return out
 
 
-def test_run_report_of_a_linear_run(paper_run):
-    rep = build_report(paper_run)
+@pytest.fixture(scope="module")
+def paper_report(paper_run):
+    return build_report(paper_run)
+
+
+@pytest.mark.xdist_group("report_tiny")
+def test_run_report_of_a_linear_run(paper_run, paper_report):
+    rep = paper_report
     assert rep.folder == paper_run / "report"
     s, page = check_report(rep.folder)
     assert s["kind"] == "run"
@@ -569,6 +588,7 @@ def test_run_report_of_a_linear_run(paper_run):
     assert "aileron" in text and "Detected" in text and "30.066666" not in text
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_run_report_where_jsbsim_cannot_be_imported(paper_run, tmp_path):
     s = _report_without_jsbsim(paper_run, tmp_path / "nojsb")
     assert s["kind"] == "run" and "counterfactual" in {f["name"] for f in s["figures"]}
@@ -633,13 +653,14 @@ def _browse(url: str, tmp: Path, *extra: str) -> tuple[str, list[dict]]:
 
 
 @pytest.fixture(scope="module")
-def browser_reports(tiny_report, paper_run):
+def browser_reports(tiny_report, paper_report):
     if _chromium() is None:
         pytest.skip("chromium is not installed (Debian: apt-get install chromium; .ci/run "
                     "installs it): the browser test needs a real headless browser")
-    return [tiny_report, build_report(paper_run)]
+    return [tiny_report, paper_report]
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_reports_refer_to_nothing_outside(browser_reports):
     import re
 
@@ -650,6 +671,7 @@ def test_reports_refer_to_nothing_outside(browser_reports):
         assert not re.search(r"url\(|@import|<script|<link|<iframe", text), rep.html
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_reports_load_offline_in_chromium_and_every_figure_renders(browser_reports, tmp_path):
     # the detection works: a page with an outside image and style sheet shows both requests
     control_page = tmp_path / "control.html"
@@ -669,6 +691,7 @@ def test_reports_load_offline_in_chromium_and_every_figure_renders(browser_repor
         probe.unlink()
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_report_screenshot_is_not_blank(browser_reports, tmp_path):
     from matplotlib.image import imread
 
@@ -684,6 +707,7 @@ def test_report_screenshot_is_not_blank(browser_reports, tmp_path):
         assert dark > 0.01 and img.std() > 0.05, (rep.html, dark, img.std())
 
 
+@pytest.mark.xdist_group("report_tiny")
 def test_a_folder_of_run_folders_is_a_one_line_error_naming_one(paper_run, capsys):
     assert main(["report", str(paper_run.parent)]) == 2
     err = capsys.readouterr().err
