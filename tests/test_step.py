@@ -330,3 +330,18 @@ def test_the_linear_twin_of_the_b747_stops_at_the_bank_limit():
     # the last sample computed is just inside the limit (the plant step after it left it)
     phi = np.degrees(np.abs(b.series["x"][:, 0, 3]))
     assert 59.0 < phi[b.diverged_step[0] - 1] <= 60.0
+
+
+def test_the_batch_warm_up_compiles_the_signature_simulate_linear_uses():
+    """``batch.warm_up`` names ``run_batch``'s argument types by hand: every recording mode,
+    with and without noise and a schedule-free plant, must reuse that one compiled signature
+    (a mismatch would compile the whole driver again on first use)."""
+    from ftfc.loop import batch
+
+    batch.warm_up()
+    design = _paper()
+    std = np.full(design.model.n_outputs, 1e-3)
+    for record in (True, False, "none"):
+        for noise in (None, std):
+            simulate_linear(design, [RunSpec(1, None)], 20, noise_std=noise, record=record)
+    assert len(batch.run_batch.signatures) == 1, batch.run_batch.signatures
