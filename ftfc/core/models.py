@@ -107,6 +107,13 @@ class LinearModel:
         0 for continuous time [s]; the sample time for a discrete model.
     info : mapping, optional
         Free-form provenance (how the model was obtained, deviations from a cross-check).
+    B_measured : array_like (n, nd), optional
+        Measured inputs: what acts on the plant without being commanded by the controller but
+        is measured, e.g. the yaw moment of asymmetric engine thrust (the engines report their
+        thrust). ``x' = A x + B u + B_measured d``. The observers take ``d`` as a known input
+        beside ``u``; the controller does not use it. Default none (n x 0).
+    measured_names, measured_units : sequence of str, optional
+        Labels and units of ``d``; default ``d1..`` and ``"-"``.
     """
 
     A: np.ndarray
@@ -123,6 +130,9 @@ class LinearModel:
     name: str = ""
     dt: float = 0.0
     info: Mapping[str, Any] = field(default_factory=dict)
+    B_measured: np.ndarray | None = None
+    measured_names: Sequence[str] | None = None
+    measured_units: Sequence[str] | None = None
 
     def __post_init__(self) -> None:
         A = np.array(self.A, dtype=float)
@@ -135,16 +145,22 @@ class LinearModel:
         C = _as_matrix("C", np.eye(n) if self.C is None else self.C, None, n)
         p = C.shape[0]
         D = _as_matrix("D", np.zeros((p, m)) if self.D is None else self.D, p, m)
+        Bm = _as_matrix("B_measured", np.zeros((n, 0)) if self.B_measured is None
+                        else self.B_measured, n, None)
+        nd = Bm.shape[1]
         set_ = object.__setattr__
-        for key, val in (("A", A), ("B", B), ("C", C), ("D", D)):
+        for key, val in (("A", A), ("B", B), ("C", C), ("D", D), ("B_measured", Bm)):
             set_(self, key, val)
+        set_(self, "measured_names", _labels("measured_names", self.measured_names, nd, "d"))
+        set_(self, "measured_units", _labels("measured_units", self.measured_units or ("-",) * nd,
+                                             nd, "d"))
         set_(self, "state_names", _labels("state_names", self.state_names, n, "x"))
         set_(self, "input_names", _labels("input_names", self.input_names, m, "u"))
         set_(self, "output_names", _labels("output_names", self.output_names, p, "y"))
         set_(self, "state_units", _labels("state_units", self.state_units or ("-",) * n, n, "x"))
         set_(self, "input_units", _labels("input_units", self.input_units or ("-",) * m, m, "u"))
         set_(self, "output_units", _labels("output_units", self.output_units or ("-",) * p, p, "y"))
-        for kind in ("state_names", "input_names", "output_names"):
+        for kind in ("state_names", "input_names", "output_names", "measured_names"):
             labels = getattr(self, kind)
             if len(set(labels)) != len(labels):
                 raise ModelError(f"{kind} are not unique: {list(labels)}")
@@ -168,6 +184,11 @@ class LinearModel:
     def n_outputs(self) -> int:
         """Number of outputs."""
         return self.C.shape[0]
+
+    @property
+    def n_measured(self) -> int:
+        """Number of measured (not commanded) inputs, the columns of ``B_measured``."""
+        return self.B_measured.shape[1]
 
     def index(self, kind: str, name: str) -> int:
         """Position of a named ``state``, ``input`` or ``output``; :class:`ModelError` if absent."""
@@ -220,10 +241,11 @@ class LinearModel:
         if self.dt:
             raise ModelError("model is already discrete")
         Ad, Bd = zoh(self.A, self.B, dt)
+        Bm = zoh(self.A, self.B_measured, dt)[1] if self.n_measured else None
         return LinearModel(
             Ad, Bd, self.C, self.D, self.state_names, self.input_names, self.output_names,
             self.state_units, self.input_units, self.output_units, self.trim, self.name, dt,
-            self.info,
+            self.info, Bm, self.measured_names, self.measured_units,
         )
 
     def with_outputs(self, C: np.ndarray, names: Sequence[str], units: Sequence[str]) -> LinearModel:
@@ -231,6 +253,7 @@ class LinearModel:
         return LinearModel(
             self.A, self.B, C, None, self.state_names, self.input_names, names,
             self.state_units, self.input_units, units, self.trim, self.name, self.dt, self.info,
+            self.B_measured, self.measured_names, self.measured_units,
         )
 
     # -- python-control ------------------------------------------------------------------
@@ -300,6 +323,10 @@ class LinearModel:
         out["trim_values"] = np.array(list(self.trim.values()), dtype=float)
         out["dt"] = np.array(self.dt)
         out["name"] = np.array(self.name)
+        if self.n_measured:
+            out["B_measured"] = self.B_measured
+            out["measured_names"] = np.array(self.measured_names)
+            out["measured_units"] = np.array(self.measured_units)
         return out
 
     def save(self, path: str | Path, extra: Mapping[str, Any] | None = None) -> Path:
@@ -324,8 +351,12 @@ class LinearModel:
             trim_values = np.atleast_1d(data["trim_values"]).ravel()
             trim = dict(zip(strings("trim_names") if trim_values.size else [], map(float, trim_values)))
             name = strings("name")[0] if np.size(data.get("name", "")) else ""
+            measured = ({"B_measured": data["B_measured"],
+                         "measured_names": strings("measured_names"),
+                         "measured_units": strings("measured_units")}
+                        if "B_measured" in data else {})
             return cls(data["A"], data["B"], data["C"], data["D"], **names, trim=trim,
-                       name=name, dt=float(np.squeeze(data.get("dt", 0.0))))
+                       name=name, dt=float(np.squeeze(data.get("dt", 0.0))), **measured)
         except KeyError as exc:
             raise ModelError(f"{path}: missing array {exc.args[0]!r}; not a model written by ftfc") from None
 

@@ -53,12 +53,13 @@ def flight_condition(scenario: Scenario):
 
 @functools.lru_cache(maxsize=32)
 def _jsbsim_model(altitude_ft: float, kcas: float, gamma_deg: float, yaw_damper: bool,
-                  per_channel: int) -> LinearModel:
+                  per_channel: int, thrust_moment: bool) -> LinearModel:
     from ftfc.plant.jsbsim.linearise import linearise_lateral
     from ftfc.plant.jsbsim.trim import FlightCondition
 
     return linearise_lateral(FlightCondition(altitude_ft, kcas, gamma_deg), yaw_damper=yaw_damper,
-                             segments={"aileron": per_channel, "rudder": per_channel})
+                             segments={"aileron": per_channel, "rudder": per_channel},
+                             thrust_moment=thrust_moment)
 
 
 def build_model(scenario: Scenario) -> LinearModel:
@@ -78,12 +79,12 @@ def build_model(scenario: Scenario) -> LinearModel:
     d = design_condition(scenario.raw)
     if not design_given(scenario.raw):
         return _jsbsim_model(d["altitude_ft"], d["kcas"], d["gamma_deg"], m["yaw_damper"],
-                             scenario.section("actuators")["per_channel"])
+                             scenario.section("actuators")["per_channel"], m["thrust_moment"])
     from ftfc.core.errors import LinearisationError, TrimError
 
     try:
         return _jsbsim_model(d["altitude_ft"], d["kcas"], d["gamma_deg"], m["yaw_damper"],
-                             scenario.section("actuators")["per_channel"])
+                             scenario.section("actuators")["per_channel"], m["thrust_moment"])
     except (TrimError, LinearisationError) as exc:  # the linearisation's trim failed
         raise ScenarioError(
             f"{scenario.path}: [design] {d['altitude_ft']:.0f} ft / {d['kcas']:.0f} KCAS cannot "
@@ -96,10 +97,9 @@ def flight_model(scenario: Scenario) -> LinearModel:
     from elsewhere flies (the design model itself otherwise)."""
     if not design_given(scenario.raw):
         return build_model(scenario)
-    f = scenario.section("flight")
-    return _jsbsim_model(f["altitude_ft"], f["kcas"], f["gamma_deg"],
-                         scenario.section("model")["yaw_damper"],
-                         scenario.section("actuators")["per_channel"])
+    f, m = scenario.section("flight"), scenario.section("model")
+    return _jsbsim_model(f["altitude_ft"], f["kcas"], f["gamma_deg"], m["yaw_damper"],
+                         scenario.section("actuators")["per_channel"], m["thrust_moment"])
 
 
 def build_layout(scenario: Scenario, model: LinearModel) -> SegmentLayout:

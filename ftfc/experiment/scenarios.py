@@ -111,6 +111,8 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
         "state_names": (list, None, NAMES), "input_names": (list, None, NAMES),
         "output_names": (list, None, NAMES), "state_units": (list, None),
         "input_units": (list, None), "yaw_damper": (bool, False),
+        # jsbsim: the observers take the engines' measured yaw moment as a known input
+        "thrust_moment": (bool, True),
     },
     # the bounds of ftfc.plant.jsbsim.trim.FlightCondition (a test keeps them equal)
     "flight": {"altitude_ft": (float, 20000.0, Bound(1000.0, 45000.0)),

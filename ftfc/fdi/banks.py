@@ -43,7 +43,9 @@ class BankObserver:
     """One residual generator of a bank, with its run-time matrices in full-vector form.
 
     Continuous time: ``z' = F z + Gu u + Gy y``, ``r = My y - Cz z`` with ``u`` and ``y`` the
-    full input and output vectors of the model.
+    full input and output vectors of the model; ``u`` is the commanded inputs followed by the
+    measured ones (``model.B_measured``, known to every observer: ``Gu = [T B S_u' S_u, T
+    B_measured]``, eq. 12 with the measured inputs as known inputs).
 
     Attributes
     ----------
@@ -147,7 +149,8 @@ class ObserverBank:
             (``"sensor:beta"``). Default: the whole bank as one system whose outputs are all
             the residual vectors, in bank order.
         """
-        names = (self.model.input_names, self.model.output_names)
+        names = (tuple(self.model.input_names) + tuple(self.model.measured_names),
+                 self.model.output_names)
         if which is not None:
             if isinstance(which, str):
                 try:
@@ -184,7 +187,8 @@ def _make(model: LinearModel, bank: str, component: str, outputs: Sequence[int],
     m, p = model.n_inputs, model.n_outputs
     S_y = np.eye(p)[list(outputs), :]
     S_u = np.eye(m)[list(known), :]
-    Gu = obs.T @ model.B @ S_u.T @ S_u
+    # the known inputs: the commanded channels it is driven by, then every measured input
+    Gu = np.hstack([obs.T @ model.B @ S_u.T @ S_u, obs.T @ model.B_measured])
     Gy = obs.K @ S_y
     My = (np.eye(len(outputs)) - C_sel @ obs.H) @ S_y
     for arr in (Gu, Gy, My, C_sel):

@@ -4,7 +4,8 @@ The design (LQR, both UIO banks, thresholds) is made on the aircraft linearised 
 flight condition; here it flies the nonlinear composed aircraft
 (:class:`ftfc.plant.jsbsim.plant.JsbsimPlant`) with real actuator dynamics, seeded turbulence
 and seeded sensor noise. Every ``rate_divisor`` JSBSim steps (120 Hz by default) the driver
-reads the outputs, the air data, the effective deflections and the segment positions through
+reads the outputs, the air data, the effective deflections, the segment positions and the
+measured inputs of the design model (the engines' yaw moment) through
 bound property nodes into the run's exchange field, makes one call of the compiled
 per-sample step (:func:`ftfc.loop.step.advance`, the same step the batch driver uses), and a
 second one (:func:`ftfc.loop.step.decide_sample`) only on the samples where a residual fires
@@ -190,6 +191,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     air_std = run.air_noise_std
     air_noisy = air_std is not None and bool(np.any(air_std))
     sch = run.schedule
+    measured = plant.measured_getters(model.measured_names)
     spec = StepSpec(N, x_abs.copy(), np.array([plant.aileron_rad, plant.rudder_rad]),
                     RunLimits(LATERAL_STATES.index("phi"), run.max_bank_rad,
                               run.max_altitude_loss_ft, 1e3),
@@ -198,7 +200,8 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
                     air_noise_std=air_std, air_monitor_threshold=run.air_monitor_threshold,
                     schedule_every=0 if sch is None else sch.every,
                     schedule_axes=((), ()) if sch is None else (tuple(sch.axes[:sch.na]),
-                                                                tuple(sch.axes[sch.na:])))
+                                                                tuple(sch.axes[sch.na:])),
+                    measured_trim=np.array([g() for g in measured]))
     buf, ip = pack(design, spec)
     onset = N if fault is None else int(round(fault.onset_s / dt))
     s_fault = None
@@ -234,9 +237,11 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     sv, gains = field(b, ip, "sv"), field(b, ip, "gains")
     buf = b
     channels = layout.channels
-    getters = plant.hot_getters() + tuple(g for c in channels for g in plant.segment_getters(c))
-    n_read = len(getters)  # inp[1:]: beta, p, r, phi, h, kcas, mach, aileron, rudder, segments
-    if n_read != p + 3 + m + S:
+    getters = (plant.hot_getters() + tuple(g for c in channels for g in plant.segment_getters(c))
+               + measured)
+    # inp[1:]: beta, p, r, phi, h, kcas, mach, aileron, rudder, segments, measured inputs
+    n_read = len(getters)
+    if n_read != p + 3 + m + S + model.n_measured:
         raise ValueError("the plant's reads do not match the exchange field")
     if not inp.flags.c_contiguous:
         raise ValueError("the exchange field must be contiguous")

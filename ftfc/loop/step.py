@@ -13,6 +13,8 @@ plant steps, for any numbers of outputs, inputs, actuators and observers:
 4. the segment commands ``a_k u_i`` and the healthy actuator replica
    (:func:`ftfc.plant.actuators.actuator_step`), summed per channel: the input the observers
    take as known, so only a deviation from healthy actuator behaviour shows in the residuals;
+   beside it the measured inputs the plant reports (``B_measured`` of the model: the yaw
+   moment of the engines' thrust), as deviations from their trim values;
 5. both observer banks, the residual filter and norms (:func:`ftfc.fdi.residuals.bank_step`);
 6. the options adaptive thresholds and CUSUM (:func:`ftfc.fdi.evaluation.accumulate`),
    thresholds and persistence (:func:`ftfc.fdi.evaluation.evaluate`), the residual peaks
@@ -71,7 +73,8 @@ DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angl
                     CODE_STATE_LIMIT: "output beyond the state limit (left any linear range)"}
 
 #: Fields of a run's float array, in order: the plant exchange (``inp``: step ok, outputs,
-#: air data, effective deflections, segment positions; ``cmd``: channel commands), the state
+#: air data, effective deflections, segment positions, measured inputs; ``cmd``: channel
+#: commands), the state
 #: (``act``: the healthy replica's lag input, lag output, rate output and output, S each; the
 #: air-data sensors ``air_*``: true, primary, redundant, used, pair mismatch, switched, 3 each;
 #: ``thr_eff`` the thresholds tested this sample, ``ms`` the norms' moving mean square, ``cg``
@@ -86,13 +89,13 @@ FIELDS = (
     "union", "wmax", "handled", "gains", "switched", "air_true", "air_p", "air_r", "air_u",
     "air_mism", "air_switched", "misc", "thr_eff", "ms", "cg", "cg_peak",
     "W", "K", "G", "R0", "u0", "thr", "step_peak",
-    "y_trim", "ueff_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
+    "y_trim", "ueff_trim", "d_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
 )
 (F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_COUNT, F_FIRED, F_NORMS,
  F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
  F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
  F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_STEP_PEAK,
- F_Y_TRIM, F_UEFF_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL,
+ F_Y_TRIM, F_UEFF_TRIM, F_D_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL,
  F_CUSUM_H) = range(len(FIELDS))
 #: The schedulable block: these fields, contiguous in a run's float array.
 SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "step_peak")
@@ -113,8 +116,8 @@ N_SCAL = 10
 (I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N, I_IDEAL, I_RATE, I_FILTER,
  I_PERSIST, I_RULE, I_WINDOW, I_ISO_PERSIST, I_SETTLE, I_ENABLED, I_USE_SMON, I_RESTART,
  I_BANK, I_ALT, I_NOISY, I_HAS_REF, I_HAS_EXC, I_CI, I_CR, I_SCHED_EVERY, I_NA, I_NV,
- I_AIR_NOISY, I_AIR_MON, I_ADAPTIVE, I_CUSUM) = range(35)
-N_HEAD = 35
+ I_AIR_NOISY, I_AIR_MON, I_ADAPTIVE, I_CUSUM, I_ND) = range(36)
+N_HEAD = 36
 O_F = N_HEAD  # offset table of FIELDS
 INT_FIELDS = ("ch_of", "tracked", "blocks", "rec")
 O_INT = O_F + len(FIELDS) + 1  # offset table of INT_FIELDS
@@ -168,7 +171,10 @@ class StepSpec:
     ``air_monitor_threshold`` (3,): the smoothed primary-redundant disagreement above which an
     air-data sensor is declared faulty and its redundant twin used (None: no monitor);
     ``schedule_every`` > 0: a scheduled run, its constants re-interpolated every that many
-    samples on the grid of ``schedule_axes`` (altitudes [ft], airspeeds [kt]).
+    samples on the grid of ``schedule_axes`` (altitudes [ft], airspeeds [kt]);
+    ``measured_trim`` (nd,): the measured inputs at the trim point (the model's
+    ``B_measured`` columns; default zeros), which the plant writes in the ``inp`` field after
+    the segment positions.
     """
 
     n_steps: int
@@ -183,6 +189,7 @@ class StepSpec:
     air_monitor_threshold: np.ndarray | None = None
     schedule_every: int = 0
     schedule_axes: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
+    measured_trim: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -228,7 +235,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     layout = design.layout
     sig = design.signature
     ev, acc = design.evaluation, design.accommodation
-    p, m = obs.My.shape[1], obs.Bu.shape[1]
+    p, m = obs.My.shape[1], design.model.n_inputs
+    nd = obs.Bu.shape[1] - m  # the measured inputs the observers take beside the channels
     nz, nr, no = obs.Ad.shape[0], obs.My.shape[0], obs.n_observers
     S = layout.n_segments
     q = len(c.reference_names)
@@ -236,6 +244,9 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     n_sens = sum(f.startswith("sensor:") for f in sig.faults)
     if np.asarray(spec.y_trim).size != p or np.asarray(spec.ueff_trim).size != m:
         raise ValueError("y_trim needs one value per output, ueff_trim one per input")
+    d_trim = np.zeros(nd) if spec.measured_trim is None else np.asarray(spec.measured_trim, float)
+    if d_trim.size != nd:
+        raise ValueError(f"measured_trim needs one value per measured input ({nd})")
     act = ActuatorModel.from_layout(layout, design.dt)
     _, blocks = pack_blocks(obs)
     R0 = restart_matrix(design.model.C, design.sensor_bank.observers + design.actuator_bank.observers)
@@ -258,16 +269,16 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     misc[M_AIR_SWITCH_STEP] = misc[M_AIR_SWITCHED] = -1.0
     work = work_size(blocks)
     values = {
-        "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S)]), "cmd": m,
+        "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S + nd)]), "cmd": m,
         "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "count": no,
         "fired": no, "norms": no, "peak_before": no, "peak_after": no, "y_true": p, "y_p": p,
-        "y_r": p, "y_u": p, "u": m, "u_known": m, "seg": S, "held": 2, "cos": nf,
+        "y_r": p, "y_u": p, "u": m, "u_known": m + nd, "seg": S, "held": 2, "cos": nf,
         "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
         "gains": layout.default_gains(), "switched": p, "air_true": 3, "air_p": 3, "air_r": 3,
         "air_u": 3, "air_mism": 3, "air_switched": 3, "misc": misc,
         "thr_eff": no, "ms": no, "cg": no, "cg_peak": no,
         **schedulable_values(design),
-        "y_trim": spec.y_trim, "ueff_trim": spec.ueff_trim,
+        "y_trim": spec.y_trim, "ueff_trim": spec.ueff_trim, "d_trim": d_trim,
         "act_coef": np.concatenate([act.ca, act.cb, act.has_lag, act.max_step, act.limit]),
         "sens": sig.sensitive.astype(float), "own": sig.own_bank.astype(float),
         "s_thr": np.zeros(p) if s_thr is None else np.asarray(s_thr, dtype=float),
@@ -309,6 +320,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     head[I_AIR_MON] = int(spec.air_monitor_threshold is not None)
     head[I_ADAPTIVE] = int(ev.adaptive_k > 0)
     head[I_CUSUM] = int(ev.cusum)
+    head[I_ND] = nd
     int_off = np.cumsum([O_INT + len(INT_FIELDS) + 1] + [a.size for a in ints])
     ip = np.concatenate([head, off, int_off, *ints]).astype(np.int64)
     return buf, ip
@@ -318,7 +330,7 @@ def schedulable_values(design: ClosedLoopDesign) -> dict[str, np.ndarray]:
     """A design's schedulable constants (:data:`SCHEDULED`), as :func:`pack` stores them."""
     c = design.controller
     q = len(c.reference_names)
-    m = design.observers.Bu.shape[1]
+    m = design.model.n_inputs
     W, _ = pack_blocks(design.observers)
     R0 = restart_matrix(design.model.C, design.sensor_bank.observers + design.actuator_bank.observers)
     return {"W": W, "K": np.asarray(c.K, dtype=float),
@@ -498,6 +510,9 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
         b[uk + i] = 0.0
     for i in range(S):
         b[uk + ip[ch_of + i]] += b[expected + i]
+    nd = ip[I_ND]  # the measured inputs (in ``inp`` after the segments), known to the observers
+    for j in range(nd):
+        b[uk + m + j] = b[inp + 1 + p + 3 + m + S + j] - b[ip[o + F_D_TRIM] + j]
     r_uk = _rc(ip, R_U_KNOWN)
     for i in range(m):
         rec[rk, r_uk + i] = b[uk + i]
@@ -507,7 +522,7 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
     fresh = k == 0 or b[sv + SV_PENDING] != 0.0
     norms = ip[o + F_NORMS]
     bank_step(b, y_u, uk, ip[o + F_Z], ip[o + F_W], ip[o + F_R0], ip[o + F_FZ],
-              ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m,
+              ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m + nd,
               fresh and ip[I_RESTART] != 0, fresh, ip[I_FILTER] != 0, b[scal + S_F_ALPHA])
     b[sv + SV_PENDING] = 0.0
     # ---- evaluation: adaptive thresholds and CUSUM (options), thresholds, persistence, peaks

@@ -48,6 +48,8 @@ __all__ = [
     "LONGITUDINAL_INPUT_UNITS",
     "FGL_LATERAL_STATES",
     "FGL_LATERAL_INPUTS",
+    "THRUST_YAW_MOMENT",
+    "THRUST_YAW_MOMENT_UNIT",
 ]
 
 #: FGLinearization indices of [beta, p, r, phi] among its 12 states and of [aileron, rudder]
@@ -60,6 +62,41 @@ LONGITUDINAL_STATES = ("vt", "alpha", "q", "theta")
 LONGITUDINAL_STATE_UNITS = ("ft/s", "rad", "rad/s", "rad")
 LONGITUDINAL_INPUTS = ("elevator", "throttle")
 LONGITUDINAL_INPUT_UNITS = ("rad", "-")
+#: The measured input of the lateral model: the yaw moment of the engines' thrust about the CG
+#: (JSBSim ``moments/n-prop-lbsft``), 0 with symmetric thrust, large with an engine out.
+THRUST_YAW_MOMENT = jsb.THRUST_YAW_MOMENT
+THRUST_YAW_MOMENT_UNIT = jsb.N_PROP.unit
+
+
+def _thrust_yaw_column(fdm: Any, ev: _Evaluator, states: Sequence[str]) -> tuple[np.ndarray, float]:
+    """The state derivatives per unit yaw moment of the engines' thrust [per lbf ft].
+
+    Measured on the trimmed model: one JSBSim step from the trim point, then the fuel of engine 1
+    cut and one more step; the change of the state derivatives over the change of
+    ``moments/n-prop-lbsft`` between the two steps. The engine's thrust is gone from the frame
+    after the cut while the aircraft has moved by one step of a trimmed flight, so the change is
+    the thrust's alone (the aerodynamic moments change by about 1e-11 of it). Engine thrust acts
+    along the body x axis: no side force or rolling moment, so it is the yaw column of the
+    inverse inertia tensor, with the cross product of inertia I_xz giving the roll entry.
+    Returns the column and the yaw moment of the cut [lbf ft]. The FDM is left flying with an
+    engine out: call last.
+    """
+    n_prop = jsb.getter(fdm, jsb.N_PROP)
+    ev.set_state(ev.x0)
+    if not fdm.run():
+        raise LinearisationError("JSBSim failed to step from the trim point")
+    d0, n0 = ev.derivatives(), n_prop()
+    jsb.put(fdm, jsb.ACTIVE_ENGINE, 0)
+    jsb.put(fdm, jsb.CUTOFF_CMD, 1)
+    jsb.put(fdm, jsb.ACTIVE_ENGINE, -1)
+    if not fdm.run():
+        raise LinearisationError("JSBSim failed to step with engine 1 cut")
+    d1, n1 = ev.derivatives(), n_prop()
+    dn = n1 - n0
+    if not abs(dn) > 1.0:
+        raise LinearisationError(f"cutting engine 1 changed the thrust yaw moment by {dn:.3g} "
+                                 "lbf ft only; no engine thrust at this condition?")
+    return np.array([(d1[k] - d0[k]) / dn for k in states]), dn
 
 
 class _Evaluator:
@@ -202,6 +239,7 @@ def linearise_lateral(
     cross_check: bool = True,
     cross_check_tol: float | None = 1e-3,
     cache_dir: Any = None,
+    thrust_moment: bool = True,
 ) -> LinearModel:
     """Lateral linear model ``[beta, p, r, phi]`` about a trimmed flight condition.
 
@@ -227,12 +265,17 @@ def linearise_lateral(
         by more than this; None records without raising.
     cache_dir : path, optional
         Cache folder for a composition made here.
+    thrust_moment : bool
+        Give the model the measured input ``thrust_yaw_moment`` [lbf ft] (``B_measured``, see
+        :func:`_thrust_yaw_column`), so the observers can take an engine failure's yaw moment
+        as known.
 
     Returns
     -------
     LinearModel
         States ``beta [rad], p [rad/s], r [rad/s], phi [rad]``; inputs ``aileron [rad], rudder
-        [rad]`` of effective deflection; C = I; ``trim`` is :meth:`TrimPoint.as_dict`; ``info``
+        [rad]`` of effective deflection; with ``thrust_moment`` the measured input
+        ``thrust_yaw_moment [lbf*ft]``; C = I; ``trim`` is :meth:`TrimPoint.as_dict`; ``info``
         holds the method, steps, composition and the FGLinearization cross-check
         (``fglinearization_A``, ``fglinearization_B``, ``fglinearization_max_abs_dev_A``,
         ``fglinearization_max_abs_dev_B``, ...).
@@ -264,11 +307,17 @@ def linearise_lateral(
             (jsb.STOCK_NORM_TO_RAD, jsb.STOCK_NORM_TO_RAD), cross_check_tol,
             f"lateral model at {condition}"))
     damper = "on" if ac.yaw_damper else "off"
+    measured: dict[str, Any] = {}
+    if thrust_moment:
+        col, dn = _thrust_yaw_column(fdm, ev, LATERAL_STATES)
+        info["thrust_yaw_moment_of_engine_1_cut_lbf_ft"] = dn
+        measured = {"B_measured": col.reshape(-1, 1), "measured_names": (THRUST_YAW_MOMENT,),
+                    "measured_units": (THRUST_YAW_MOMENT_UNIT,)}
     return LinearModel(
         A, B, np.eye(4), None, LATERAL_STATES, LATERAL_INPUTS, LATERAL_STATES,
         LATERAL_STATE_UNITS, LATERAL_INPUT_UNITS, LATERAL_STATE_UNITS,
         trim=tp.as_dict(), name=f"JSBSim B747 lateral, {condition}, yaw damper {damper}",
-        info=info,
+        info=info, **measured,
     )
 
 

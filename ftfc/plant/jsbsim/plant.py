@@ -485,6 +485,15 @@ class JsbsimPlant:
         return (self._beta, self._p, self._r, self._phi, self._h, self._vc, self._mach,
                 self._eff_ail, self._eff_rud)
 
+    def measured_getters(self, names: Sequence[str]) -> tuple:
+        """Bound readers of the measured inputs ``names`` of a linear model of this aircraft
+        (``LinearModel.measured_names``, :data:`ftfc.plant.jsbsim.adapter.MEASURED_INPUTS`)."""
+        unknown = [n for n in names if n not in jsb.MEASURED_INPUTS]
+        if unknown:
+            raise SimulationError(f"the JSBSim plant measures no input {unknown[0]!r}; it has "
+                                  f"{list(jsb.MEASURED_INPUTS)}")
+        return tuple(jsb.getter(self.fdm, jsb.MEASURED_INPUTS[n]) for n in names)
+
     def segment_getters(self, channel: str) -> tuple:
         """Bound readers of each segment's contribution to ``channel``'s deflection [rad]."""
         self._segments(channel)
