@@ -19,7 +19,8 @@ import pytest
 from ftfc.core.errors import ScenarioError, SimulationError
 from ftfc.core.faults import FaultSpec
 from ftfc.core.manoeuvres import Manoeuvre, plan_profile
-from ftfc.experiment.scenarios import load_scenario, longitudinal_profile
+from ftfc.experiment.profiles import longitudinal_profile
+from ftfc.experiment.scenarios import load_scenario
 from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.aircraft import compose_aircraft
 from ftfc.plant.jsbsim.plant import HoldGains, JsbsimPlant

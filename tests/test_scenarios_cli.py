@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from ftfc.core.errors import ScenarioError
-from ftfc.experiment.scenarios import load_scenario, reference_profile
+from ftfc.experiment.profiles import reference_profile
+from ftfc.experiment.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = (ROOT / "scenarios/paper_sensor_fault.toml").read_text()

@@ -321,7 +321,7 @@ def test_the_linear_twin_of_the_b747_stops_at_the_bank_limit():
     design, _ = build_design(sc)
     limits = run_limits(sc, design.model)
     assert limits.max_bank_rad == pytest.approx(60 * DEG)
-    from ftfc.experiment.scenarios import reference_profile
+    from ftfc.experiment.profiles import reference_profile
 
     b = simulate_linear(design, [RunSpec(1, None)], sc.n_steps, reference=reference_profile(sc),
                         limits=limits)

@@ -12,7 +12,8 @@ import pytest
 from ftfc.core.errors import ScenarioError
 from ftfc.experiment.build import build_controller, build_model
 from ftfc.experiment.runner import run_scenario
-from ftfc.experiment.scenarios import load_scenario, parse_scenario, reference_profile, tracked_outputs
+from ftfc.experiment.profiles import reference_profile, tracked_outputs
+from ftfc.experiment.scenarios import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

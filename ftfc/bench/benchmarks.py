@@ -327,7 +327,7 @@ def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
     """Runs per second of the batch driver, against the physical ceiling and against a
     python-control per-run loop (:func:`baseline_run`)."""
     from ftfc.experiment.build import build_design
-    from ftfc.experiment.scenarios import excitation_profile, noise_std, reference_profile
+    from ftfc.experiment.profiles import excitation_profile, noise_std, reference_profile
     from ftfc.loop.batch import simulate_linear
 
     sc = _load(scenarios, scenario).without_faults()

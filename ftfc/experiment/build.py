@@ -19,9 +19,9 @@ from ftfc.core.errors import ScenarioError
 from ftfc.core.faults import FaultSpec
 from ftfc.core.models import PAPER_K_LQR, PAPER_U, LinearModel, paper_model
 from ftfc.core.settings import AccommodationSettings
-from ftfc.experiment.scenarios import (DEG, Scenario, design_condition, design_given,
-                                       excitation_profile, noise_std, reference_profile,
-                                       tracked_outputs)
+from ftfc.experiment.profiles import (air_data_noise, excitation_profile, longitudinal_profile,
+                                      manoeuvres, noise_std, reference_profile, tracked_outputs)
+from ftfc.experiment.scenarios import DEG, Scenario, design_condition, design_given
 from ftfc.ftc.closed_loop import ClosedLoopDesign, design_closed_loop
 from ftfc.ftc.lqr import OutputFeedback, lqr_design, output_feedback, state_feedback
 from ftfc.loop.step import RunLimits
@@ -332,7 +332,6 @@ def run_limits(scenario: Scenario, model: LinearModel) -> RunLimits:
 def air_data_monitor(scenario: Scenario) -> np.ndarray | None:
     """``[accommodation] air_data_monitor_sigma`` x each air-data sensor's noise [ft, kt, -]:
     the pair disagreement that switches one to its redundant twin; None when off (sigma 0)."""
-    from ftfc.experiment.scenarios import air_data_noise
 
     sigma = scenario.section("accommodation")["air_data_monitor_sigma"]
     if not (np.isfinite(sigma) and sigma >= 0):
@@ -351,7 +350,6 @@ def air_profile(scenario: Scenario) -> np.ndarray:
     """(n_steps, 3): the flight condition a linear run flies through (altitude [ft], KCAS [kt],
     Mach), the references of the scenario's longitudinal profile at each sample."""
     from ftfc.core.atmosphere import mach_from_kcas
-    from ftfc.experiment.scenarios import longitudinal_profile
 
     t = np.arange(scenario.n_steps) * scenario.dt_s
     if scenario.section("model")["source"] != "jsbsim":
@@ -366,7 +364,6 @@ def build_jsbsim_run(scenario: Scenario, design: ClosedLoopDesign, fault: FaultS
                      engine_faults: tuple[FaultSpec, ...] = (), schedule=None):
     """The JSBSim driver's :class:`~ftfc.loop.jsbsim.JsbsimRun` of a scenario, with ``fault``
     (the banks' sensor or actuator fault, or None) and the engine failures it flies through."""
-    from ftfc.experiment.scenarios import air_data_noise, longitudinal_profile
     from ftfc.loop.jsbsim import JsbsimRun
 
     sim = scenario.section("simulation")
@@ -388,7 +385,6 @@ def build_jsbsim_run(scenario: Scenario, design: ClosedLoopDesign, fault: FaultS
 def build_plant(scenario: Scenario, design: ClosedLoopDesign):
     """A fresh, trimmed :class:`~ftfc.plant.jsbsim.plant.JsbsimPlant` of the scenario: the
     composed B747 with the design's actuators, seeded turbulence and the manoeuvres."""
-    from ftfc.experiment.scenarios import manoeuvres
     from ftfc.plant.jsbsim.aircraft import compose_aircraft
     from ftfc.plant.jsbsim.plant import JsbsimPlant, Turbulence
 

@@ -17,22 +17,20 @@ import hashlib
 import json
 import math
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from ftfc.core.errors import ScenarioError
 from ftfc.core.faults import FAULT_TARGETS, FaultSpec
-from ftfc.core.manoeuvres import LongitudinalProfile, Manoeuvre, plan_profile
+from ftfc.core.manoeuvres import Manoeuvre, plan_profile
 from ftfc.core.models import LATERAL_INPUTS, LATERAL_STATE_UNITS, LATERAL_STATES
 from ftfc.experiment.limits import check_fits, record_width, run_bytes
 
-__all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent", "reference_profile",
-           "excitation_profile", "noise_std", "tracked_outputs", "manoeuvres",
-           "longitudinal_profile", "air_data_noise", "AIR_DATA_SENSORS", "check_flyable", "model_names", "output_units", "magnitude_unit",
+__all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent",
+           "parse_manoeuvres", "typed", "name_list", "AIR_DATA_SENSORS", "check_flyable", "model_names", "output_units", "magnitude_unit",
            "scenario_record_width", "SCHEMA", "design_given", "design_condition",
            "Bound", "OneOf", "NAMES", "MATRIX", "FILE_NAME", "REQUIRED"]
 
@@ -473,7 +471,7 @@ def _short(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _typed(origin: str, key: str, value: Any, typ: Any) -> Any:
+def typed(origin: str, key: str, value: Any, typ: Any) -> Any:
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise _bad(origin, key, "must be a number", value)
@@ -527,7 +525,7 @@ def _numbers(origin: str, key: str, value: Any, bound: Bound | None = None) -> t
         if len(shape) > 2:
             raise _bad(origin, key, "must be a list of numbers or a matrix (a list of rows)", value)
         return shape
-    v = _typed(origin, key, value, float)
+    v = typed(origin, key, value, float)
     if bound is not None and not bound.holds(v):
         raise _bad(origin, key, f"must be {bound.text()}" + (f" ({bound.why})" if bound.why else ""),
                    value)
@@ -577,7 +575,7 @@ def _section(origin: str, name: str, given: Any, label: str | None = None) -> di
         typ, default = spec[0], spec[1]
         dotted = f"{prefix}.{key}" if prefix else key
         if key in given:
-            out[key] = _typed(origin, dotted, given[key], typ)
+            out[key] = typed(origin, dotted, given[key], typ)
             _apply_check(origin, dotted, out[key], typ, spec[2] if len(spec) > 2 else None)
         elif default is REQUIRED:
             raise _bad(origin, label, f"needs key {key!r}")
@@ -669,7 +667,7 @@ def _check(raw: dict[str, Any], origin: str) -> None:
         raise _bad(origin, "observers.unknown_input", "needs observers.E", "matrix")
     if raw["reference"] and ctrl["track"] is None:
         raise _bad(origin, "reference", "a [[reference]] profile needs controller.track (e.g. 'phi')")
-    tracked = _names(ctrl["track"])
+    tracked = name_list(ctrl["track"])
     for i, ref in enumerate(raw["reference"]):
         if ref["variable"] is None:
             if len(tracked) > 1:
@@ -681,7 +679,7 @@ def _check(raw: dict[str, Any], origin: str) -> None:
                        f"is {', '.join(tracked)}", ref["variable"])
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
         raise _bad(origin, "sensors.noise_std", "give noise_std (rad) or noise_std_deg, not both")
-    _manoeuvres(raw, origin)
+    parse_manoeuvres(raw, origin)
     _check_design(raw, origin)
 
 
@@ -711,7 +709,7 @@ _MANOEUVRE_KEYS = {"altitude": ("target_ft", "rate_ft_min", 1.0 / 60.0),
                    "airspeed": ("target_kcas", "rate_kt_s", 1.0)}
 
 
-def _manoeuvres(raw: Mapping[str, Any], origin: str) -> tuple[Manoeuvre, ...]:
+def parse_manoeuvres(raw: Mapping[str, Any], origin: str) -> tuple[Manoeuvre, ...]:
     """The ``[[manoeuvre]]`` tables as :class:`Manoeuvre`, planned from the trim (which checks
     their order); a one-line :class:`ScenarioError` naming the table and the key otherwise."""
     out = []
@@ -744,19 +742,6 @@ def _manoeuvres(raw: Mapping[str, Any], origin: str) -> tuple[Manoeuvre, ...]:
     except ScenarioError as exc:
         raise ScenarioError(f"{origin}: {exc}") from None
     return tuple(out)
-
-
-def manoeuvres(scenario: Scenario) -> tuple[Manoeuvre, ...]:
-    """The scenario's ``[[manoeuvre]]`` tables as :class:`ftfc.core.manoeuvres.Manoeuvre`, in
-    file order (rates per second: ft/s, kt/s)."""
-    return _manoeuvres(scenario.raw, scenario.path)
-
-
-def longitudinal_profile(scenario: Scenario) -> LongitudinalProfile:
-    """The altitude and airspeed references the JSBSim plant's hold follows, from the trim at
-    ``[flight]`` through the manoeuvres (without any, the trim point held)."""
-    f = scenario.raw["flight"]
-    return plan_profile(manoeuvres(scenario), f["altitude_ft"], f["kcas"])
 
 
 def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> FaultSpec:
@@ -938,7 +923,7 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
                 raise _bad(origin, f"sensors.{key}.{name}", "the model has no output of that name; "
                            f"outputs are {', '.join(outputs)}")
     ctrl = raw["controller"]
-    for name in _names(ctrl["track"]):
+    for name in name_list(ctrl["track"]):
         if name not in outputs:
             raise _bad(origin, "controller.track", f"names {name!r}, which is not an output of the "
                        f"model; use {', '.join(outputs)}", ctrl["track"])
@@ -1028,7 +1013,7 @@ def scenario_record_width(raw: Mapping[str, Any]) -> int:
     states, inputs, outputs = model_names(raw)
     return record_width(len(states), len(outputs), len(inputs),
                         len(inputs) * raw["actuators"]["per_channel"],
-                        max(1, len(_names(raw["controller"]["track"]))))
+                        max(1, len(name_list(raw["controller"]["track"]))))
 
 
 def _check_size(raw: dict[str, Any], origin: str) -> None:
@@ -1044,102 +1029,6 @@ def _check_size(raw: dict[str, Any], origin: str) -> None:
                "fly fewer iterations (a shorter simulation.duration_s)")
 
 
-def _shape(t: np.ndarray, kind: str, t0: float, w: float, a: float) -> np.ndarray:
-    if kind == "step":
-        return np.where(t >= t0, a, 0.0)
-    if kind == "pulse":
-        return np.where((t >= t0) & (t < t0 + w), a, 0.0)
-    return (np.where((t >= t0) & (t < t0 + w), a, 0.0)
-            - np.where((t >= t0 + w) & (t < t0 + 2 * w), a, 0.0))
-
-
-def excitation_profile(scenario: Scenario, input_names: Sequence[str]) -> np.ndarray | None:
-    """Open-loop test inputs added to the channel commands (n_steps, m) [rad], or None.
-
-    A ``[[excitation]]`` is a pilot's (or a flight-test engineer's) input on one channel on top
-    of the controller's command, e.g. a rudder doublet: it is part of the known command, so the
-    observers see it as they see the controller's.
-    """
-    exc = scenario.raw["excitation"]
-    if not exc:
-        return None
-    t = np.arange(scenario.n_steps) * scenario.dt_s
-    out = np.zeros((t.size, len(input_names)))
-    for i, e in enumerate(exc):
-        if e["channel"] not in input_names:
-            raise ScenarioError(f"{scenario.path}: excitation[{i + 1}].channel {e['channel']!r} is "
-                                f"not an input; inputs are {list(input_names)}")
-        out[:, list(input_names).index(e["channel"])] += _shape(
-            t, e["kind"], e["start_s"], e["width_s"], e["amplitude_deg"] * DEG)
-    return out
-
-
-def _names(value: str | list[str] | None) -> list[str]:
+def name_list(value: str | list[str] | None) -> list[str]:
+    """A name or a list of names (a ``track`` key) as a list."""
     return [] if value is None else [value] if isinstance(value, str) else list(value)
-
-
-def tracked_outputs(scenario: Scenario) -> tuple[str, ...]:
-    """The outputs the controller tracks (``controller.track``), in the order of the reference
-    columns of :func:`reference_profile`; empty when nothing is tracked."""
-    return tuple(_names(scenario.raw["controller"]["track"]))
-
-
-def reference_profile(scenario: Scenario) -> np.ndarray | None:
-    """The references at every iteration (n_steps, q) [rad], one column per tracked output
-    (:func:`tracked_outputs`), or None without a ``[[reference]]``.
-
-    ``step``: amplitude from ``start_s`` on; ``pulse``: amplitude for ``width_s``; ``doublet``:
-    +amplitude for ``width_s`` then -amplitude for ``width_s``. Segments of one ``variable``
-    add up (a tracked output without any is held at 0). With ``controller.reference_tau_s > 0``
-    each column passes a first-order command filter (exact for the held samples), as a pilot or
-    an autopilot would shape a bank command.
-    """
-    refs = scenario.raw["reference"]
-    if not refs:
-        return None
-    tracked = tracked_outputs(scenario)
-    t = np.arange(scenario.n_steps) * scenario.dt_s
-    out = np.zeros((t.size, len(tracked)))
-    for r in refs:
-        out[:, tracked.index(r["variable"])] += _shape(t, r["kind"], r["start_s"], r["width_s"],
-                                                       r["amplitude_deg"] * DEG)
-    tau = scenario.raw["controller"]["reference_tau_s"]
-    if tau > 0:
-        alpha = 1.0 - math.exp(-scenario.dt_s / tau)
-        for j in range(out.shape[1]):
-            vals = out[:, j].tolist()  # Python floats: a plain loop over them is quick enough
-            acc = 0.0
-            for i, v in enumerate(vals):
-                acc += alpha * (v - acc)
-                vals[i] = acc
-            out[:, j] = vals
-    return out
-
-
-def noise_std(scenario: Scenario, output_names: Sequence[str]) -> np.ndarray | None:
-    """Sensor noise standard deviation per output [rad or rad/s], None when noise-free."""
-    s = scenario.raw["sensors"]
-    table, scale = (s["noise_std"], 1.0) if s["noise_std"] is not None else (s["noise_std_deg"], DEG)
-    if table is None:
-        return None
-    unknown = set(table) - set(output_names)
-    if unknown:
-        raise ScenarioError(f"{scenario.path}: sensors noise for unknown output(s) {sorted(unknown)}; "
-                            f"outputs are {list(output_names)}")
-    out = np.zeros(len(output_names))
-    for i, n in enumerate(output_names):
-        v = _typed(scenario.path, f"sensors.noise_std.{n}", table.get(n, 0.0), float)
-        if v < 0:
-            raise ScenarioError(f"{scenario.path}: sensors.noise_std.{n} must be >= 0")
-        out[i] = v * scale
-    return out
-
-
-def air_data_noise(scenario: Scenario) -> np.ndarray | None:
-    """``[sensors] air_data_noise``: the air-data sensors' noise standard deviations
-    [ft, kt, -] (altitude, KCAS, Mach), None when noise-free (keys and values are checked when
-    the scenario is read)."""
-    table = scenario.raw["sensors"]["air_data_noise"]
-    if table is None:
-        return None
-    return np.array([float(table.get(k, 0.0)) for k in AIR_DATA_NOISE_KEYS])

@@ -112,7 +112,7 @@ def node_scenario(scenario: Scenario, altitude_ft: float, kcas: float) -> Scenar
 
 
 def _check_within(scenario: Scenario, alts, kcas) -> None:
-    from ftfc.experiment.scenarios import longitudinal_profile
+    from ftfc.experiment.profiles import longitudinal_profile
 
     prof = longitudinal_profile(scenario)
     t = np.linspace(0.0, scenario.section("simulation")["duration_s"], 2001)
@@ -147,7 +147,7 @@ def _left_out(scenario: Scenario, alts, kcas) -> set[tuple[float, float]]:
 
 def _check_cells(scenario: Scenario, alts, kcas, designs) -> None:
     """With nodes left out, every condition of the flight must still have a node of its cell."""
-    from ftfc.experiment.scenarios import longitudinal_profile
+    from ftfc.experiment.profiles import longitudinal_profile
 
     prof = longitudinal_profile(scenario)
     t = np.linspace(0.0, scenario.section("simulation")["duration_s"], 2001)
@@ -292,7 +292,7 @@ def check_interpolation(scenario: Scenario, between: int = 1, duration_s: float 
     from ftfc.core.atmosphere import mach_from_kcas
     from ftfc.core.errors import TrimError
     from ftfc.experiment.build import build_model, run_limits
-    from ftfc.experiment.scenarios import reference_profile
+    from ftfc.experiment.profiles import reference_profile
     from ftfc.fdi.residuals import pack_blocks, unpack_blocks
     from ftfc.loop.batch import simulate_linear
     from ftfc.loop.outcome import RunSpec
