@@ -29,7 +29,7 @@ from ftfc.experiment.progress import ProgressBar
 from ftfc.experiment.rows import RUN_COLUMNS
 from ftfc.cli.main import main
 from ftfc.core.errors import CampaignError, ScenarioError
-from ftfc.analysis.metrics import REQUIRED_COLUMNS
+from ftfc.analysis.aggregates import REQUIRED_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"

@@ -18,7 +18,7 @@ import pytest
 
 from ftfc.analysis.detectability import (DETECTION_RATE, compare, fault_size, measured_minimum,
                                          predict_detectability, residual_gains)
-from ftfc.analysis.metrics import aggregate, by_swept_key, swept_keys
+from ftfc.analysis.aggregates import aggregate, by_swept_key, swept_keys
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
-"""Tests of ftfc.analysis.metrics: per-run metrics on hand-made decision series, aggregates on a hand-made
-per-run table with known counts, and the exact intervals against their closed forms.
+"""Tests of ftfc.analysis.run_metrics, .intervals and .aggregates: per-run metrics on hand-made
+decision series, aggregates on a hand-made per-run table with known counts, and the exact
+intervals against their closed forms.
 
 Tolerances: times built as k * dt carry round-off of a few ulp of the time (~1e-15 s at t ~ 1 s),
 so time comparisons use abs=1e-12 s; quantiles of scipy distributions are computed by iterative
@@ -20,24 +21,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ftfc.core.errors import CampaignError, FtfcError, ScenarioError
-from ftfc.analysis.metrics import (
+from ftfc.analysis.aggregates import (
     AGGREGATES_FORMAT,
     REQUIRED_COLUMNS,
-    RunMetrics,
     aggregate,
     by_flight_condition,
-    clopper_pearson_interval,
     confusion_matrix,
     detection_delay_percentiles,
     failed_runs,
     false_alarm_rate,
-    garwood_interval,
     isolation_accuracy,
     missed_detection_rate,
-    summarise_decisions,
-    tracking_ratio,
     write_aggregates,
 )
+from ftfc.analysis.intervals import clopper_pearson_interval, garwood_interval
+from ftfc.analysis.run_metrics import RunMetrics, summarise_decisions, tracking_ratio
 
 DT = 0.01
 T = np.arange(300) * DT  # 0 .. 2.99 s

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from ftfc.analysis.metrics import summarise_decisions
+from ftfc.analysis.run_metrics import summarise_decisions
 from ftfc.experiment.results import read_run
 from ftfc.report.figures import write_run_folder as write_run
 from ftfc.experiment.runner import run_scenario
@@ -98,7 +98,7 @@ def test_summary_and_files(sensor_case, tmp_path):
 
 
 def test_step_metrics_agree_with_time_series_metrics(sensor_case, actuator_case):
-    # The runner derives metrics from decision steps; ftfc.analysis.metrics from whole time series. Fed
+    # The runner derives metrics from decision steps; ftfc.analysis.run_metrics from whole time series. Fed
     # the isolation events as a label series, both must give the same numbers.
     for case in (sensor_case, actuator_case):
         s, ts = case.summary, case.timeseries

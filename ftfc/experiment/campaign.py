@@ -11,7 +11,7 @@ The data flow, each step its own module:
 4. this module: :func:`run_campaign` owns the campaign folder. It appends every row to
    ``runs.jsonl`` as it comes (:mod:`ftfc.experiment.rowlog`), shows the progress
    (:mod:`ftfc.experiment.progress`), and finally writes ``runs.csv`` and the aggregates of
-   :mod:`ftfc.analysis.metrics`. ``resume=True`` reads the JSON lines back (a line cut by a
+   :mod:`ftfc.analysis.aggregates`. ``resume=True`` reads the JSON lines back (a line cut by a
    kill is dropped) and flies only the tasks that still miss a run, writing only the missing
    rows.
 
@@ -34,7 +34,7 @@ from typing import Any, TextIO
 import pandas as pd
 
 from ftfc import __version__
-from ftfc.analysis.metrics import aggregate, write_aggregates
+from ftfc.analysis.aggregates import aggregate, write_aggregates
 from ftfc.core.errors import CampaignError
 from ftfc.experiment.cache import fingerprint_parts
 from ftfc.experiment.campaign_file import CampaignSpec, canonical, load_campaign
@@ -69,7 +69,7 @@ class CampaignResult:
     table : pandas.DataFrame
         The per-run table (also ``runs.csv``), in plan order.
     aggregates : mapping of str to DataFrame
-        :func:`ftfc.analysis.metrics.aggregate` of the table.
+        :func:`ftfc.analysis.aggregates.aggregate` of the table.
     wall_time_s : float
         Wall time of this invocation [s].
     flown : int

@@ -25,7 +25,7 @@ from ftfc.experiment.scenarios import magnitude_unit
 __all__ = ["RUN_COLUMNS", "make_row", "runs_table", "twin_table", "counts", "summary_text",
            "check_table", "RENAMED"]
 
-#: Columns of the per-run table, in order (those :mod:`ftfc.analysis.metrics` needs and more).
+#: Columns of the per-run table, in order (those :mod:`ftfc.analysis.aggregates` needs and more).
 RUN_COLUMNS = (
     "run_id", "index", "campaign", "replicate", "scenario", "mode", "seed", "scenario_hash",
     "ftfc_version", "twin_of", "overrides",

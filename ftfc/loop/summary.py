@@ -3,7 +3,7 @@
 :func:`outcome_summary` turns run ``r`` of a :class:`~ftfc.loop.outcome.BatchResult` into the
 decisions as steps *and* times, the residual peaks before and after the fault, the thresholds,
 the divergence and the tracking error; its metrics come from the one definition,
-:func:`ftfc.analysis.metrics.run_metrics`. :func:`timeseries_frame` is the recorded series as a
+:func:`ftfc.analysis.run_metrics.run_metrics`. :func:`timeseries_frame` is the recorded series as a
 pandas table with units in every column name.
 """
 
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ftfc.analysis.metrics import NO_COMPONENT, run_metrics
+from ftfc.analysis.run_metrics import NO_COMPONENT, run_metrics
 from ftfc.core.faults import FaultSpec
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import BatchResult

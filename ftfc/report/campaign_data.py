@@ -39,7 +39,7 @@ class CampaignData:
         ``runs.csv`` (or, for a campaign that never finished, the rows of ``runs.jsonl``).
     aggregates : mapping of str to DataFrame
         ``aggregates/aggregates.json``; recomputed from the table with
-        :func:`ftfc.analysis.metrics.aggregate` when absent (``aggregates_recomputed`` is then True).
+        :func:`ftfc.analysis.aggregates.aggregate` when absent (``aggregates_recomputed`` is then True).
     twins : pandas.DataFrame or None
         ``twins.csv`` (each JSBSim run next to its linear twin), None without twins.
     base_raw : dict
@@ -81,7 +81,7 @@ def read_campaign(folder: str | Path) -> CampaignData:
     ReportError
         The folder does not exist, is not a campaign's (no ``campaign.json``) or holds no run.
     """
-    from ftfc.analysis.metrics import aggregate
+    from ftfc.analysis.aggregates import aggregate
     from ftfc.experiment.campaign import CAMPAIGN_FORMAT, read_rows, runs_table, twin_table
 
     folder = Path(folder)
@@ -124,7 +124,7 @@ def read_campaign(folder: str | Path) -> CampaignData:
                               "recompute the aggregates from runs.csv") from None
         if not aggs["confusion_matrix"].empty and "mode" not in aggs["confusion_matrix"]:
             raise ReportError(f"{agg_path}: tables are not split by mode; not written by "
-                              "ftfc.analysis.metrics.aggregate")
+                              "ftfc.analysis.aggregates.aggregate")
     else:
         try:
             aggs = aggregate(table)

@@ -92,7 +92,7 @@ def section_isolation(page: Page, acc: pd.DataFrame) -> None:
 def section_delays(page: Page, df: pd.DataFrame) -> None:
     """Detection delays per plant, fault class and kind (the stored aggregate pools the classes:
     a sensor bias and an actuator bias are different faults, so the table is counted here)."""
-    from ftfc.analysis.metrics import detection_delay_percentiles
+    from ftfc.analysis.aggregates import detection_delay_percentiles
 
     page.section("delays", "Detection delays")
     ok = df[(df["status"] == "ok") & (df["fault_kind"] != "none")]
@@ -185,7 +185,7 @@ def _same(series: pd.Series, value: Any) -> pd.Series:
 def section_detectability(page: Page, df: pd.DataFrame) -> None:
     """Missed-detection rate against magnitude per plant, fault class, kind and component: an
     aileron and a rudder fault, or a side-slip and a roll-rate sensor, are never pooled."""
-    from ftfc.analysis.metrics import missed_detection_rate
+    from ftfc.analysis.aggregates import missed_detection_rate
 
     page.section("detectability", "Detectability")
     ok = df[(df["status"] == "ok") & (df["fault_kind"] != "none")]
@@ -281,7 +281,7 @@ def _map(ax, fig, x, y, v, label: str, unit: str, vmax: float, lims, cmap: str =
 def section_envelope(page: Page, df: pd.DataFrame, fc: pd.DataFrame) -> None:
     """The rates of each flight condition (all faults), then the missed-detection and
     correct-isolation rates per fault class and kind (kinds are not pooled)."""
-    from ftfc.analysis.metrics import by_flight_condition
+    from ftfc.analysis.aggregates import by_flight_condition
 
     page.section("envelope", "Over the flight envelope")
     cols = ["mode", "altitude_ft", "kcas", "runs", "faulty_runs", "false_alarm_runs", "exposure_h",

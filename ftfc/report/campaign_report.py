@@ -85,7 +85,7 @@ def campaign_report(folder: str | Path, output: str | Path | None = None, *,
                           f"{len(df)} runs on disk of {meta.get('expansion', {}).get('runs', '?')}")
     if data.aggregates_recomputed:
         page.notes.append("aggregates/aggregates.json missing: the aggregates were recomputed "
-                          "from the runs with ftfc.analysis.metrics.aggregate")
+                          "from the runs with ftfc.analysis.aggregates.aggregate")
     for n in page.notes:
         page.text(n, "bad")
     _overview(page, df, summary)

@@ -1,7 +1,7 @@
 """Campaign report sections on swept keys and on predicted detectability.
 
 :func:`section_swept_keys`: the main rates per value of every swept key of the campaign
-(turbulence severity, a magnitude, ...; :func:`ftfc.analysis.metrics.by_swept_key`, the keys
+(turbulence severity, a magnitude, ...; :func:`ftfc.analysis.aggregates.by_swept_key`, the keys
 read from the rows' ``overrides``, Monte Carlo keys of ``campaign.json`` left out).
 :func:`section_predicted_detectability`: the predicted against measured minimum detectable
 magnitudes that ``ftfc detectability DIR`` stored in ``DIR/detectability/comparison.csv``, one
@@ -43,7 +43,7 @@ def display_size(kind: str, component: str, size: Any) -> tuple[float | None, st
 
 def section_swept_keys(page: Page, df: pd.DataFrame, meta: dict) -> None:
     """The rates per value of each swept key (flight condition has its own section)."""
-    from ftfc.analysis.metrics import by_swept_key, swept_keys
+    from ftfc.analysis.aggregates import by_swept_key, swept_keys
 
     drawn = list((meta.get("expansion") or {}).get("monte_carlo") or {})
     keys = [k for k in swept_keys(df, exclude=drawn)
@@ -78,7 +78,7 @@ def section_swept_keys(page: Page, df: pd.DataFrame, meta: dict) -> None:
          "faulty", "false alarms", "false alarm rate upper", "missed", "correct isolation",
          "median delay"], rows,
         ["", "", "", "", "", "", "", "", "", "", "1/h", "fraction", "fraction", "s"],
-        "From ftfc.analysis.metrics.by_swept_key over the ok runs; upper bounds exact "
+        "From ftfc.analysis.aggregates.by_swept_key over the ok runs; upper bounds exact "
         "(Garwood) at 95 %."))
 
 
