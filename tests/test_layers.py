@@ -1,0 +1,90 @@
+"""The package's layers import one way and its modules have no import cycle (README, "The
+package is in layers"): read from the source, every ``import ftfc.X`` / ``from ftfc.X import``,
+at module level or inside a function."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "ftfc"
+#: The layers in data-flow order: each may import only itself and those before it (cli and
+#: bench are one row of the README's table: the command and the benchmarks it runs).
+LAYERS = ("core", "plant", "fdi", "ftc", "analysis", "loop", "experiment", "report", "cli",
+          "bench")
+RANK = {**{name: i for i, name in enumerate(LAYERS)}, "bench": LAYERS.index("cli")}
+
+
+def _module(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports() -> dict[str, set[str]]:
+    out: dict[str, set[str]] = {}
+    for path in PACKAGE.rglob("*.py"):
+        mod = _module(path)
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                found |= {a.name for a in node.names if a.name.startswith("ftfc.")}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and (
+                    node.module == "ftfc" or node.module.startswith("ftfc.")):
+                found.add(node.module)
+                # "from ftfc.fdi import banks": the submodule is the dependency
+                for a in node.names:
+                    sub = f"{node.module}.{a.name}"
+                    if (PACKAGE.parent / Path(*sub.split("."))).with_suffix(".py").exists():
+                        found.add(sub)
+        out[mod] = found
+    return out
+
+
+def _layer(mod: str) -> str | None:
+    parts = mod.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS else None
+
+
+def test_every_module_is_in_a_layer():
+    stray = [m for m in _imports() if m != "ftfc" and _layer(m) is None and
+             m not in ("ftfc.__main__",)]
+    assert stray == [], f"modules outside the layers {LAYERS}: {stray}"
+
+
+def test_layers_import_one_way():
+    back = []
+    for mod, deps in _imports().items():
+        here = _layer(mod)
+        if here is None:
+            continue
+        for dep in deps:
+            there = _layer(dep)
+            if there is not None and RANK[there] > RANK[here]:
+                back.append(f"{mod} imports {dep}")
+    assert back == [], "imports running back up the layers:\n" + "\n".join(sorted(back))
+
+
+def test_no_import_cycle_between_modules():
+    imports = _imports()
+    graph = {m: {d for d in deps if d in imports} - {m} for m, deps in imports.items()}
+    # a package's __init__ re-exporting its modules is not a cycle of theirs
+    graph = {m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(graph.get(m, ())):
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d):] + [d])
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+    assert cycles == [], "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
