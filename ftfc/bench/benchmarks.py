@@ -1,4 +1,4 @@
-"""Benchmarks of issue #6: the speeds that matter, as ratios measured within one process run.
+"""Benchmarks (issues 6, 10 and 12): the speeds that matter, as ratios measured within one process run.
 
 Benchmarks are not tests: nothing here asserts a time. :func:`run_benchmarks` measures, prints a
 table (measured value, target, met or not) and returns it as a JSON-ready dict
@@ -8,17 +8,19 @@ table (measured value, target, met or not) and returns it as a JSON-ready dict
    banks, evaluation, accommodation, sensor models, longitudinal hold:
    :func:`ftfc.loop.jsbsim.fly_jsbsim`) over bare ``fdm.run()`` steps per second of the same
    composed, trimmed aircraft at the same dt, alternated in this process (best of ``repeats``
-   each, so a noisy neighbour slows both rather than one). Target >= 0.5.
+   each, so a noisy neighbour slows both rather than one). Target >= 0.6 (issue 12); beside
+   it the scheduled-design loop over the point-design loop, target >= 0.8 (issue 10).
 2. **linear campaign throughput** -- runs per second of ``n_runs`` paper-model runs of
    ``n_steps`` iterations with random faults, flown as one vectorised batch
-   (:func:`ftfc.loop.linear.simulate_linear`), against :func:`baseline_run`, a straightforward
+   (:func:`ftfc.loop.batch.simulate_linear`), against :func:`baseline_run`, a straightforward
    per-run, per-step loop doing the same maths, timed on a subset and scaled (alternated up to
-   three times, best of each). Targets >= 2,000 runs/s and >= 50x the baseline. The baseline's
-   decisions are checked against the batch's.
+   three times, best of each). Targets >= 10,000 runs/s (issue 12) and >= 50x the baseline,
+   with the ceiling (the step's floating-point operations at the core's measured rate) beside
+   it. The baseline's decisions are checked against the batch's.
 3. **campaign scaling** -- wall time of a JSBSim campaign (``ftfc campaign``, in a child
    process) on 1 and on 2 workers, alternated, best of each, the design made once untimed
    (design cache); with the machine's own ceiling beside it (bare ``fdm.run()`` in one and in
-   two concurrent processes). Target speed-up >= 1.7.
+   two concurrent processes). Target: the speed-up >= 0.95 of that ceiling.
 4. **memory** -- peak resident memory of a child process flying a 10,000-run linear campaign
    (rows streamed to ``runs.jsonl``). Target < 1 GB.
 
