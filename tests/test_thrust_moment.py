@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from ftfc.core.models import LinearModel, paper_model
 from ftfc.fdi.banks import actuator_bank, sensor_bank, stack_observers
@@ -38,12 +39,11 @@ def test_a_model_carries_its_measured_inputs(tmp_path):
     d = m.discretise(0.01)
     # the measured column is discretised on its own: B is bit for bit the plain model's
     np.testing.assert_array_equal(d.B, plain.discretise(0.01).B)
-    Ad = d.A
     # ZOH of a constant input: x[k+1] = Ad x + Bm_d d with Bm_d = int_0^dt e^{A s} ds Bm
     s = np.linspace(0.0, 0.01, 20001)
-    integral = np.trapezoid([__import__("scipy").linalg.expm(m.A * t) for t in s], s, axis=0)
+    integral = np.trapezoid([scipy.linalg.expm(m.A * t) for t in s], s, axis=0)
     np.testing.assert_allclose(d.B_measured, integral @ BM, rtol=1e-8, atol=1e-14)
-    assert d.measured_names == m.measured_names and Ad.shape == (4, 4)
+    assert d.measured_names == m.measured_names and d.A.shape == (4, 4)
     w = m.with_outputs(np.eye(4)[:3], ("beta", "p", "r"), ("rad", "rad/s", "rad/s"))
     np.testing.assert_array_equal(w.B_measured, BM)
     back = LinearModel.load(m.save(tmp_path / "m.npz"))

@@ -62,7 +62,7 @@ __all__ = [
     "IC_PHI", "IC_P", "IC_Q", "IC_R", "IC_U", "IC_V", "IC_W", "IC_TERRAIN",
     "ALTITUDE", "ALTITUDE_AGL", "VC", "VT", "MACH", "QBAR", "ALPHA", "BETA", "THETA", "PHI", "PSI",
     "P", "Q", "R", "P_AERO", "R_AERO", "U", "V", "W", "UDOT", "VDOT", "WDOT", "PDOT", "QDOT",
-    "RDOT", "PHIDOT", "BETADOT", "HDOT", "N_PROP", "THRUST_YAW_MOMENT", "MEASURED_INPUTS",
+    "RDOT", "PHIDOT", "BETADOT", "HDOT", "N_PROP", "THRUST_YAW_MOMENT", "MEASURED_INPUTS", "cut_engine",
     "AILERON_CMD_NORM", "ROLL_TRIM_CMD_NORM", "ELEVATOR_CMD_NORM", "PITCH_TRIM_CMD_NORM",
     "RUDDER_CMD_NORM", "YAW_TRIM_CMD_NORM", "LEFT_AILERON_POS", "RIGHT_AILERON_POS",
     "RUDDER_POS", "ELEVATOR_POS", "FLAP_CMD_NORM", "FLAP_POS_DEG", "SPEEDBRAKE_CMD_NORM",
@@ -173,6 +173,17 @@ QDOT = Prop("accelerations/qdot-rad_sec2", "rad/s^2", "pitch acceleration")
 RDOT = Prop("accelerations/rdot-rad_sec2", "rad/s^2", "yaw acceleration")
 N_PROP = Prop("moments/n-prop-lbsft", "lbf*ft",
               "yaw moment of the engines' thrust about the CG, body axes (0 with symmetric thrust)")
+
+
+def cut_engine(fdm: jsbsim.FGFDMExec, k: int) -> None:
+    """Shut the fuel of engine ``k`` (from 0) off: its thrust is 0 from the next frame, no
+    relight. The cutoff command acts on the active engine only; -1 afterwards is "all" again,
+    which reads back as the AND over the engines (0) and writes nothing."""
+    put(fdm, ACTIVE_ENGINE, k)
+    put(fdm, CUTOFF_CMD, 1)
+    put(fdm, ACTIVE_ENGINE, -1)
+
+
 #: The measured inputs a linear model of the aircraft may have (``LinearModel.B_measured``), by
 #: name, and the property the plant reads each one from.
 THRUST_YAW_MOMENT = "thrust_yaw_moment"

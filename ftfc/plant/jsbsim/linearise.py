@@ -86,9 +86,7 @@ def _thrust_yaw_column(fdm: Any, ev: _Evaluator, states: Sequence[str]) -> tuple
     if not fdm.run():
         raise LinearisationError("JSBSim failed to step from the trim point")
     d0, n0 = ev.derivatives(), n_prop()
-    jsb.put(fdm, jsb.ACTIVE_ENGINE, 0)
-    jsb.put(fdm, jsb.CUTOFF_CMD, 1)
-    jsb.put(fdm, jsb.ACTIVE_ENGINE, -1)
+    jsb.cut_engine(fdm, 0)
     if not fdm.run():
         raise LinearisationError("JSBSim failed to step with engine 1 cut")
     d1, n1 = ev.derivatives(), n_prop()

@@ -349,11 +349,7 @@ class JsbsimPlant:
             if not self._t() > self._t_start:
                 raise SimulationError("an engine cut-off before the first step after the trim is "
                                       "undone by JSBSim; step the plant once first (onset > 0)")
-            # the cutoff command acts on the active engine only; -1 afterwards is "all" again,
-            # which reads back as the AND over the engines (0) and writes nothing
-            jsb.put(self.fdm, jsb.ACTIVE_ENGINE, k)
-            jsb.put(self.fdm, jsb.CUTOFF_CMD, 1)
-            jsb.put(self.fdm, jsb.ACTIVE_ENGINE, -1)
+            jsb.cut_engine(self.fdm, k)
         if self.hold is not None:
             self.hold.release_engine(k)
         self.engine_faults[k] = kind
