@@ -127,6 +127,35 @@ def test_seed_of_a_run_does_not_depend_on_the_other_runs(tmp_path, tiny):
     assert len(b.runs) == len(a.runs) * 3 // 2
 
 
+def test_set_overrides_fly_the_same_runs_on_the_same_seeds(tiny, serial, capsys):
+    # ftfc campaign --set: a paired comparison, every run on its seed and draws with one key
+    # changed; part of the digest (a resume without it is refused); swept keys refused.
+    from ftfc.experiment.campaign_file import with_overrides
+
+    a = plan_campaign(load_campaign(tiny))
+    spec = load_campaign(tiny, overrides={"evaluation.filter_tau_s": 0.05})
+    b = plan_campaign(spec)
+    assert [r.seed for r in b.runs] == [r.seed for r in a.runs]
+    assert [r.overrides.get("faults.0.onset_s") for r in b.runs] == \
+        [r.overrides.get("faults.0.onset_s") for r in a.runs]
+    assert all(r.scenario.section("evaluation")["filter_tau_s"] == 0.05 for r in b.runs)
+    assert {r.scenario.section("evaluation")["filter_tau_s"] for r in a.runs} == {0.0}
+    assert b.digest != a.digest and b.expansion["overrides"] == {"evaluation.filter_tau_s": 0.05}
+    with pytest.raises(CampaignError, match="digest"):
+        run_campaign(spec, serial.folder, workers=1, resume=True, progress=False)
+    with pytest.raises(ScenarioError, match="swept or drawn"):
+        with_overrides(load_campaign(tiny), {"observers.poles": [-9.0] * 4})
+    with pytest.raises(ScenarioError, match="no key 'filter_taux'"):
+        load_campaign(tiny, overrides={"evaluation.filter_taux": 0.1})
+    assert main(["campaign", str(tiny), "-o", "unused", "--plan",
+                 "--set", "evaluation.filter_tau_s=0.05"]) == 0
+    assert "38 runs" in capsys.readouterr().out
+    assert main(["campaign", str(tiny), "-o", "unused", "--plan",
+                 "--set", "faults.0.onset_s=3.0"]) == 2
+    err = capsys.readouterr().err
+    assert "faults" in err and "Traceback" not in err
+
+
 def test_tasks_are_fixed_chunks_of_one_batch_key(tiny):
     plan = plan_campaign(load_campaign(tiny))
     assert [x.run_id for t in plan.tasks for x in t.runs] != []

@@ -35,12 +35,16 @@ def test_calibration_in_stated_turbulence_records_it_and_calibrates_the_cusum(tm
     assert back.conditions["turbulence_kind"] == "milspec"
     assert back.conditions["turbulence_severity"] == 4
     assert back.conditions["altitude_ft"] == 20000.0 and back.conditions["kcas"] == 300.0
+    # the exposure it saw: a level calibrated on minutes need not hold for hours
+    assert back.conditions["run_duration_s"] == 10.0
+    assert back.conditions["flight_hours"] == pytest.approx(2 * 10.0 / 3600.0, abs=1e-4)
     assert not back.cusum_levels
     th2, _, _ = calibrate(SC / "b747_nominal.toml", 2, output=out, workers=1, progress=False,
                           overrides=sets, cusum=True)
     back = Thresholds.load(out)
     assert dict(back.values) == dict(th.values)  # the thresholds are kept
     assert back.cusum_reference == 0.5 and set(back.cusum_levels) == set(th.values)
+    assert back.conditions["cusum_flight_hours"] == pytest.approx(2 * 10.0 / 3600.0, abs=1e-4)
     for name, level in back.cusum_levels.items():  # margin x the largest fault-free statistic
         peak = back.details[name]["cusum_max_peak_s"]
         assert level == pytest.approx(1.5 * max(peak, 1 / 120))

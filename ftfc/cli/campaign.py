@@ -45,7 +45,8 @@ def register_campaign(subparsers: Any) -> argparse.ArgumentParser:
                     "Serial, local-parallel and Dask give the same tables.",
         epilog="examples:\n  ftfc campaign scenarios/campaigns/quick.toml -o out/quick\n"
                "  ftfc campaign scenarios/campaigns/envelope.toml -o out/env --resume   "
-               "(after a kill)\n  ftfc campaign envelope.toml -o out/env --scheduler "
+               "(after a kill)\n  ftfc campaign scenarios/campaigns/envelope.toml -o out/env_cusum "
+               "--set evaluation.cusum=true\n  ftfc campaign envelope.toml -o out/env --scheduler "
                "tcp://10.0.0.5:8786",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("campaign", help="campaign TOML file, e.g. scenarios/campaigns/quick.toml")
@@ -56,6 +57,11 @@ def register_campaign(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--plan", action="store_true",
                    help="only expand the campaign and print its size (runs per mode, tasks); "
                         "fly nothing")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a fixed override for every run, as a line of the file's [set] (TOML "
+                        "value; it wins over the file's), e.g. --set evaluation.cusum=true: the "
+                        "same runs and seeds with one key changed, for a paired comparison. Part "
+                        "of the campaign: --resume needs the same --set")
     _executor_arguments(p)
     p.set_defaults(func=campaign_command)
     return p
@@ -112,7 +118,7 @@ def campaign_command(args: argparse.Namespace) -> int:
         raise CampaignError("give --workers (local processes) or --scheduler (Dask), not both")
     if args.scheduler:
         check_scheduler_address(args.scheduler)
-    spec = load_campaign(args.campaign)
+    spec = load_campaign(args.campaign, overrides=parse_sets(args.set))
     n = count_runs(spec)
     if 20_000 < n <= MAX_RUNS:  # planning takes about 0.4 ms per run: say so before a long silence
         print(f"ftfc campaign: planning up to {n} runs ...", file=sys.stderr, flush=True)

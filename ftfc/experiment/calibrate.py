@@ -165,6 +165,7 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
             conditions={**dict(base_th.conditions),
                         **{f"cusum_{k}": v for k, v in conditions.items()},
                         "cusum_margin": m, "cusum_n_runs": len(ok),
+                        "cusum_flight_hours": _flight_hours(ok),
                         "cusum_source": source})
         assert np.all(np.isfinite(list(levels.values())))
         th.save(target)
@@ -179,15 +180,21 @@ def calibrate(scenario: str | Path, runs: int, *, margin: float | None = None,
                                    source_scenario=source)
     import dataclasses
 
-    th = dataclasses.replace(th, conditions=conditions)
+    th = dataclasses.replace(th, conditions={**conditions, "flight_hours": _flight_hours(ok)})
     target.parent.mkdir(parents=True, exist_ok=True)
     th.save(target)
     return th, target, table
 
 
+def _flight_hours(ok: pd.DataFrame) -> float:
+    """The fault-free exposure a calibration saw [h]: the runs that finished, each for the
+    time it flew (a level calibrated on 40 minutes need not hold 2 hours)."""
+    return round(float(ok["duration_s"].sum()) / 3600.0, 4)
+
+
 def _conditions(sc: Any) -> dict[str, Any]:
-    """What a calibration's runs flew in: flight condition and atmosphere."""
-    out: dict[str, Any] = {"mode": sc.raw["mode"]}
+    """What a calibration's runs flew in: flight condition, atmosphere and run length."""
+    out: dict[str, Any] = {"mode": sc.raw["mode"], "run_duration_s": float(sc.n_steps * sc.dt_s)}
     if sc.raw["mode"] == "jsbsim":
         fl = sc.section("flight")
         out.update(altitude_ft=float(fl["altitude_ft"]), kcas=float(fl["kcas"]))

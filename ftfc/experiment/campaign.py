@@ -154,7 +154,7 @@ def _run_in_folder(spec: CampaignSpec, plan: CampaignPlan, out: Path, n_workers:
             raise CampaignError(
                 f"{out} holds campaign {meta.get('name')!r} with digest {meta.get('digest')}, but "
                 f"{spec.origin} now expands to digest {plan.digest} (the campaign, base scenario, "
-                "thresholds or ftfc version changed); resume with the original files or use a new -o folder")
+                "thresholds, --set or ftfc version changed); resume with the original files and the same --set, or use a new -o folder")
         _check_fingerprint(out, meta)
         known = set(plan.run_ids())
         for row in read_rows(log_path, repair=True):

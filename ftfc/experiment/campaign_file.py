@@ -12,6 +12,7 @@ file and the key; nothing here flies or writes. The next step of the data flow i
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -32,6 +33,7 @@ __all__ = [
     "Distribution",
     "load_campaign",
     "parse_campaign",
+    "with_overrides",
     "check_scenario_key",
     "canonical",
     "DEFAULT_CHUNK_SIZE",
@@ -168,7 +170,10 @@ class CampaignSpec:
         The fault axis; empty means "the base scenario's own faults".
     monte_carlo : tuple of Distribution
     text_digest : str
-        SHA-256 of the campaign and base files (first 16 hex digits).
+        SHA-256 of the campaign and base files (first 16 hex digits), and of the overrides.
+    overrides : mapping
+        Dotted key -> value applied to every run after ``set`` and kept out of the seeds
+        (:func:`with_overrides`, ``ftfc campaign --set``).
     """
 
     name: str
@@ -184,14 +189,23 @@ class CampaignSpec:
     faults: tuple[FaultCase, ...] = ()
     monte_carlo: tuple[Distribution, ...] = ()
     text_digest: str = ""
+    overrides: Mapping[str, Any] = field(default_factory=dict)
 
 
 
 # ---------------------------------------------------------------------------------------------
 # reading and validating a campaign file
 # ---------------------------------------------------------------------------------------------
-def load_campaign(path: str | Path) -> CampaignSpec:
+def load_campaign(path: str | Path, overrides: Mapping[str, Any] | None = None) -> CampaignSpec:
     """Read and validate a campaign file.
+
+    Parameters
+    ----------
+    path : str or Path
+    overrides : mapping, optional
+        Dotted key -> value added to the file's ``[set]`` (winning over its values; ``ftfc
+        campaign --set``): validated like the file's own lines, and part of the digest, so a
+        campaign resumed without them is a changed campaign.
 
     Raises
     ------
@@ -201,7 +215,32 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     """
     path = Path(path)
     text, data = read_toml(path, "campaign")
-    return parse_campaign(data, str(path), base_dir=path.parent, text=text)
+    spec = parse_campaign(data, str(path), base_dir=path.parent, text=text)
+    return with_overrides(spec, overrides) if overrides else spec
+
+
+def with_overrides(spec: CampaignSpec, overrides: Mapping[str, Any]) -> CampaignSpec:
+    """``spec`` with fixed overrides for every run (``ftfc campaign --set``).
+
+    They are applied after ``[set]`` (winning over its values) and are not part of the runs'
+    seeds, so the campaign flies the same runs on the same seeds and draws with the keys
+    changed: a paired comparison (``--set evaluation.cusum=true``). A key must be a scenario
+    key, not a fault key, and neither swept nor drawn (those vary per run). They enter the
+    digest: a campaign resumed without them is a changed campaign.
+    """
+    origin = spec.origin
+    varied = {k for k, _ in spec.sweep} | {d.key for d in spec.monte_carlo}
+    varied |= {(sub if k in (GROUP, DESIGNS) else f"{k}.{sub}") for k, vals in spec.sweep
+               for v in vals if isinstance(v, dict) for sub in v}
+    for key in overrides:
+        _no_fault_key(key, origin, "--set")
+        check_scenario_key(key, origin, "--set")
+        if key in varied:
+            raise _fail(origin, f"--set {key}", "is swept or drawn by the campaign, so it varies "
+                        "per run; edit the campaign file's [sweep] or [monte_carlo] instead")
+    merged = {**dict(spec.overrides), **dict(overrides)}
+    digest = hashlib.sha256(f"{spec.text_digest} --set {canonical(merged)}".encode())
+    return dataclasses.replace(spec, overrides=merged, text_digest=digest.hexdigest()[:16])
 
 
 def _fail(origin: str, where: str, what: str) -> ScenarioError:

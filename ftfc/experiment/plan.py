@@ -259,9 +259,9 @@ def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
                     # the case's fault first: faults.0 is the banks' fault [monte_carlo] draws
                     ov["faults"] = copy.deepcopy(faults) + copy.deepcopy(engines)
                     same = {k: v for k, v in ov.items() if k not in design_keys}
-                    entries.append((canonical([ov, rep]), rep, ov,
-                                    canonical([same, rep]) if design_keys else canonical([ov, rep]),
-                                    bool(faults)))
+                    seed_identity = canonical([same, rep]) if design_keys else canonical([ov, rep])
+                    ov.update(copy.deepcopy(dict(spec.overrides)))  # not in the seeds
+                    entries.append((canonical([ov, rep]), rep, ov, seed_identity, bool(faults)))
 
     runs: list[PlannedRun] = []
     seen: dict[str, int] = {}
@@ -310,6 +310,7 @@ def plan_campaign(spec: CampaignSpec) -> CampaignPlan:
     expansion = {
         "sweep": {k: list(v) for k, v in spec.sweep},
         "set": dict(spec.set),
+        "overrides": dict(spec.overrides),
         "fault_cases": [c.label for c in spec.faults] or ["(base scenario's faults)"],
         "monte_carlo": {d.key: {d.kind: list(d.params)} for d in spec.monte_carlo},
         "runs_per_point": spec.runs_per_point,
