@@ -36,7 +36,8 @@ from hypothesis import strategies as st
 from ftfc.cli.main import main
 from ftfc.core.errors import FtfcError
 from ftfc.experiment.campaign import load_campaign, plan_campaign, run_campaign
-from ftfc.experiment.scenarios import SCHEMA, TABLE_LISTS, load_scenario
+from ftfc.experiment.scenarios import load_scenario
+from ftfc.experiment.schema import SCHEMA, TABLE_LISTS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"

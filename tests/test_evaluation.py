@@ -246,7 +246,8 @@ def test_sensor_comparison_threshold_follows_the_noise():
     from pathlib import Path
 
     from ftfc.experiment.build import _sensor_monitor_threshold, build_model
-    from ftfc.experiment.scenarios import DEG, load_scenario
+    from ftfc.experiment.scenarios import load_scenario
+    from ftfc.experiment.schema import DEG
 
     root = Path(__file__).resolve().parents[1]
     sc = load_scenario(root / "scenarios/paper_sensor_fault.toml")

@@ -100,7 +100,7 @@ def test_thresholds_file_named_by_flight_condition():
 def test_flight_bounds_are_those_of_the_trim():
     """The scenario schema refuses what FlightCondition would refuse at trim time, no more."""
     from ftfc.core.errors import TrimError
-    from ftfc.experiment.scenarios import SCHEMA
+    from ftfc.experiment.schema import SCHEMA
     from ftfc.plant.jsbsim.trim import FlightCondition
 
     for key in ("altitude_ft", "kcas", "gamma_deg"):

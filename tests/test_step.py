@@ -19,7 +19,8 @@ import pytest
 from ftfc.core.faults import FaultSpec
 from ftfc.core.models import zoh
 from ftfc.experiment.build import build_design, run_limits
-from ftfc.experiment.scenarios import DEG, load_scenario
+from ftfc.experiment.scenarios import load_scenario
+from ftfc.experiment.schema import DEG
 from ftfc.loop.batch import simulate_linear
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, RunSpec, draw_noise,
                                sensor_index, split_record)

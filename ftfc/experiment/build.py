@@ -21,7 +21,8 @@ from ftfc.core.models import PAPER_K_LQR, PAPER_U, LinearModel, paper_model
 from ftfc.core.settings import AccommodationSettings
 from ftfc.experiment.profiles import (air_data_noise, excitation_profile, longitudinal_profile,
                                       manoeuvres, noise_std, reference_profile, tracked_outputs)
-from ftfc.experiment.scenarios import DEG, Scenario, design_condition, design_given
+from ftfc.experiment.scenarios import Scenario, design_condition, design_given
+from ftfc.experiment.schema import DEG
 from ftfc.ftc.closed_loop import ClosedLoopDesign, design_closed_loop
 from ftfc.ftc.lqr import OutputFeedback, lqr_design, output_feedback, state_feedback
 from ftfc.loop.step import RunLimits

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from ftfc.core.errors import ScenarioError
-from ftfc.experiment.scenarios import SCHEMA, TABLE_LISTS, Scenario, load_scenario, read_toml
+from ftfc.experiment.scenarios import Scenario, load_scenario, read_toml
+from ftfc.experiment.schema import SCHEMA, TABLE_LISTS
 
 __all__ = [
     "CampaignSpec",

@@ -29,8 +29,8 @@ from ftfc.core.errors import ScenarioError
 from ftfc.experiment.campaign_file import DESIGNS, GROUP, CampaignSpec, canonical
 from ftfc.experiment.limits import (CHUNK_BYTES_PER_RUN_STEP, PLANNED_RUN_BYTES, campaign_bytes,
                                     check_fits, human_bytes, run_bytes)
-from ftfc.experiment.scenarios import (TABLE_LISTS, Scenario, check_flyable, scenario_record_width,
-                                       strip_absent)
+from ftfc.experiment.scenarios import Scenario, check_flyable, scenario_record_width, strip_absent
+from ftfc.experiment.schema import TABLE_LISTS
 
 __all__ = ["PlannedRun", "Task", "CampaignPlan", "plan_campaign", "count_runs", "task_bytes",
            "check_plan_memory", "CAMPAIGN_FORMAT", "MAX_RUNS"]

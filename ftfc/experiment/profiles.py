@@ -16,8 +16,8 @@ import numpy as np
 
 from ftfc.core.errors import ScenarioError
 from ftfc.core.manoeuvres import LongitudinalProfile, Manoeuvre, plan_profile
-from ftfc.experiment.scenarios import (AIR_DATA_NOISE_KEYS, DEG, Scenario, name_list,
-                                       parse_manoeuvres, typed)
+from ftfc.experiment.scenarios import Scenario, name_list, parse_manoeuvres
+from ftfc.experiment.schema import AIR_DATA_NOISE_KEYS, DEG, typed
 
 __all__ = ["reference_profile", "excitation_profile", "tracked_outputs", "noise_std",
            "air_data_noise", "manoeuvres", "longitudinal_profile"]

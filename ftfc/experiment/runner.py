@@ -23,7 +23,8 @@ from ftfc.experiment.build import (air_data_monitor, air_profile, build_jsbsim_r
                                    flight_model, run_limits)
 from ftfc.experiment.schedule import design_for, peak_over_threshold, schedule_axes
 from ftfc.experiment.profiles import air_data_noise, excitation_profile, noise_std, reference_profile
-from ftfc.experiment.scenarios import DEG, Scenario, design_condition, design_given, magnitude_unit
+from ftfc.experiment.scenarios import Scenario, design_condition, design_given, magnitude_unit
+from ftfc.experiment.schema import DEG
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.batch import simulate_linear
 from ftfc.loop.outcome import BatchResult, RunSpec, concat

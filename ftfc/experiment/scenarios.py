@@ -6,7 +6,10 @@ condition), how (mode ``"linear"`` or ``"jsbsim"``, sample time, duration, seed)
 the accommodation, the sensors, the manoeuvre and the faults. Angles in files are in degrees
 where a key says so (``..._deg``, ``..._deg_s``) and in rad otherwise; inside they are rad.
 
-Every unknown key and every bad value is a :class:`ScenarioError` naming the file and the key.
+Every unknown key and every bad value is a :class:`ScenarioError` naming the file and the key:
+each section's keys, types, defaults and single-value checks are the schema of
+:mod:`ftfc.experiment.schema`; here are the file reading (``base`` chains, overrides) and the
+checks across keys (names against the model, faults, manoeuvres, design conditions, sizes).
 See ``scenarios/*.toml`` for annotated examples and the README for the full list of keys.
 """
 
@@ -15,7 +18,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -28,184 +30,14 @@ from ftfc.core.faults import FAULT_TARGETS, FaultSpec
 from ftfc.core.manoeuvres import Manoeuvre, plan_profile
 from ftfc.core.models import LATERAL_INPUTS, LATERAL_STATE_UNITS, LATERAL_STATES
 from ftfc.experiment.limits import check_fits, record_width, run_bytes
+from ftfc.experiment.schema import (AIR_DATA_NOISE_KEYS, AIR_DATA_SENSORS, DEG,
+                                    MAX_AIR_DATA_MAGNITUDE, MAX_FAULT_MAGNITUDE, MAX_JSBSIM_SEED,
+                                    SCHEMA, TABLE_LISTS,
+                                    bad_value, check_numbers, check_section, short)
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "read_toml", "strip_absent",
-           "parse_manoeuvres", "typed", "name_list", "AIR_DATA_SENSORS", "check_flyable", "model_names", "output_units", "magnitude_unit",
-           "scenario_record_width", "SCHEMA", "design_given", "design_condition",
-           "Bound", "OneOf", "NAMES", "MATRIX", "FILE_NAME", "REQUIRED"]
-
-DEG = math.pi / 180.0
-#: The air-data sensors and the units of their readings and faults (``[sensors] air_data_noise``
-#: keys are ``<sensor>_<unit>``).
-AIR_DATA_SENSORS = {"altitude": "ft", "kcas": "kt", "mach": "-"}
-AIR_DATA_NOISE_KEYS = ("altitude_ft", "kcas_kt", "mach")
-#: Largest air-data fault magnitude accepted, in the sensor's unit (ft, kt, -) or per second
-#: for a drift: beyond any physical air-data error, and below it nothing overflows.
-MAX_AIR_DATA_MAGNITUDE = {"altitude": 20000.0, "kcas": 300.0, "mach": 1.0}
-
-# The schema: section -> key -> (type, default[, check]). A default of REQUIRED must be given;
-# None means optional (absent). Types: float, int, str, bool, list (of numbers or names), dict,
-# "names" (a string or a list of strings).
-# The check (optional) is what the value must also be: a Bound for numbers (every number of a
-# list or table too), OneOf for a word, NAMES for a list of distinct names, a MATRIX of finite
-# numbers, or FILE_NAME. A key added here with a check is validated, and its refusals name the
-# file and the key, with no other change.
-REQUIRED = object()
-
-
-@dataclass(frozen=True)
-class Bound:
-    """A range a number (or every number of a list or table) must lie in."""
-
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    why: str = ""
-
-    def holds(self, v: float) -> bool:
-        """Whether ``v`` lies in the range."""
-        if self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo):
-            return False
-        return not (self.hi is not None and (v >= self.hi if self.hi_open else v > self.hi))
-
-    def text(self) -> str:
-        """``"> 0 and <= 1"``."""
-        parts = []
-        if self.lo is not None:
-            parts.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
-        if self.hi is not None:
-            parts.append(f"{'<' if self.hi_open else '<='} {self.hi:g}")
-        return " and ".join(parts)
-
-
-@dataclass(frozen=True)
-class OneOf:
-    """A word from a fixed list."""
-
-    values: tuple[str, ...]
-
-
-NAMES = "names"        # a list of distinct non-empty strings
-MATRIX = "matrix"      # a list of finite numbers, or a list of equally long lists of them
-FILE_NAME = "file-name"  # a plain file name: no folder, no "..", no control character
-
-POSITIVE = Bound(0.0, lo_open=True)
-NON_NEGATIVE = Bound(0.0)
-#: Largest fault magnitude accepted [rad, rad/s, rad/s^2]: ten radians is far beyond any
-#: physical sensor or actuator error, and below it nothing overflows.
-MAX_FAULT_MAGNITUDE = 10.0
-#: JSBSim seeds the plant accepts (ftfc.plant.jsbsim.plant: JSBSim maps some seeds together).
-MAX_JSBSIM_SEED = 2**31 - 3
-
-SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
-    "": {
-        "name": (str, REQUIRED, FILE_NAME), "description": (str, ""),
-        "mode": (str, "linear", OneOf(("linear", "jsbsim"))), "base": (str, None),
-    },
-    "model": {
-        "source": (str, "paper", OneOf(("paper", "matrices", "jsbsim"))),
-        "A": (list, None, MATRIX), "B": (list, None, MATRIX), "C": (list, None, MATRIX),
-        "state_names": (list, None, NAMES), "input_names": (list, None, NAMES),
-        "output_names": (list, None, NAMES), "state_units": (list, None),
-        "input_units": (list, None), "yaw_damper": (bool, False),
-        # jsbsim: the observers take the engines' measured yaw moment as a known input
-        "thrust_moment": (bool, True),
-    },
-    # the bounds of ftfc.plant.jsbsim.trim.FlightCondition (a test keeps them equal)
-    "flight": {"altitude_ft": (float, 20000.0, Bound(1000.0, 45000.0)),
-               "kcas": (float, 300.0, Bound(100.0, 500.0)),
-               "gamma_deg": (float, 0.0, Bound(-10.0, 10.0))},
-    # a point design made at another condition than the one flown (a design from elsewhere):
-    # the LQR, both banks, signature and thresholds file of [design], the aircraft trimmed and
-    # flown at [flight]; absent (None), the design is made at [flight]
-    "design": {"altitude_ft": (float, None, Bound(1000.0, 45000.0)),
-               "kcas": (float, None, Bound(100.0, 500.0)),
-               "gamma_deg": (float, 0.0, Bound(-10.0, 10.0))},
-    "simulation": {
-        "dt_s": (float, None, Bound(0.0, 1.0, lo_open=True,
-                                    why="the observers need several samples per time constant")),
-        "iterations": (int, None, Bound(1.0)), "duration_s": (float, None, POSITIVE),
-        "seed": (int, 0, Bound(0.0, 2.0**63 - 1)),
-        "rate_divisor": (int, 1, Bound(1.0, 120.0, why="1 = 120 Hz, 120 = 1 Hz")),
-        "max_bank_deg": (float, 75.0, Bound(0.0, 180.0, lo_open=True)),
-        "max_altitude_loss_ft": (float, 3000.0, POSITIVE),
-    },
-    "controller": {
-        "gain": (str, "lqr", OneOf(("paper", "lqr", "given"))), "K": (list, None, MATRIX),
-        "Q": (list, None, MATRIX), "R": (list, None, MATRIX), "u0": (list, None, MATRIX),
-        "track": ("names", None), "held_zero": (list, None, NAMES),
-        "reference_tau_s": (float, 0.0, NON_NEGATIVE),
-    },
-    "observers": {"poles": (list, [-10.0], MATRIX),
-                  "unknown_input": (str, "none", OneOf(("none", "gust", "gust_where_possible", "matrix"))),
-                  "E": (list, None, MATRIX)},
-    "evaluation": {
-        "thresholds": (dict, None, POSITIVE), "thresholds_file": (str, None),
-        "persistence": (int, 1, Bound(1.0)), "filter_tau_s": (float, 0.0, NON_NEGATIVE),
-        "isolation_persistence": (int, 1, Bound(1.0)),
-        "isolation_rule": (str, "bankwise", OneOf(("bankwise", "strict", "directional"))),
-        "isolation_window_s": (float, 0.0, NON_NEGATIVE),
-        # adaptive thresholds (0 = fixed, the default): max(T, factor x moving RMS of the norm)
-        "adaptive_rms_factor": (float, 0.0, Bound(0.0, 100.0)),
-        "adaptive_tau_s": (float, 10.0, Bound(0.0, 3600.0, lo_open=True)),
-        # CUSUM beside the instantaneous test (off by default): reference level as a fraction
-        # of the threshold; decision level [threshold-seconds], else the thresholds file's
-        "cusum": (bool, False),
-        "cusum_reference": (float, 0.5, Bound(0.0, 1.0, lo_open=True)),
-        "cusum_h_s": (float, None, Bound(0.0, 3600.0, lo_open=True)),
-    },
-    "accommodation": {
-        "enabled": (bool, True), "settle_s": (float, 0.5, NON_NEGATIVE),
-        "monitor_tau_s": (float, 0.2, NON_NEGATIVE),
-        "monitor_threshold_deg": (float, 0.2, POSITIVE),
-        "sensor_monitor_sigma": (float, 0.0, NON_NEGATIVE),
-        "air_data_monitor_sigma": (float, 0.0, NON_NEGATIVE),
-    },
-    "actuators": {
-        "per_channel": (int, 2, Bound(1.0, 8.0)), "lag_s": (list, None, Bound(0.0, 10.0)),
-        "rate_limit_deg_s": (list, None, POSITIVE),
-        "limit_deg": (list, None, Bound(0.0, 180.0, lo_open=True)),
-    },
-    "sensors": {"noise_std": (dict, None, Bound(0.0, MAX_FAULT_MAGNITUDE)),
-                "noise_std_deg": (dict, None, Bound(0.0, MAX_FAULT_MAGNITUDE / DEG)),
-                "air_data_noise": (dict, None, NON_NEGATIVE)},
-    # a scheduled design: a grid of point designs over pressure altitude x KCAS, interpolated
-    # on the air data in use every `every_s` (ftfc.ftc.schedule; the grid itself is checked
-    # there: increasing, covering the flight, every node trimmable)
-    "schedule": {"enabled": (bool, True),
-                 "altitudes_ft": (list, None, Bound(1000.0, 45000.0)),
-                 "kcas": (list, None, Bound(100.0, 500.0)), "every_s": (float, 0.1, POSITIVE),
-                 "leave_out": (list, None, MATRIX)},
-    "turbulence": {"kind": (str, "none", OneOf(("none", "milspec", "tustin"))),
-                   "severity": (int, 3, Bound(0.0, 7.0)),
-                   "windspeed_20ft_kt": (float, 15.0, Bound(0.0, 200.0))},
-    "reference": {"kind": (str, REQUIRED, OneOf(("step", "doublet", "pulse"))),
-                  "start_s": (float, 0.0, NON_NEGATIVE),
-                  "amplitude_deg": (float, REQUIRED, Bound(-90.0, 90.0)),
-                  "width_s": (float, 5.0, POSITIVE), "variable": (str, None)},
-    "excitation": {"channel": (str, REQUIRED), "kind": (str, REQUIRED, OneOf(("step", "doublet", "pulse"))),
-                   "start_s": (float, 0.0, NON_NEGATIVE),
-                   "amplitude_deg": (float, REQUIRED, Bound(-90.0, 90.0)),
-                   "width_s": (float, 1.0, POSITIVE)},
-    # a change of the longitudinal reference (ftfc.core.manoeuvres): kind "altitude" takes
-    # target_ft and rate_ft_min, kind "airspeed" target_kcas and rate_kt_s (their ranges are
-    # ftfc.core.manoeuvres.LIMITS, checked there)
-    "manoeuvre": {"kind": (str, REQUIRED, OneOf(("altitude", "airspeed"))),
-                  "start_s": (float, REQUIRED, NON_NEGATIVE), "target_ft": (float, None),
-                  "rate_ft_min": (float, None), "target_kcas": (float, None),
-                  "rate_kt_s": (float, None), "transition_s": (float, 10.0)},
-    "faults": {
-        "target": (str, REQUIRED, OneOf(tuple(FAULT_TARGETS))), "component": (str, REQUIRED),
-        "kind": (str, REQUIRED), "onset_s": (float, None, NON_NEGATIVE),
-        "onset_step": (int, None, NON_NEGATIVE), "magnitude": (float, 0.0),
-        "magnitude_deg": (float, None), "segment": (int, 1, Bound(1.0, 8.0)), "note": (str, ""),
-    },
-}
-TABLE_LISTS = ("reference", "excitation", "manoeuvre", "faults")
-MODES = SCHEMA[""]["mode"][2].values
-SOURCES = SCHEMA["model"]["source"][2].values
-
+           "parse_manoeuvres", "name_list", "check_flyable", "model_names", "output_units",
+           "magnitude_unit", "scenario_record_width", "design_given", "design_condition"]
 
 @dataclass(frozen=True)
 class Scenario:
@@ -313,7 +145,7 @@ def _thresholds_path(raw: Mapping[str, Any], origin: str, folder: str | None) ->
                             f"({exc}); use {{altitude_ft}}, {{kcas}}, {{gamma_deg}} or "
                             "{turbulence_severity}") from None
     if "\x00" in name:
-        raise ScenarioError(f"{origin}: evaluation.thresholds_file = {_short(name)}: not a file "
+        raise ScenarioError(f"{origin}: evaluation.thresholds_file = {short(name)}: not a file "
                             "name (it holds a NUL byte)")
     p = Path(name)
     return p if p.is_absolute() else Path(folder if folder is not None else Path(origin).parent) / p
@@ -435,7 +267,7 @@ def _with_base(data: dict[str, Any], path: Path, chain: list[Path]) -> tuple[dic
         return data, path.parent
     base_name = data["base"]
     if not isinstance(base_name, str) or not base_name.strip() or "\x00" in base_name:
-        raise ScenarioError(f"{path}: base = {_short(base_name)}: must be the name of a scenario file")
+        raise ScenarioError(f"{path}: base = {short(base_name)}: must be the name of a scenario file")
     base_path = (path.parent / base_name).resolve()
     if base_path in chain:
         raise ScenarioError(f"{path}: base = {base_name!r}: includes itself")
@@ -454,136 +286,6 @@ def _with_base(data: dict[str, Any], path: Path, chain: list[Path]) -> tuple[dic
     return merged, (path.parent if own else base_dir)
 
 
-def _bad(origin: str, key: str, what: str, value: Any = REQUIRED) -> ScenarioError:
-    """The one form of a refusal: ``"<file>: <key> = <value> <what is wrong, what to do>"``, or
-    ``"<file>: <key>: <what>"`` when no single value is at fault."""
-    if value is REQUIRED:
-        return ScenarioError(f"{origin}: {key}: {what}")
-    sep = "" if what.startswith((";", ",")) else " "
-    return ScenarioError(f"{origin}: {key} = {_short(value)}{sep}{what}")
-
-
-def _short(value: Any) -> str:
-    if isinstance(value, float) and math.isfinite(value):
-        text = f"{value:g}"
-    else:
-        text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def typed(origin: str, key: str, value: Any, typ: Any) -> Any:
-    if typ is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise _bad(origin, key, "must be a number", value)
-        if not math.isfinite(value):
-            raise _bad(origin, key, "must be a finite number", value)
-        return float(value)
-    if typ is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise _bad(origin, key, "must be a whole number", value)
-        return int(value)
-    if typ is bool:
-        if not isinstance(value, bool):
-            raise _bad(origin, key, "must be true or false", value)
-        return value
-    if typ is str:
-        if not isinstance(value, str):
-            raise _bad(origin, key, "must be a string", value)
-        return value
-    if typ is list:
-        if not isinstance(value, list):
-            raise _bad(origin, key, "must be a list", value)
-        return value
-    if typ is dict:
-        if not isinstance(value, dict):
-            raise _bad(origin, key, "must be a table", value)
-        return value
-    if typ == "names":
-        items = [value] if isinstance(value, str) else value
-        if (not isinstance(items, list) or not items
-                or not all(isinstance(v, str) and v for v in items)):
-            raise _bad(origin, key, "must be a name or a list of names (e.g. \"phi\" or "
-                       "[\"phi\", \"beta\"])", value)
-        if len(set(items)) != len(items):
-            raise _bad(origin, key, "names a variable twice", value)
-        return value
-    raise AssertionError(typ)
-
-
-def _numbers(origin: str, key: str, value: Any, bound: Bound | None = None) -> tuple[int, ...]:
-    """Check a number, a list of numbers or a list of equally long lists of numbers (finite,
-    within ``bound``); returns its shape."""
-    if isinstance(value, list):
-        if not value:
-            raise _bad(origin, key, "is an empty list", value)
-        shapes = {_numbers(origin, f"{key}[{i + 1}]", v, bound) for i, v in enumerate(value)}
-        if len(shapes) != 1:
-            raise _bad(origin, key, "has rows of different lengths; give a rectangular matrix", value)
-        shape = (len(value), *shapes.pop())
-        if len(shape) > 2:
-            raise _bad(origin, key, "must be a list of numbers or a matrix (a list of rows)", value)
-        return shape
-    v = typed(origin, key, value, float)
-    if bound is not None and not bound.holds(v):
-        raise _bad(origin, key, f"must be {bound.text()}" + (f" ({bound.why})" if bound.why else ""),
-                   value)
-    return ()
-
-
-def _apply_check(origin: str, key: str, value: Any, typ: Any, check: Any) -> None:
-    if check is None or value is None:
-        return
-    if isinstance(check, Bound):
-        if typ is dict:
-            for k, v in value.items():
-                _numbers(origin, f"{key}.{k}", v, check)
-        else:
-            _numbers(origin, key, value, check)
-    elif isinstance(check, OneOf):
-        if value not in check.values:
-            raise _bad(origin, key, f"is unknown; use one of {', '.join(repr(v) for v in check.values)}",
-                       value)
-    elif check == MATRIX:
-        _numbers(origin, key, value)
-    elif check == NAMES:
-        if not all(isinstance(v, str) and v for v in value):
-            raise _bad(origin, key, "must be a list of non-empty names", value)
-        if len(set(value)) != len(value):
-            raise _bad(origin, key, "has a name twice; names must be distinct", value)
-    elif check == FILE_NAME:
-        if (not value or value in (".", "..") or "/" in value or "\\" in value
-                or any(ord(c) < 32 for c in value) or len(value.encode()) > 200):
-            raise _bad(origin, key, "must be a plain file name (it names the run's folder): no "
-                       "'/', no '..', no control characters, at most 200 bytes", value)
-
-
-def _section(origin: str, name: str, given: Any, label: str | None = None) -> dict[str, Any]:
-    """One section (or one table of a list of tables, ``label`` e.g. ``"faults[1]"``) checked
-    against the schema, defaults filled in."""
-    schema = SCHEMA[name]
-    label = label or (f"[{name}]" if name else "top level")
-    prefix = (label[1:-1] if label.startswith("[") else label) if name else ""
-    if not isinstance(given, dict):
-        raise _bad(origin, label, "must be a table")
-    unknown = sorted(set(given) - set(schema))
-    if unknown:
-        raise _bad(origin, label, f"unknown key {unknown[0]!r}; known keys: {', '.join(sorted(schema))}")
-    out: dict[str, Any] = {}
-    for key, spec in schema.items():
-        typ, default = spec[0], spec[1]
-        dotted = f"{prefix}.{key}" if prefix else key
-        if key in given:
-            out[key] = typed(origin, dotted, given[key], typ)
-            _apply_check(origin, dotted, out[key], typ, spec[2] if len(spec) > 2 else None)
-        elif default is REQUIRED:
-            raise _bad(origin, label, f"needs key {key!r}")
-        else:
-            out[key] = copy.deepcopy(default)
-    return out
-
-
 def parse_scenario(data: Mapping[str, Any], origin: str = "<scenario>",
                    thresholds_dir: str | None = None) -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML); see :func:`load_scenario`.
@@ -592,26 +294,26 @@ def parse_scenario(data: Mapping[str, Any], origin: str = "<scenario>",
     (default the folder of ``origin``).
     """
     if not isinstance(data, Mapping):
-        raise _bad(origin, "top level", "must be a table")
+        raise bad_value(origin, "top level", "must be a table")
     given = copy.deepcopy(dict(data))
     data = dict(data)
     top_schema = SCHEMA[""]
     sections = [s for s in SCHEMA if s]
     unknown = sorted(set(data) - set(top_schema) - set(sections), key=str)
     if unknown:
-        raise _bad(origin, "top level", f"unknown key or section {unknown[0]!r}; known: "
+        raise bad_value(origin, "top level", f"unknown key or section {unknown[0]!r}; known: "
                    f"{', '.join(sorted(set(top_schema) | set(sections)))}")
-    raw: dict[str, Any] = _section(origin, "", {k: v for k, v in data.items() if k in top_schema})
+    raw: dict[str, Any] = check_section(origin, "", {k: v for k, v in data.items() if k in top_schema})
     for s in sections:
         if s in TABLE_LISTS:
             items = data.get(s, [])
             if isinstance(items, dict):
                 items = [items]
             if not isinstance(items, list):
-                raise _bad(origin, s, f"must be a list of tables ([[{s}]])")
-            raw[s] = [_section(origin, s, it, f"{s}[{i + 1}]") for i, it in enumerate(items)]
+                raise bad_value(origin, s, f"must be a list of tables ([[{s}]])")
+            raw[s] = [check_section(origin, s, it, f"{s}[{i + 1}]") for i, it in enumerate(items)]
         else:
-            raw[s] = _section(origin, s, data.get(s, {}))
+            raw[s] = check_section(origin, s, data.get(s, {}))
     _check(raw, origin)
     faults = tuple(_fault(raw, f, origin, i) for i, f in enumerate(raw["faults"]))
     _check_names(raw, origin)
@@ -624,61 +326,61 @@ def _check(raw: dict[str, Any], origin: str) -> None:
     """What one key alone cannot say: keys that depend on each other."""
     model = raw["model"]
     if raw["mode"] == "jsbsim" and model["source"] != "jsbsim":
-        raise _bad(origin, "mode", "needs model.source = 'jsbsim' (the design model is the B747 "
+        raise bad_value(origin, "mode", "needs model.source = 'jsbsim' (the design model is the B747 "
                    "linearised at the flight condition)", "jsbsim")
     if model["source"] == "matrices" and (model["A"] is None or model["B"] is None):
-        raise _bad(origin, "model.source", "needs model.A and model.B", "matrices")
+        raise bad_value(origin, "model.source", "needs model.A and model.B", "matrices")
     sim = raw["simulation"]
     if sim["dt_s"] is None:
         sim["dt_s"] = 1.0 / 120.0 * sim["rate_divisor"] if raw["mode"] == "jsbsim" else 0.01
     if raw["mode"] == "jsbsim":
         want = sim["rate_divisor"] / 120.0
         if abs(sim["dt_s"] - want) > 1e-12:
-            raise _bad(origin, "simulation.dt_s", "does not fit JSBSim's 120 Hz; leave dt_s out and set "
+            raise bad_value(origin, "simulation.dt_s", "does not fit JSBSim's 120 Hz; leave dt_s out and set "
                        f"rate_divisor (dt_s = rate_divisor / 120 s = {want:.6g} s)", sim["dt_s"])
         if sim["seed"] > MAX_JSBSIM_SEED:
-            raise _bad(origin, "simulation.seed", f"is beyond the seeds JSBSim takes (0..{MAX_JSBSIM_SEED})",
+            raise bad_value(origin, "simulation.seed", f"is beyond the seeds JSBSim takes (0..{MAX_JSBSIM_SEED})",
                        sim["seed"])
     if sim["iterations"] is None and sim["duration_s"] is None:
-        raise _bad(origin, "[simulation]", "needs iterations or duration_s")
+        raise bad_value(origin, "[simulation]", "needs iterations or duration_s")
     if sim["iterations"] is not None and sim["duration_s"] is not None:
         if abs(sim["iterations"] * sim["dt_s"] - sim["duration_s"]) > 1e-9:
-            raise _bad(origin, "simulation.iterations", "disagrees with simulation.duration_s; "
+            raise bad_value(origin, "simulation.iterations", "disagrees with simulation.duration_s; "
                        "give one of them", sim["iterations"])
     if sim["iterations"] is None:
         sim["iterations"] = int(round(sim["duration_s"] / sim["dt_s"]))
         if sim["iterations"] < 1:
-            raise _bad(origin, "simulation.duration_s", f"is less than one sample "
+            raise bad_value(origin, "simulation.duration_s", f"is less than one sample "
                        f"({sim['dt_s']:g} s)", sim["duration_s"])
     sim["duration_s"] = sim["iterations"] * sim["dt_s"]
     ctrl = raw["controller"]
     if ctrl["gain"] == "given" and ctrl["K"] is None:
-        raise _bad(origin, "controller.gain", "needs controller.K", "given")
+        raise bad_value(origin, "controller.gain", "needs controller.K", "given")
     if ctrl["gain"] == "paper" and model["source"] != "paper":
-        raise _bad(origin, "controller.gain", "(eq. 31) only fits model.source = 'paper'", "paper")
+        raise bad_value(origin, "controller.gain", "(eq. 31) only fits model.source = 'paper'", "paper")
     ev = raw["evaluation"]
     if ev["thresholds"] is None and ev["thresholds_file"] is None:
-        raise _bad(origin, "[evaluation]", "needs thresholds or thresholds_file")
+        raise bad_value(origin, "[evaluation]", "needs thresholds or thresholds_file")
     if ev["isolation_rule"] == "directional" and ev["isolation_window_s"] <= 0:
-        raise _bad(origin, "evaluation.isolation_rule", "needs isolation_window_s > 0 (it decides "
+        raise bad_value(origin, "evaluation.isolation_rule", "needs isolation_window_s > 0 (it decides "
                    "over a window)", "directional")
     obs = raw["observers"]
     if obs["unknown_input"] == "matrix" and obs["E"] is None:
-        raise _bad(origin, "observers.unknown_input", "needs observers.E", "matrix")
+        raise bad_value(origin, "observers.unknown_input", "needs observers.E", "matrix")
     if raw["reference"] and ctrl["track"] is None:
-        raise _bad(origin, "reference", "a [[reference]] profile needs controller.track (e.g. 'phi')")
+        raise bad_value(origin, "reference", "a [[reference]] profile needs controller.track (e.g. 'phi')")
     tracked = name_list(ctrl["track"])
     for i, ref in enumerate(raw["reference"]):
         if ref["variable"] is None:
             if len(tracked) > 1:
-                raise _bad(origin, f"reference[{i + 1}].variable", "give which tracked output this "
+                raise bad_value(origin, f"reference[{i + 1}].variable", "give which tracked output this "
                            f"profile commands, one of {', '.join(tracked)}")
             ref["variable"] = tracked[0]
         elif ref["variable"] not in tracked:
-            raise _bad(origin, f"reference[{i + 1}].variable", "is not tracked; controller.track "
+            raise bad_value(origin, f"reference[{i + 1}].variable", "is not tracked; controller.track "
                        f"is {', '.join(tracked)}", ref["variable"])
     if raw["sensors"]["noise_std"] is not None and raw["sensors"]["noise_std_deg"] is not None:
-        raise _bad(origin, "sensors.noise_std", "give noise_std (rad) or noise_std_deg, not both")
+        raise bad_value(origin, "sensors.noise_std", "give noise_std (rad) or noise_std_deg, not both")
     parse_manoeuvres(raw, origin)
     _check_design(raw, origin)
 
@@ -688,19 +390,19 @@ def _check_design(raw: Mapping[str, Any], origin: str) -> None:
     d = raw["design"]
     if (d["altitude_ft"] is None) != (d["kcas"] is None):
         missing = "kcas" if d["kcas"] is None else "altitude_ft"
-        raise _bad(origin, "[design]", f"needs both altitude_ft and kcas (the condition the point "
+        raise bad_value(origin, "[design]", f"needs both altitude_ft and kcas (the condition the point "
                    f"design is made at); {missing} is missing")
     if d["altitude_ft"] is None:
         if d["gamma_deg"] != 0.0:
-            raise _bad(origin, "design.gamma_deg", "needs design.altitude_ft and design.kcas",
+            raise bad_value(origin, "design.gamma_deg", "needs design.altitude_ft and design.kcas",
                        d["gamma_deg"])
         return
     if raw["model"]["source"] != "jsbsim":
-        raise _bad(origin, "[design]", "a design made at another flight condition needs "
+        raise bad_value(origin, "[design]", "a design made at another flight condition needs "
                    "model.source = 'jsbsim' (the B747 linearised there)")
     s = raw["schedule"]
     if s["enabled"] and (s["altitudes_ft"] is not None or s["kcas"] is not None):
-        raise _bad(origin, "[design]", "names a point design, [schedule] a scheduled one; remove "
+        raise bad_value(origin, "[design]", "names a point design, [schedule] a scheduled one; remove "
                    "one (or set schedule.enabled = false to fly the point design)")
 
 
@@ -727,10 +429,10 @@ def parse_manoeuvres(raw: Mapping[str, Any], origin: str) -> tuple[Manoeuvre, ..
             if m[key] is None:
                 raise ScenarioError(f"{origin}: {where} (kind = {m['kind']!r}) needs {key}")
         if m["start_s"] >= duration:
-            raise _bad(origin, f"{where}.start_s", f"is not before the end of the run "
+            raise bad_value(origin, f"{where}.start_s", f"is not before the end of the run "
                        f"({duration:g} s)", m["start_s"])
         if m["kind"] == "altitude" and raw["flight"]["gamma_deg"] != 0.0:
-            raise _bad(origin, where, "an altitude manoeuvre starts from level trimmed flight; "
+            raise bad_value(origin, where, "an altitude manoeuvre starts from level trimmed flight; "
                        "set flight.gamma_deg = 0 (the manoeuvre gives the climb or descent)")
         try:
             out.append(Manoeuvre(m["kind"], m["start_s"], m[target], m[rate] * per_s,
@@ -748,76 +450,76 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> Fault
     where = f"faults[{i + 1}]"
     dt = raw["simulation"]["dt_s"]
     if (f["onset_s"] is None) == (f["onset_step"] is None):
-        raise _bad(origin, where, "give exactly one of onset_s and onset_step")
+        raise bad_value(origin, where, "give exactly one of onset_s and onset_step")
     onset = f["onset_s"] if f["onset_s"] is not None else f["onset_step"] * dt
     key = f"{where}.onset_s" if f["onset_s"] is not None else f"{where}.onset_step"
     if onset >= raw["simulation"]["duration_s"]:
-        raise _bad(origin, key, f"(onset {onset:g} s) is not before the end of the run "
+        raise bad_value(origin, key, f"(onset {onset:g} s) is not before the end of the run "
                    f"({raw['simulation']['duration_s']:g} s)", f["onset_s"] if f["onset_s"]
                    is not None else f["onset_step"])
     kinds = FAULT_TARGETS[f["target"]]
     if f["kind"] not in kinds:
         article = "an" if f["target"][0] in "aeiou" else "a"
-        raise _bad(origin, f"{where}.kind", f"is not {article} {f['target']} fault kind; use one of "
+        raise bad_value(origin, f"{where}.kind", f"is not {article} {f['target']} fault kind; use one of "
                    f"{', '.join(kinds)}", f["kind"])
     if f["target"] == "engine":
         _check_engine_fault(raw, f, origin, where)
     kind = f["kind"]
     air = f["target"] == "sensor" and f["component"] in AIR_DATA_SENSORS
     if air and f["magnitude_deg"] is not None:
-        raise _bad(origin, f"{where}.magnitude_deg", "cannot be given: an air-data sensor's "
+        raise bad_value(origin, f"{where}.magnitude_deg", "cannot be given: an air-data sensor's "
                    f"magnitude is in its own unit ({AIR_DATA_SENSORS[f['component']]}); use "
                    "magnitude", f["magnitude_deg"])
     if f["magnitude_deg"] is not None:
         if kind in ("loe", "hardover"):
             what = "a fraction" if kind == "loe" else "a sign (-1 or +1)"
-            raise _bad(origin, f"{where}.magnitude_deg", f"cannot be given: a {kind} fault's "
+            raise bad_value(origin, f"{where}.magnitude_deg", f"cannot be given: a {kind} fault's "
                        f"magnitude is {what}; use magnitude", f["magnitude_deg"])
         mag, mkey, shown = f["magnitude_deg"] * DEG, f"{where}.magnitude_deg", f["magnitude_deg"]
     else:
         mag, mkey, shown = f["magnitude"], f"{where}.magnitude", f["magnitude"]
     if kind == "loe" and not 0.0 <= mag < 1.0:
-        raise _bad(origin, mkey, "is not a fraction of effectiveness left; give 0 <= magnitude "
+        raise bad_value(origin, mkey, "is not a fraction of effectiveness left; give 0 <= magnitude "
                    "< 1 (0.5 = half)", shown)
     if kind == "hardover" and mag not in (-1.0, 0.0, 1.0):
-        raise _bad(origin, mkey, "is not the direction of a hard-over's stop: give -1 or +1 "
+        raise bad_value(origin, mkey, "is not the direction of a hard-over's stop: give -1 or +1 "
                    "(0 = +1)", shown)
     if kind == "noise" and not mag > 0:
-        raise _bad(origin, mkey, "must be > 0 (the standard deviation a noise fault adds)", shown)
+        raise bad_value(origin, mkey, "must be > 0 (the standard deviation a noise fault adds)", shown)
     if air and kind in ("bias", "drift", "noise") and abs(mag) > MAX_AIR_DATA_MAGNITUDE[f["component"]]:
-        raise _bad(origin, mkey, f"is beyond any physical air-data fault; give at most "
+        raise bad_value(origin, mkey, f"is beyond any physical air-data fault; give at most "
                    f"{MAX_AIR_DATA_MAGNITUDE[f['component']]:g} {AIR_DATA_SENSORS[f['component']]} "
                    "in size", shown)
     if not air and kind in ("bias", "drift", "noise") and abs(mag) > MAX_FAULT_MAGNITUDE:
         limit = (f"{MAX_FAULT_MAGNITUDE / DEG:.0f} deg" if f["magnitude_deg"] is not None
                  else f"{MAX_FAULT_MAGNITUDE:g} rad")
-        raise _bad(origin, mkey, f"is beyond any physical {f['target']} fault; give at most "
+        raise bad_value(origin, mkey, f"is beyond any physical {f['target']} fault; give at most "
                    f"{limit} in size", shown)
     try:
         return FaultSpec(f["target"], f["component"], kind, float(onset), float(mag),
                          f["segment"] - 1)
     except ScenarioError as exc:
-        raise _bad(origin, where, str(exc)) from None
+        raise bad_value(origin, where, str(exc)) from None
 
 
 def _check_engine_fault(raw: Mapping[str, Any], f: Mapping[str, Any], origin: str,
                         where: str) -> None:
     if raw["mode"] != "jsbsim":
-        raise _bad(origin, f"{where}.target", "an engine fault needs mode = 'jsbsim' (the linear "
+        raise bad_value(origin, f"{where}.target", "an engine fault needs mode = 'jsbsim' (the linear "
                    "model has no engines)")
     if f["segment"] != 1 or f["magnitude"] != 0.0 or f["magnitude_deg"] is not None:
-        raise _bad(origin, where, "an engine fault takes no segment or magnitude (kind 'out' "
+        raise bad_value(origin, where, "an engine fault takes no segment or magnitude (kind 'out' "
                    "loses the thrust, 'stuck' holds the throttle at onset)")
     from ftfc.plant.jsbsim.aircraft import stock_engine_count
 
     n = stock_engine_count()
     c = f["component"]
     if c not in {f"engine_{k}" for k in range(1, n + 1)}:
-        raise _bad(origin, f"{where}.component", f"; the B747 has engine_1 .. engine_{n} (from the "
+        raise bad_value(origin, f"{where}.component", f"; the B747 has engine_1 .. engine_{n} (from the "
                    "left wing tip: 1 and 4 outboard)", c)
     if f["onset_s"] is not None and f["onset_s"] <= 0 or f["onset_step"] is not None \
             and f["onset_step"] < 1:
-        raise _bad(origin, where, "an engine fault needs an onset after the start (JSBSim "
+        raise bad_value(origin, where, "an engine fault needs an onset after the start (JSBSim "
                    "undoes a cut-off made before the first step after the trim)")
 
 
@@ -875,17 +577,17 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
     of the given matrices) exists in the design model."""
     m = raw["model"]
     if m["source"] == "matrices":
-        a = _numbers(origin, "model.A", m["A"])
+        a = check_numbers(origin, "model.A", m["A"])
         if len(a) != 2 or a[0] != a[1]:
-            raise _bad(origin, "model.A", f"must be a square matrix, got shape {a}")
+            raise bad_value(origin, "model.A", f"must be a square matrix, got shape {a}")
         n = a[0]
-        b = _numbers(origin, "model.B", m["B"])
+        b = check_numbers(origin, "model.B", m["B"])
         if b[0] != n:
-            raise _bad(origin, "model.B", f"needs {n} rows (one per state), has {b[0]}")
+            raise bad_value(origin, "model.B", f"needs {n} rows (one per state), has {b[0]}")
         if m["C"] is not None:
-            c = _numbers(origin, "model.C", m["C"])
+            c = check_numbers(origin, "model.C", m["C"])
             if len(c) != 2 or c[1] != n:
-                raise _bad(origin, "model.C", f"needs {n} columns (one per state), has shape {c}")
+                raise bad_value(origin, "model.C", f"needs {n} columns (one per state), has shape {c}")
         states, inputs, outputs = model_names(raw)
         for key, names, want in (("state_names", m["state_names"], n),
                                  ("input_names", m["input_names"], len(inputs)),
@@ -893,7 +595,7 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
                                  ("state_units", m["state_units"], n),
                                  ("input_units", m["input_units"], len(inputs))):
             if names is not None and len(names) != want:
-                raise _bad(origin, f"model.{key}", f"has {len(names)} entries for {want}")
+                raise bad_value(origin, f"model.{key}", f"has {len(names)} entries for {want}")
     states, inputs, outputs = model_names(raw)
     n, k = len(states), len(inputs)
     per = raw["actuators"]["per_channel"]
@@ -903,63 +605,63 @@ def _check_names(raw: dict[str, Any], origin: str) -> None:
         names = (outputs + tuple(AIR_DATA_SENSORS)) if f["target"] == "sensor" else inputs
         what = "sensor (output)" if f["target"] == "sensor" else "actuator channel (input)"
         if f["component"] not in names:
-            raise _bad(origin, f"faults[{i + 1}].component", f"is not a {what} of the model; use "
+            raise bad_value(origin, f"faults[{i + 1}].component", f"is not a {what} of the model; use "
                        f"one of {', '.join(names)}", f["component"])
         if f["target"] == "actuator" and f["segment"] > per:
-            raise _bad(origin, f"faults[{i + 1}].segment", f"is beyond the {per} actuators of channel "
+            raise bad_value(origin, f"faults[{i + 1}].segment", f"is beyond the {per} actuators of channel "
                        f"{f['component']} (actuators.per_channel); give 1..{per}", f["segment"])
     for i, e in enumerate(raw["excitation"]):
         if e["channel"] not in inputs:
-            raise _bad(origin, f"excitation[{i + 1}].channel", "is not an input of the model; use "
+            raise bad_value(origin, f"excitation[{i + 1}].channel", "is not an input of the model; use "
                        f"one of {', '.join(inputs)}", e["channel"])
     s = raw["sensors"]
     for name in s["air_data_noise"] or {}:
         if name not in AIR_DATA_NOISE_KEYS:
-            raise _bad(origin, f"sensors.air_data_noise.{name}", "is not an air-data sensor; use "
+            raise bad_value(origin, f"sensors.air_data_noise.{name}", "is not an air-data sensor; use "
                        f"{', '.join(AIR_DATA_NOISE_KEYS)}")
     for key in ("noise_std", "noise_std_deg"):
         for name in s[key] or {}:
             if name not in outputs:
-                raise _bad(origin, f"sensors.{key}.{name}", "the model has no output of that name; "
+                raise bad_value(origin, f"sensors.{key}.{name}", "the model has no output of that name; "
                            f"outputs are {', '.join(outputs)}")
     ctrl = raw["controller"]
     for name in name_list(ctrl["track"]):
         if name not in outputs:
-            raise _bad(origin, "controller.track", f"names {name!r}, which is not an output of the "
+            raise bad_value(origin, "controller.track", f"names {name!r}, which is not an output of the "
                        f"model; use {', '.join(outputs)}", ctrl["track"])
     for name in ctrl["held_zero"] or ():
         if name not in states:
-            raise _bad(origin, "controller.held_zero", f"names {name!r}, which is not a state; states are "
+            raise bad_value(origin, "controller.held_zero", f"names {name!r}, which is not a state; states are "
                        f"{', '.join(states)}", ctrl["held_zero"])
     shapes = {"K": ((k, n),), "u0": ((k,),), "Q": ((n,), (n, n)), "R": ((k,), (k, k))}
     for key, allowed in shapes.items():
         if ctrl[key] is not None:
-            got = _numbers(origin, f"controller.{key}", ctrl[key])
+            got = check_numbers(origin, f"controller.{key}", ctrl[key])
             if got not in allowed:
-                raise _bad(origin, f"controller.{key}", f"has shape {got}; the model needs "
+                raise bad_value(origin, f"controller.{key}", f"has shape {got}; the model needs "
                            f"{' or '.join(str(a) for a in allowed)} ({n} states, {k} inputs)")
     E = raw["observers"]["E"]
     if E is not None:
-        got = _numbers(origin, "observers.E", E)
+        got = check_numbers(origin, "observers.E", E)
         if got[0] != n or len(got) != 2:
-            raise _bad(origin, "observers.E", f"has shape {got}; it needs {n} rows (one per state) "
+            raise bad_value(origin, "observers.E", f"has shape {got}; it needs {n} rows (one per state) "
                        "and one column per unknown input")
     for key in ("lag_s", "rate_limit_deg_s", "limit_deg"):
         v = raw["actuators"][key]
-        if v is not None and _numbers(origin, f"actuators.{key}", v) != (k,):
-            raise _bad(origin, f"actuators.{key}", f"needs one value per channel ({', '.join(inputs)})",
+        if v is not None and check_numbers(origin, f"actuators.{key}", v) != (k,):
+            raise bad_value(origin, f"actuators.{key}", f"needs one value per channel ({', '.join(inputs)})",
                        v)
     residuals = {f"sensor:{o}" for o in outputs} | {f"actuator:{u}" for u in inputs}
     for name in raw["evaluation"]["thresholds"] or {}:
         if name not in residuals | {"sensor", "actuator"}:
-            raise _bad(origin, f"evaluation.thresholds.{name}", "is neither a bank ('sensor', "
+            raise bad_value(origin, f"evaluation.thresholds.{name}", "is neither a bank ('sensor', "
                        f"'actuator') nor a residual ({', '.join(sorted(residuals))})")
 
 
 def _check_thresholds_file(raw: dict[str, Any], origin: str, folder: str | None) -> None:
     path = _thresholds_path(raw, origin, folder)
     if path is not None and path.exists() and not path.is_file():
-        raise _bad(origin, "evaluation.thresholds_file", f"names {path}, which is not a file (a "
+        raise bad_value(origin, "evaluation.thresholds_file", f"names {path}, which is not a file (a "
                    "folder?); name a thresholds JSON file", raw["evaluation"]["thresholds_file"])
 
 
