@@ -276,6 +276,56 @@ def test_resume_after_sigkill_loses_and_duplicates_nothing(tmp_path):
     assert meta["sessions"][1]["runs_on_disk"] == len(on_disk)
 
 
+def _children(pid: int) -> set[int]:
+    """The live child processes of ``pid`` (Linux /proc)."""
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out |= {int(c) for c in (task / "children").read_text().split()}
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")  # a zombie has ended; whoever adopted it reaps it
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc (Linux)")
+def test_workers_of_a_killed_campaign_end_with_it(tmp_path):
+    # SIGKILL of the campaign process leaves no worker behind: before the fix its two workers
+    # stayed alive, idle, for as long as anyone looked (30 min measured on a JSBSim campaign).
+    camp = write(tmp_path, SLOW)
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o",
+                             str(out), "--workers", "2", "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+    log = out / "runs.jsonl"
+    deadline = time.monotonic() + 90
+    try:
+        while time.monotonic() < deadline:
+            if log.exists() and log.read_bytes().count(b"\n") >= 4:
+                break
+            if proc.poll() is not None:
+                pytest.fail("the campaign finished before it could be killed; make it longer")
+            time.sleep(0.02)
+        else:
+            pytest.fail("no rows on disk after 90 s")
+        children = _children(proc.pid)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert len(children) >= 2  # the two workers (and the resource tracker)
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and any(_alive(c) for c in children):
+        time.sleep(0.1)
+    left = [c for c in children if _alive(c)]
+    for c in left:  # do not leave them to the next test either
+        os.kill(c, signal.SIGKILL)
+    assert not left, f"processes {left} outlived the killed campaign"
+
+
 def test_resume_refuses_a_changed_campaign(tmp_path, serial):
     changed = write(tmp_path, TINY.replace("master_seed = 7", "master_seed = 8"))
     with pytest.raises(CampaignError, match="digest"):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -204,7 +205,8 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int,
             _fly_alone(suspects, on_rows, on_event, ctx, attempts, deaths)
             continue
         n_workers = min(workers, len(pending))
-        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
+                                   initializer=exit_with_parent, initargs=(os.getpid(),))
         # Start the workers first (they import while this process designs), then hand each
         # task its design, made once here per design (memoised) rather than once per worker.
         futures = {}
@@ -250,7 +252,8 @@ def _fly_alone(suspects: list[Task], on_rows: OnRows, on_event: OnEvent, ctx: An
     from concurrent.futures.process import BrokenProcessPool
 
     t = suspects[0]
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=exit_with_parent,
+                               initargs=(os.getpid(),))
     attempts[t.task_id] += 1
     try:
         rows = pool.submit(fly_task, t, task_design(t)).result()
@@ -274,9 +277,27 @@ def _fly_alone(suspects: list[Task], on_rows: OnRows, on_event: OnEvent, ctx: An
 
 
 def _now() -> str:
-    import time
-
     return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """A worker's initializer: end the worker when the process that started it is gone.
+
+    A campaign killed outright (SIGKILL, out of memory) cannot shut its pool down, and its
+    workers, blocked on the task queue that their siblings also hold open, never see the end
+    of it: they lingered as orphans, 300 MB each, until killed by hand (measured: two workers of
+    a killed ``ftfc campaign`` still alive 30 minutes later). A daemon thread checks every
+    ``poll_s`` whether the worker has been re-parented and then exits at once (the rows of a
+    run in flight would have nowhere to go: ``--resume`` flies it again).
+    """
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(3)
+
+    threading.Thread(target=watch, name="ftfc-exit-with-parent", daemon=True).start()
 
 
 def _warm_up() -> None:
