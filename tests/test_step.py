@@ -5,9 +5,9 @@
   the JSBSim driver drives it) give the same record bit for bit, for every sensor and actuator
   fault kind, noise, references, excitation, windows and reconfigurations: one step, two
   drivers, nothing to drift apart.
-* Properties of the step: the observers start consistent with the first measurements (the
-  residual of the first sample is zero, not the sensor noise: the calibration artefact of issue
-  13), the healthy replica is JSBSim's actuator form, and a run stops at the same divergence
+* Properties of the step: the observers start at the trim the run starts at, with no start-up
+  transient (neither the first sample's sensor noise as its residual, the calibration artefact
+  of issue 13, nor that noise in the estimate), the healthy replica is JSBSim's actuator form, and a run stops at the same divergence
   limits in both plants (issue 12, defect 3).
 """
 
@@ -273,17 +273,33 @@ def test_both_drivers_give_the_same_record(name):
         assert code in (CODE_NON_FINITE, CODE_STATE_LIMIT)
 
 
-def test_observers_start_consistent_with_the_first_measurement():
-    # Issue 13: a fault-free residual peak that is the same at every flight condition and for
-    # every design came from the first sample: the observers started at z = 0, so the first
-    # residual was My y0 = the first sample's sensor noise (the same seed, the same noise). Now
-    # they start at z = R0 y0 (the state that matches the measurement): r0 = 0 exactly.
+def test_observers_start_at_the_trim_with_no_start_up_transient():
+    # Issue 13. (1) A fault-free residual peak that was the same at every flight condition and
+    # for every design came from the first sample: the observers started at z = 0, so the
+    # first residual was My y0, the first sample's sensor noise. (2) Starting them at the
+    # state that matches the first measurement (z = R0 y0, x_hat = y0) made that residual
+    # zero but put the sample's noise into the estimate: a transient over the first 0.5 s up
+    # to 0.76 x threshold at 35,000 ft, against 0.25 x afterwards, and early CUSUM false
+    # alarms. Now the estimate starts at the trim the run starts at (x_hat = 0, z = -H S y0)
+    # and the filter at 0: the first half second is like any other half second.
+    # the paper's model at rest (u0 = 0: the run starts at an equilibrium and stays there but
+    # for the noise; with the paper's u0 = [1, 1] the plant leaves its start and the noise-free
+    # residuals are not zero)
     sc = load_scenario(ROOT / "scenarios/paper_sensor_fault.toml").without_faults()
-    design, _ = build_design(sc.with_overrides({"evaluation.filter_tau_s": 0.2}))
+    design, _ = build_design(sc.with_overrides({"evaluation.filter_tau_s": 0.2,
+                                                "controller.u0": [0.0, 0.0]}))
+    dt = design.dt
     std = np.radians([0.1, 0.03, 0.03, 0.05])
-    b = simulate_linear(design, [RunSpec(1, None)], 50, noise_std=std)
-    np.testing.assert_allclose(b.series["norms"][0, 0], 0.0, atol=1e-15)
-    assert b.series["norms"][1:, 0].max() > 0  # and the residuals move afterwards
+    n_w = int(round(0.5 / dt))
+    runs = [RunSpec(s, None) for s in range(1, 41)]
+    b = simulate_linear(design, runs, 12 * n_w, noise_std=std)
+    norms = b.series["norms"]  # (steps, runs, residuals)
+    first = norms[:n_w].max(axis=0)
+    later = np.stack([norms[k * n_w:(k + 1) * n_w].max(axis=0) for k in range(4, 12)])
+    # over 40 seeds the first window's peak is not above the later windows', and no first-window peak is beyond the later windows' largest
+    assert (first.mean(axis=0) <= 1.1 * later.mean(axis=(0, 1))).all(), (
+        first.mean(axis=0), later.mean(axis=(0, 1)))
+    assert (first.max(axis=0) <= later.max(axis=(0, 1))).all()
 
 
 def test_replica_is_jsbsims_actuator_form():

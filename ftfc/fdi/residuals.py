@@ -77,17 +77,20 @@ def restart_matrix(C: np.ndarray, observers) -> np.ndarray | None:
 
 @jit(inline="always")
 def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_blocks, n_obs, p,
-              m, restart, restart_filter, filtered, alpha):
+              m, restart, restart_filter, filtered, alpha, o_cp=0, from_trim=False):
     """One sample of every observer: residual norms into ``b[o_norms:]``, then the update.
 
     Vectors are a flat float array ``b`` and offsets (see :mod:`ftfc.plant.actuators`): the
     used outputs ``y`` (p), the known inputs ``u`` (m), the stacked state ``z``, the blocks
     ``W`` as tiles and their table ``blocks[o_blocks:]`` (:func:`pack_blocks`, 5 ints an
     observer), ``R0`` (nz x p, row-major), the filter state ``fz``, a scratch ``work``
-    (:func:`work_size`). ``restart``: set every observer's state to ``R0 y`` first (at the
-    first sample and after a reconfiguration: the residual then starts at zero instead of at
-    the measurement). ``filtered``: low-pass the residual vectors with
-    ``alpha = 1 - exp(-dt/tau)``, restarted at the residual when ``restart_filter``.
+    (:func:`work_size`). ``restart``: set every observer's state first, to ``R0 y`` (after a
+    reconfiguration: the state that matches the measurements now in use, ``x_hat = C^+ y``), or
+    with ``from_trim`` to ``(R0 - C^+) y = -H S y``, ``C^+`` (n x p, row-major) at ``o_cp``:
+    ``x_hat = 0``, the trim (at the first sample: a run starts trimmed, so the estimate starts
+    at the truth, not at the first sample's sensor noise). ``filtered``: low-pass the residual
+    vectors with ``alpha = 1 - exp(-dt/tau)``, restarted at the residual when
+    ``restart_filter``.
 
     Each tile of 8 rows is accumulated in registers column by column over ``[y, z_o, u]``:
     every output sums its terms in index order (no reassociation), and the 8 rows of a column
@@ -102,6 +105,9 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
                 acc = 0.0
                 for j in range(p):
                     acc += b[o_r0 + (z0 + i) * p + j] * b[o_y + j]
+                if from_trim:
+                    for j in range(p):
+                        acc -= b[o_cp + i * p + j] * b[o_y + j]
                 b[z + i] = acc
         n_rows = nr_o + n_o
         c = o_w + w0

@@ -90,13 +90,14 @@ FIELDS = (
     "air_mism", "air_switched", "misc", "thr_eff", "ms", "cg", "cg_peak",
     "W", "K", "G", "R0", "u0", "thr", "step_peak",
     "y_trim", "ueff_trim", "d_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
+    "cp",
 )
 (F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_COUNT, F_FIRED, F_NORMS,
  F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
  F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
  F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_STEP_PEAK,
  F_Y_TRIM, F_UEFF_TRIM, F_D_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL,
- F_CUSUM_H) = range(len(FIELDS))
+ F_CUSUM_H, F_CP) = range(len(FIELDS))
 #: The schedulable block: these fields, contiguous in a run's float array.
 SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "step_peak")
 #: The air-data sensors, in the order of the ``inp`` field and of the air-data fields.
@@ -285,6 +286,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "air_thr": (np.zeros(3) if spec.air_monitor_threshold is None
                     else np.asarray(spec.air_monitor_threshold, dtype=float)),
         "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
+        # C^+ (n x p): the observers' first state is (R0 - C^+) y0, x_hat = the trim
+        "cp": np.linalg.pinv(np.asarray(design.model.C, dtype=float)) if R0 is not None else 0,
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]
@@ -516,14 +519,20 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
     r_uk = _rc(ip, R_U_KNOWN)
     for i in range(m):
         rec[rk, r_uk + i] = b[uk + i]
-    # ---- both banks: residual norms, observer update. At the first sample and after a
-    # reconfiguration the observers restart from the state that matches the measurements now
-    # in use (z = R0 y, so the residual starts at zero) and the filter from the residual.
-    fresh = k == 0 or b[sv + SV_PENDING] != 0.0
+    # ---- both banks: residual norms, observer update. At the first sample the observers
+    # start at the trim the run starts at (x_hat = 0: z = -H S y0) and the filter at 0, its
+    # fault-free mean, so the residual is the steady fault-free one from the first sample
+    # (starting from the first measurement, x_hat = y0, put that sample's sensor noise into the
+    # estimate: a start-up transient up to 0.76 x threshold at 35,000 ft, issue 13). After a
+    # reconfiguration they restart from the state that matches the measurements now in use
+    # (z = R0 y: the residual starts at zero) and the filter from the residual.
+    first = k == 0
+    fresh = first or b[sv + SV_PENDING] != 0.0
     norms = ip[o + F_NORMS]
     bank_step(b, y_u, uk, ip[o + F_Z], ip[o + F_W], ip[o + F_R0], ip[o + F_FZ],
               ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m + nd,
-              fresh and ip[I_RESTART] != 0, fresh, ip[I_FILTER] != 0, b[scal + S_F_ALPHA])
+              fresh and ip[I_RESTART] != 0, fresh and not first, ip[I_FILTER] != 0,
+              b[scal + S_F_ALPHA], ip[o + F_CP], first)
     b[sv + SV_PENDING] = 0.0
     # ---- evaluation: adaptive thresholds and CUSUM (options), thresholds, persistence, peaks
     thr_eff, cg, cusum = ip[o + F_THR_EFF], ip[o + F_CG], ip[I_CUSUM] != 0
