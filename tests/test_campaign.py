@@ -235,28 +235,36 @@ SLOW = TINY.replace("runs_per_point = 3", "runs_per_point = 8").replace(
                                                 '"simulation.iterations" = 1000')
 
 
-def test_resume_after_sigkill_loses_and_duplicates_nothing(tmp_path):
-    camp = write(tmp_path, SLOW)
-    plan = plan_campaign(load_campaign(camp))
-    out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o", str(out),
-           "--workers", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            cwd=tmp_path)
+def _kill_after_rows(camp: Path, out: Path, workers: int, rows: int, timeout_s: float,
+                     watch=None):
+    """Start ``ftfc campaign`` in a process, SIGKILL it once ``rows`` rows are on disk; returns
+    what ``watch(pid)`` (called just before the kill) returned."""
+    proc = subprocess.Popen([sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o",
+                             str(out), "--workers", str(workers), "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=camp.parent)
     log = out / "runs.jsonl"
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + timeout_s
     try:
         while time.monotonic() < deadline:
-            if log.exists() and log.read_bytes().count(b"\n") >= 20:
+            if log.exists() and log.read_bytes().count(b"\n") >= rows:
                 break
             if proc.poll() is not None:
                 pytest.fail("the campaign finished before it could be killed; make it longer")
             time.sleep(0.02)
         else:
-            pytest.fail("no rows on disk after 60 s")
+            pytest.fail(f"no rows on disk after {timeout_s:g} s")
+        return watch(proc.pid) if watch else None
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
+
+
+def test_resume_after_sigkill_loses_and_duplicates_nothing(tmp_path):
+    camp = write(tmp_path, SLOW)
+    plan = plan_campaign(load_campaign(camp))
+    out = tmp_path / "killed"
+    _kill_after_rows(camp, out, 1, 20, 60)
+    log = out / "runs.jsonl"
     # a kill can cut the line being written: simulate the worst case on top of the real kill
     with open(log, "ab") as fh:
         fh.write(b'{"run_id": "r0001')
@@ -297,25 +305,7 @@ def test_workers_of_a_killed_campaign_end_with_it(tmp_path):
     # SIGKILL of the campaign process leaves no worker behind: before the fix its two workers
     # stayed alive, idle, for as long as anyone looked (30 min measured on a JSBSim campaign).
     camp = write(tmp_path, SLOW)
-    out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o",
-                             str(out), "--workers", "2", "--no-progress"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
-    log = out / "runs.jsonl"
-    deadline = time.monotonic() + 90
-    try:
-        while time.monotonic() < deadline:
-            if log.exists() and log.read_bytes().count(b"\n") >= 4:
-                break
-            if proc.poll() is not None:
-                pytest.fail("the campaign finished before it could be killed; make it longer")
-            time.sleep(0.02)
-        else:
-            pytest.fail("no rows on disk after 90 s")
-        children = _children(proc.pid)
-    finally:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
+    children = _kill_after_rows(camp, tmp_path / "killed", 2, 4, 90, watch=_children)
     assert len(children) >= 2  # the two workers (and the resource tracker)
     deadline = time.monotonic() + 15
     while time.monotonic() < deadline and any(_alive(c) for c in children):
