@@ -215,6 +215,11 @@ def short(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+#: Types a value must simply be an instance of, and the refusal's words.
+_PLAIN_TYPES = {bool: "must be true or false", str: "must be a string", list: "must be a list",
+                dict: "must be a table"}
+
+
 def typed(origin: str, key: str, value: Any, typ: Any) -> Any:
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -228,21 +233,9 @@ def typed(origin: str, key: str, value: Any, typ: Any) -> Any:
                 return int(value)
             raise bad_value(origin, key, "must be a whole number", value)
         return int(value)
-    if typ is bool:
-        if not isinstance(value, bool):
-            raise bad_value(origin, key, "must be true or false", value)
-        return value
-    if typ is str:
-        if not isinstance(value, str):
-            raise bad_value(origin, key, "must be a string", value)
-        return value
-    if typ is list:
-        if not isinstance(value, list):
-            raise bad_value(origin, key, "must be a list", value)
-        return value
-    if typ is dict:
-        if not isinstance(value, dict):
-            raise bad_value(origin, key, "must be a table", value)
+    if typ in _PLAIN_TYPES:
+        if not isinstance(value, typ):
+            raise bad_value(origin, key, _PLAIN_TYPES[typ], value)
         return value
     if typ == "names":
         items = [value] if isinstance(value, str) else value
