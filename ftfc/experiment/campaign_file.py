@@ -230,9 +230,8 @@ def with_overrides(spec: CampaignSpec, overrides: Mapping[str, Any]) -> Campaign
     digest: a campaign resumed without them is a changed campaign.
     """
     origin = spec.origin
-    varied = {k for k, _ in spec.sweep} | {d.key for d in spec.monte_carlo}
-    varied |= {(sub if k in (GROUP, DESIGNS) else f"{k}.{sub}") for k, vals in spec.sweep
-               for v in vals if isinstance(v, dict) for sub in v}
+    varied = ({k for k, _ in spec.sweep} | _grouped_keys(spec.sweep)
+              | {d.key for d in spec.monte_carlo})
     for key in overrides:
         _no_fault_key(key, origin, "--set")
         check_scenario_key(key, origin, "--set")
@@ -242,6 +241,13 @@ def with_overrides(spec: CampaignSpec, overrides: Mapping[str, Any]) -> Campaign
     merged = {**dict(spec.overrides), **dict(overrides)}
     digest = hashlib.sha256(f"{spec.text_digest} --set {canonical(merged)}".encode())
     return dataclasses.replace(spec, overrides=merged, text_digest=digest.hexdigest()[:16])
+
+
+def _grouped_keys(sweep) -> set[str]:
+    """The dotted keys a sweep sets through tables: a group's or a design's own keys, and
+    ``axis.sub`` for a swept table of sub-keys."""
+    return {(sub if k in (GROUP, DESIGNS) else f"{k}.{sub}") for k, vals in sweep for v in vals
+            if isinstance(v, dict) for sub in v}
 
 
 def _fail(origin: str, where: str, what: str) -> ScenarioError:
@@ -385,8 +391,7 @@ def parse_campaign(data: Mapping[str, Any], origin: str = "<campaign>",
             raise _fail(origin, f"sweep.{key}", "is also in [set]; give it in one place")
         sweep.append((key, tuple(values)))
     swept = {k for k, _ in sweep} | set(set_)
-    grouped = {(sub if k in (GROUP, DESIGNS) else f"{k}.{sub}") for k, vals in sweep for v in vals
-               if isinstance(v, dict) for sub in v}
+    grouped = _grouped_keys(sweep)
     both = sorted(grouped & set(set_))
     if both:
         raise _fail(origin, "[sweep]", f"{both[0]!r} is swept and also in [set]; give it in one "
