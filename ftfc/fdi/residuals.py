@@ -20,7 +20,8 @@ from ftfc.core.jit import jit
 from ftfc.fdi.banks import StackedObservers
 
 __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size", "restart_matrix",
-           "bank_step"]
+           "output_inverse", "bank_step"]
+
 
 #: Columns of the block table: state offset, states, residual offset, residuals, W offset.
 BLOCK_COLUMNS = ("z_offset", "n_states", "r_offset", "n_residuals", "w_offset")
@@ -60,6 +61,15 @@ def work_size(blocks: np.ndarray) -> int:
     return int(max(-(-(b[1] + b[3]) // TILE) * TILE for b in blocks))
 
 
+def output_inverse(C: np.ndarray) -> np.ndarray | None:
+    """``C^+`` (n x p), the state that matches the outputs (``x = C^+ y``), or None when C has
+    not full column rank (no such state)."""
+    C = np.asarray(C, dtype=float)
+    if np.linalg.matrix_rank(C) < C.shape[1]:
+        return None
+    return np.linalg.pinv(C)
+
+
 def restart_matrix(C: np.ndarray, observers) -> np.ndarray | None:
     """``R0`` (nz, p) with ``z = R0 y`` the observers' state that matches the measurements.
 
@@ -68,9 +78,9 @@ def restart_matrix(C: np.ndarray, observers) -> np.ndarray | None:
     reconfiguration and at the first sample. None when C has not full column rank (the
     observers then restart from their own state).
     """
-    if np.linalg.matrix_rank(C) < C.shape[1]:
+    Cp = output_inverse(C)
+    if Cp is None:
         return None
-    Cp = np.linalg.pinv(C)
     eye = np.eye(C.shape[0])
     return np.vstack([Cp - o.observer.H @ eye[list(o.outputs), :] for o in observers])
 

@@ -44,7 +44,7 @@ import numpy as np
 from ftfc.core.jit import jit
 from ftfc.fdi.evaluation import accumulate, evaluate
 from ftfc.fdi.isolation import RULE_CODES
-from ftfc.fdi.residuals import bank_step, pack_blocks, restart_matrix, work_size
+from ftfc.fdi.residuals import bank_step, output_inverse, pack_blocks, restart_matrix, work_size
 from ftfc.ftc.accommodation import (SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING, SV_QUIET_UNTIL,
                                     initial_state, supervise, supervisor_rest)
 from ftfc.ftc.closed_loop import ClosedLoopDesign
@@ -287,7 +287,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
                     else np.asarray(spec.air_monitor_threshold, dtype=float)),
         "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
         # C^+ (n x p): the observers' first state is (R0 - C^+) y0, x_hat = the trim
-        "cp": np.linalg.pinv(np.asarray(design.model.C, dtype=float)) if R0 is not None else 0,
+        "cp": output_inverse(design.model.C) if R0 is not None else 0,
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]
