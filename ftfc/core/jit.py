@@ -41,6 +41,7 @@ JIT_SOURCES = (
     "loop/step.py",
     "loop/batch.py",
     "loop/jsbsim.py",
+    "plant/jsbsim/hold.py",
 )
 
 #: How many compiled-code folders of older source versions are kept.

@@ -26,10 +26,14 @@ from ftfc.ftc.accommodation import SV_N_RECONF
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
                                collect, draw_noise, sensor_index, series_from_record)
+from ftfc.core.jit import jit
 from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
-                            CODE_STEP_FAILED, I_CR, NO_AXES, NO_GRID, RunLimits, ScheduleData,
-                            StepSpec, advance_packed, decide_packed, field, pack, packed_run,
-                            set_run)
+                            CODE_STEP_FAILED, F_INP, I_CR, I_N, I_P, NO_AXES, NO_GRID, O_F,
+                            RunLimits,
+                            ScheduleData, StepSpec, advance_packed, decide_packed, field, pack,
+                            packed_run, set_run)
+from ftfc.plant.jsbsim import adapter as jsb
+from ftfc.plant.jsbsim.hold import N_CONST, N_IN, X_DE, X_SB, X_SB_SET, X_THR, hold_update
 
 __all__ = ["JsbsimRun", "fly_jsbsim", "LATERAL_STATES", "LATERAL_INPUTS"]
 
@@ -102,58 +106,68 @@ def _inject(plant, fault: FaultSpec) -> None:
         plant.inject_actuator_fault(fault.component, fault.segment, fault.kind)
 
 
-def _reader(getters, out: np.ndarray, start: int):
-    """One function reading every getter into ``out[start:]``: the bound reads as the
-    arguments of one ``struct.pack_into`` (measured for the 13 reads of the B747 loop: the
-    assignment of a tuple to a numpy slice costs 0.42 us, the packing 0.20 us)."""
-    import struct
-
-    names = [f"g{i}" for i in range(len(getters))]
-    scope = dict(zip(names, getters))
-    scope.update(pack=struct.Struct(f"{len(getters)}d").pack_into,
-                 mv=memoryview(out).cast("B"), off=start * out.itemsize)
-    src = (f"def reads(pack=pack, mv=mv, off=off, {', '.join(n + '=' + n for n in names)}):\n"
-           f"    pack(mv, off, {', '.join(n + '()' for n in names)})\n")
-    exec(src, scope)  # noqa: S102 - built from our own names only
-    return scope["reads"]
+@jit
+def advance_held(k, big, ipx):
+    """:func:`ftfc.loop.step.advance_packed` and then, when the run goes on to a plant step,
+    the longitudinal hold's update (:func:`ftfc.plant.jsbsim.hold.hold_update`) on its array at
+    the start of ``big``: one compiled call for both (the hold's inputs are read with the
+    loop's, which hold the altitude and KCAS it needs)."""
+    code = advance_packed(k, big, ipx)
+    if (code == CODE_OK or code == CODE_DECIDE) and k < ipx[I_N]:
+        o_alt = ipx[ipx.size - 10] + ipx[O_F + F_INP] + 1 + ipx[I_P]  # the run's altitude read
+        hold_update(big, 0, o_alt, o_alt + 1)
+    return code
 
 
 def _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud, cmd, injections,
-         step, div, inp, reads, advance=advance_packed, decide=decide_packed):
-    """The per-sample loop of :func:`fly_jsbsim`, every name a local. Returns the last code and
-    the sample it stopped at."""
+         run, div, reads, hold_cmd, advance, decide=decide_packed, DECIDE=CODE_DECIDE,
+         OK=CODE_OK, N_RECONF=SV_N_RECONF):
+    """The per-sample loop of :func:`fly_jsbsim`, every name a local. ``run``: one JSBSim step
+    (with the hold when ``hold_cmd`` is None, else bare and ``hold_cmd`` = (commands,
+    elevator, throttle and speedbrake writers, their indices) the hold's update of
+    ``advance`` to write). Returns the last code and the sample it stopped at."""
     k = 0
+    if hold_cmd is not None:
+        hv, set_de, set_thr, set_sb, i_de, i_thr, i_sb, i_sb_set = hold_cmd
     while True:
         code = advance(k, big, ipx)
-        if code == CODE_DECIDE:
-            n_reconf = sv[SV_N_RECONF]
+        if code == DECIDE:
+            n_reconf = sv[N_RECONF]
             decide(k, big, ipx)
-            if sv[SV_N_RECONF] != n_reconf:  # the new allocation drives the actuators from now
+            if sv[N_RECONF] != n_reconf:  # the new allocation drives the actuators from now
                 for i, c in enumerate(channels):
                     plant.set_allocation(c, gains[layout.channel_of == i])
-        elif code != CODE_OK or k >= N:
+        elif code != OK or k >= N:
             return code, k
         set_ail(cmd[0])
         set_rud(cmd[1])
         if k in injections:
             for f in injections[k]:
                 _inject(plant, f)
+        if hold_cmd is not None:
+            set_de(hv[i_de])
+            thr = hv[i_thr]
+            for w in set_thr:
+                w(thr)
+            if hv[i_sb_set]:
+                set_sb(hv[i_sb])
         if div == 1:
-            inp[0] = 1.0 if step() else 0.0
+            ok = run()
         else:
             ok = True
             for _ in range(div):
-                if not step():
+                if not run():
                     ok = False
                     break
-            inp[0] = 1.0 if ok else 0.0
-        reads()
+        reads(1.0 if ok else 0.0)
         k += 1
 
 
 def _reason(code: int, t: float, phi: float, loss: float, run: JsbsimRun, plant) -> str:
     if code == CODE_STEP_FAILED:
-        return plant.failure_reason or "JSBSim step failed"
+        if not plant.failure_reason:
+            plant.note_step_failure()
+        return plant.failure_reason
     if code == CODE_BANK:
         return (f"bank angle {math.degrees(phi):.1f} deg beyond the limit "
                 f"{math.degrees(run.max_bank_rad):.0f} deg at t = {t:.2f} s")
@@ -221,19 +235,26 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
         inputs[:, c + q:c + q + m] = run.excitation
     if s_fault is not None and fault.kind == "noise":
         inputs[:, -1] = draw_noise([run.seed + FAULT_NOISE_SEED_OFFSET], N, 1)[:, 0, 0]
-    record = np.zeros((N + 1, int(ip[I_CR])))
+    n_cols = int(ip[I_CR])
     injections: dict[int, list[FaultSpec]] = {}
     for f in ((fault,) if fault is not None and fault.target == "actuator" else ()) + tuple(
             run.engine_faults):
         injections.setdefault(int(round(f.onset_s / dt)), []).append(f)
     grid, axes = (NO_GRID, NO_AXES) if sch is None else (sch.grid, sch.axes)
+    # The longitudinal hold is updated inside the compiled call of each sample when every
+    # sample is one JSBSim step (its array first in the run's, its inputs read with the loop's);
+    # else the plant's step runs it before every JSBSim step. The same compiled update either way.
+    hold = plant.hold
+    inside = hold is not None and int(run.rate_divisor) == 1
+    prefix = hold.array if inside else NO_AXES
+    nh = prefix.size
     # the run's arrays as one (three arguments per compiled call), views into it
-    big, ipx = packed_run(buf, ip, inputs, record, grid, axes)
+    big, ipx = packed_run(buf, ip, inputs, n_cols, grid, axes, prefix)
     L = buf.size
-    b = big[:L]
-    inputs = big[L:L + inputs.size].reshape(inputs.shape)
-    record = big[L + inputs.size:L + inputs.size + record.size].reshape(record.shape)
-    inp, cmd = field(b, ip, "inp"), field(b, ip, "cmd")
+    b = big[nh:nh + L]
+    o_rec = nh + L + inputs.size
+    record = big[o_rec:o_rec + (N + 1) * n_cols].reshape((N + 1, n_cols))
+    inp, cmd = field(b, ip, "inp"), memoryview(field(b, ip, "cmd"))
     sv, gains = field(b, ip, "sv"), field(b, ip, "gains")
     buf = b
     channels = layout.channels
@@ -243,13 +264,25 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     n_read = len(getters)
     if n_read != p + 3 + m + S + model.n_measured:
         raise ValueError("the plant's reads do not match the exchange field")
-    if not inp.flags.c_contiguous:
-        raise ValueError("the exchange field must be contiguous")
-    reads = _reader(getters, inp, 1)
+    if int(ip[O_F + F_INP]) != 0 or not inp.flags.c_contiguous:
+        raise ValueError("the exchange field must come first in the run's array, contiguous")
     set_ail, set_rud = plant.command_setters()
-    # the step's own checks (non-finite outputs, bank, altitude loss) replace the plant's
-    step = plant.stepper(checked=False)
-    reads()
+    if inside:
+        # one read: the hold's inputs but altitude and KCAS (which the loop's reads hold; the
+        # end of its array), the step-ok flag, the loop's
+        reads = jsb.input_reader(hold.getters()[2:] + getters, big, nh - N_IN + 2,
+                                 flag_at=N_IN - 2)
+        set_de, set_thr, set_sb = hold.writers()
+        x = N_CONST
+        hold_cmd = (memoryview(big), set_de, set_thr, set_sb, x + X_DE, x + X_THR, x + X_SB,
+                    x + X_SB_SET)
+        step, advance = plant.stepper(checked=False, hold=False), advance_held
+    else:
+        reads = jsb.input_reader(getters, big, nh, flag_at=0)
+        hold_cmd, advance = None, advance_packed
+        # the step's own checks (non-finite outputs, bank, altitude loss) replace the plant's
+        step = plant.stepper(checked=False)
+    reads(1.0)
     # The loop makes no reference cycles: the cyclic garbage collector, which its allocations
     # would otherwise wake every few hundred samples, is paused for the flight (measured: 8 %
     # of the loop's time went to gc_collect_main).
@@ -257,10 +290,12 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     gc.disable()
     try:
         code, last = _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud,
-                          cmd, injections, step, int(run.rate_divisor), inp, reads)
+                          cmd, injections, step, int(run.rate_divisor), reads, hold_cmd, advance)
     finally:
         if gc_was_on:
             gc.enable()
+        if inside:
+            hold.array[:] = big[:nh]  # the hold's state after the flight, for hold.state()
     k = last
     reason = None
     if code != CODE_OK:

@@ -648,39 +648,50 @@ def advance(k, b, ip, inputs, record, grid, axes):
                 ip[I_S], q)
 
 
-def packed_run(buf: np.ndarray, ip: np.ndarray, inputs: np.ndarray, record: np.ndarray,
-               grid: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One run's float array, inputs, record and schedule as ONE array, and ``ip`` with their
-    offsets appended, for :func:`advance_packed`: the call from Python then costs three
-    arguments instead of seven (measured 0.23 against 0.43 us a call)."""
-    parts = [buf, inputs.ravel(), record.ravel(), grid.ravel(), axes.ravel()]
-    off = np.cumsum([0] + [a.size for a in parts])
-    tail = np.array([*off, inputs.shape[1], record.shape[1], grid.shape[0], grid.shape[1]],
+def packed_run(buf: np.ndarray, ip: np.ndarray, inputs: np.ndarray, record_columns: int,
+               grid: np.ndarray, axes: np.ndarray,
+               prefix: np.ndarray = NO_AXES) -> tuple[np.ndarray, np.ndarray]:
+    """One run's float array, inputs, record (``n_steps + 1`` rows of ``record_columns``, zero)
+    and schedule as ONE array, and ``ip`` with their offsets appended, for
+    :func:`advance_packed`: the call from Python then costs three arguments instead of seven
+    (measured 0.23 against 0.43 us a call). ``prefix``: a driver's own array, placed first (the
+    JSBSim plant's longitudinal hold: it ends right before the run's exchange field, so one
+    read fills both). The record is left as the zero pages of the allocation (no copy)."""
+    n = inputs.shape[0]
+    parts = [prefix, buf, inputs.ravel(), (n + 1) * int(record_columns), grid.ravel(),
+             axes.ravel()]
+    sizes = [a if isinstance(a, int) else a.size for a in parts]
+    off = np.cumsum([0] + sizes)
+    big = np.zeros(int(off[-1]))
+    for a, lo, hi in zip(parts, off[:-1], off[1:]):
+        if not isinstance(a, int):
+            big[lo:hi] = a
+    tail = np.array([*off, inputs.shape[1], record_columns, grid.shape[0], grid.shape[1]],
                     dtype=np.int64)
-    return np.concatenate(parts), np.concatenate([ip, tail]).astype(np.int64)
+    return big, np.concatenate([ip, tail]).astype(np.int64)
 
 
 @jit
 def advance_packed(k, big, ipx):
     """:func:`advance` on a :func:`packed_run` array; returns a ``CODE_*``."""
-    t = ipx.size - 10
-    o = ipx[t:t + 6]
-    ci, cr, gr, gc = ipx[t + 6], ipx[t + 7], ipx[t + 8], ipx[t + 9]
-    N = (o[2] - o[1]) // ci
-    return advance(k, big[o[0]:o[1]], ipx, big[o[1]:o[2]].reshape((N, ci)),
-                   big[o[2]:o[3]].reshape((N + 1, cr)), big[o[3]:o[4]].reshape((gr, gc)),
-                   big[o[4]:o[5]])
+    t = ipx.size - 11
+    o = ipx[t:t + 7]
+    ci, cr, gr, gc = ipx[t + 7], ipx[t + 8], ipx[t + 9], ipx[t + 10]
+    N = (o[3] - o[2]) // ci
+    return advance(k, big[o[1]:o[2]], ipx, big[o[2]:o[3]].reshape((N, ci)),
+                   big[o[3]:o[4]].reshape((N + 1, cr)), big[o[4]:o[5]].reshape((gr, gc)),
+                   big[o[5]:o[6]])
 
 
 @jit
 def decide_packed(k, big, ipx):
     """:func:`decide_sample` on a :func:`packed_run` array."""
-    t = ipx.size - 10
-    o = ipx[t:t + 6]
-    ci, cr = ipx[t + 6], ipx[t + 7]
-    N = (o[2] - o[1]) // ci
-    decide_sample(k, big[o[0]:o[1]], ipx, big[o[1]:o[2]].reshape((N, ci)),
-                  big[o[2]:o[3]].reshape((N + 1, cr)))
+    t = ipx.size - 11
+    o = ipx[t:t + 7]
+    ci, cr = ipx[t + 7], ipx[t + 8]
+    N = (o[3] - o[2]) // ci
+    decide_sample(k, big[o[1]:o[2]], ipx, big[o[2]:o[3]].reshape((N, ci)),
+                  big[o[3]:o[4]].reshape((N + 1, cr)))
 
 
 @jit

@@ -392,6 +392,28 @@ def setter(fdm: jsbsim.FGFDMExec, prop: Prop | str) -> Callable[[float], None]:
     return _node(fdm, prop).set_double_value
 
 
+def input_reader(getters, out: np.ndarray, start: int, flag_at: int = -1):
+    """One function reading every getter into ``out[start:]``: the bound reads as the
+    arguments of one ``struct.pack_into`` (measured for the 13 reads of the B747 loop: the
+    assignment of a tuple to a numpy slice costs 0.42 us, the packing 0.20 us). With
+    ``flag_at >= 0`` the function takes one float argument, packed at that position among the
+    reads (the closed loop's step-ok flag, between the hold's reads and its own)."""
+    import struct
+
+    names = [f"g{i}" for i in range(len(getters))]
+    scope: dict[str, Any] = dict(zip(names, getters))
+    scope.update(pack=struct.Struct(f"{len(getters) + (flag_at >= 0)}d").pack_into,
+                 mv=memoryview(out).cast("B"), off=start * out.itemsize)
+    values = [n + "()" for n in names]
+    if flag_at >= 0:
+        values.insert(flag_at, "flag")
+    src = (f"def reads({'flag, ' if flag_at >= 0 else ''}pack=pack, mv=mv, off=off, "
+           f"{', '.join(n + '=' + n for n in names)}):\n"
+           f"    pack(mv, off, {', '.join(values)})\n")
+    exec(src, scope)  # noqa: S102 - built from our own names only
+    return scope["reads"]
+
+
 def has_property(fdm: jsbsim.FGFDMExec, prop: Prop | str) -> bool:
     """Whether the property exists."""
     return fdm.get_property_manager().get_node(str(prop)) is not None

@@ -5,7 +5,10 @@ of altitude, vertical-speed and airspeed references (:mod:`ftfc.core.manoeuvres`
 per JSBSim step, called by :meth:`ftfc.plant.jsbsim.plant.JsbsimPlant.step` before every
 ``run()``. It is the cheapest part of the loop it can be (a closure over bound property nodes
 and local constants; :meth:`LongitudinalHold.state` reads its state when asked), because it
-runs at 120 Hz for every minute of every JSBSim run.
+runs at 120 Hz for every minute of every JSBSim run: its arithmetic is one compiled function
+(:func:`hold_update`) on a flat array of constants, state, references and inputs
+(:data:`HOLD_LAYOUT`), which the closed loop's JSBSim driver also calls inside its compiled
+per-sample call (:mod:`ftfc.loop.jsbsim`), so the hold costs no Python arithmetic there.
 """
 
 from __future__ import annotations
@@ -17,11 +20,37 @@ from typing import Any
 import numpy as np
 
 from ftfc.core.errors import SimulationError
+from ftfc.core.jit import jit
 from ftfc.core.manoeuvres import LongitudinalProfile, plan_profile
 from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.trim import TrimPoint
 
-__all__ = ["HoldGains", "LongitudinalHold"]
+__all__ = ["HoldGains", "LongitudinalHold", "hold_update", "HOLD_LAYOUT",
+           "HOLD_IN", "N_CONST", "N_STATE", "N_IN", "X_DE", "X_THR", "X_SB", "X_SB_SET"]
+
+#: The hold's float array: ``N_CONST`` constants (``C_*``), ``N_STATE`` state values (``X_*``,
+#: the commands of the last update among them), the references ``(n, 4)`` (altitude [ft],
+#: vertical speed [ft/s], KCAS [kt], KCAS rate [kt/s], one row a JSBSim step), then ``N_IN``
+#: inputs (``IN_*``, :data:`HOLD_IN`), read before every update (a caller whose own reads hold
+#: the altitude and the calibrated airspeed gives their offsets to :func:`hold_update` and
+#: fills the last ``N_IN - 2``).
+HOLD_LAYOUT = ("const", "state", "references", "inputs")
+(C_A_F, C_A_V, C_K_THETA, C_K_THI, C_K_Q, C_K_H, C_K_HI, C_K_HDOT, C_LIM, C_K_V, C_K_VI,
+ C_K_VDOT, C_K_GAMMA, C_QBAR0, C_SCH_MAX, C_DE_LO, C_DE_HI, C_U_REF, C_INV_U_SB, C_GAMMA_0,
+ C_DT, C_N) = range(22)
+N_CONST = 22
+(X_I, X_H_R, X_HD_R, X_V_R, X_VD_R, X_ALPHA_F, X_VC_F, X_INT_H, X_INT_V, X_INT_TH, X_DE, X_THR,
+ X_SB, X_SB_SET) = range(14)
+N_STATE = 14
+#: The hold's inputs, in the order of its input block (JSBSim properties of the adapter).
+HOLD_IN = ("altitude", "vc", "alpha", "vt", "hdot", "theta", "qbar", "q", "udot")
+(IN_H, IN_VC, IN_ALPHA, IN_VT, IN_HDOT, IN_THETA, IN_QBAR, IN_Q, IN_UDOT) = range(9)
+N_IN = 9
+#: :meth:`LongitudinalHold.state` keys and their state index.
+_STATE_KEYS = (("altitude_ref_ft", X_H_R), ("hdot_ref_fps", X_HD_R), ("kcas_ref_kt", X_V_R),
+               ("kcas_rate_ref_kt_s", X_VD_R), ("int_h_ft_s", X_INT_H), ("int_v_kt_s", X_INT_V),
+               ("int_theta_rad_s", X_INT_TH), ("alpha_filtered_rad", X_ALPHA_F),
+               ("elevator_rad", X_DE), ("throttle", X_THR), ("speedbrake", X_SB))
 
 
 @dataclass(frozen=True)
@@ -116,16 +145,14 @@ class LongitudinalHold:
                 f"the profile starts at {self.profile.altitude_ft:g} ft / {self.profile.kcas:g} KCAS, "
                 f"the trim at {c}; plan it from the trim condition")
         ref = self.profile.sample(dt)
-        # one list of plain tuples: one index and an unpack per step, cheaper than four arrays
-        self._ref = list(zip(*(ref[k].tolist() for k in ("altitude_ft", "hdot_fps", "kcas",
-                                                        "kcas_rate_kt_s"))))
+        self._ref = np.column_stack([np.asarray(ref[k], dtype=float) for k in (
+            "altitude_ft", "hdot_fps", "kcas", "kcas_rate_kt_s")])
         self.theta_ref = trim_point.theta_rad
         self.alpha_trim = trim_point.alpha_rad
         self.thr_ref = trim_point.throttle
-        g = lambda p: jsb.getter(fdm, p)  # noqa: E731
-        self._h, self._hdot, self._vc = g(jsb.ALTITUDE), g(jsb.HDOT), g(jsb.VC)
-        self._theta, self._q, self._vt, self._alpha = g(jsb.THETA), g(jsb.Q), g(jsb.VT), g(jsb.ALPHA)
-        self._qbar, self._udot = g(jsb.QBAR), g(jsb.UDOT)
+        props = dict(alpha=jsb.ALPHA, altitude=jsb.ALTITUDE, vt=jsb.VT, hdot=jsb.HDOT,
+                     theta=jsb.THETA, qbar=jsb.QBAR, q=jsb.Q, vc=jsb.VC, udot=jsb.UDOT)
+        self._get = {name: jsb.getter(fdm, props[name]) for name in HOLD_IN}
         self._de = jsb.setter(fdm, jsb.FTFC_ELEVATOR_CMD)
         self._sb = jsb.setter(fdm, jsb.SPEEDBRAKE_CMD_NORM)
         thr = [jsb.THROTTLE_CMD.format(k=k) for k in range(jsb.N_ENGINES_MAX)]
@@ -144,6 +171,7 @@ class LongitudinalHold:
         self._set_thr = list(self._thr_all)  # the step closure iterates this very list
         self._de(0.0)
         self._sb(0.0)
+        self.array = self._pack()
         self.step, self._state = self._stepper()
 
     def state(self) -> dict[str, float]:
@@ -174,89 +202,130 @@ class LongitudinalHold:
             self.released.add(int(k))
             self._set_thr.remove(self._thr_all[k])  # in place: the closure sees it
 
-    def _stepper(self):
-        """:meth:`step` (and a reader of its state) as closures over local constants and
-        nonlocal state: it runs at every JSBSim step, and attribute look-ups were a third of its
-        cost."""
+    # -- the compiled update and its array -------------------------------------------------
+    def _pack(self) -> np.ndarray:
+        """The hold's float array (:data:`HOLD_LAYOUT`): constants, state at the profile's
+        start, the references (n, 4) and the input block."""
         k, dt = self.gains, self.dt
-        k_theta, k_thi, k_q = k.k_theta, k.k_theta_i, k.k_q
-        k_h, k_hi, k_hdot, lim = k.k_h, k.k_hi, k.k_hdot, k.theta_cmd_limit
-        k_v, k_vi, k_vdot, k_gamma = k.k_v, k.k_vi, k.k_vdot, k.k_gamma
-        qbar_0, sch_max = k.qbar_ref_psf, k.schedule_max
-        a_f = 1.0 - math.exp(-dt / k.alpha_tau_s)
-        a_v = 1.0 - math.exp(-dt / k.kcas_tau_s)
-        de_lo, de_hi = self.elevator_range_rad
-        # The autothrottle commands u = throttle^2: the steady thrust of JSBSim's turbine is
-        # idle + (max - idle) * throttle^2 (FGTurbine::Run via N2), so the loop is linear in
-        # thrust and keeps its gain near idle, where throttle-linear gains fade.
-        u_ref, sqrt = self.thr_ref ** 2, math.sqrt
-        inv_u_sb = 1.0 / k.u_speedbrake if k.u_speedbrake > 0 else 0.0
-        get_h, get_hdot, get_vc, get_vt = self._h, self._hdot, self._vc, self._vt
-        get_theta, get_q, get_alpha, get_qbar = self._theta, self._q, self._alpha, self._qbar
-        get_udot = self._udot
-        set_de, set_thr, set_sb = self._de, self._set_thr, self._sb
-        R = self._ref
-        n = len(R)
-        gamma_0 = self.theta_ref - self.alpha_trim  # theta - alpha of the (wings-level) trim
-        i = 0
-        h_r, hd_r, v_r, vd_r = R[0]
-        int_h = int_v = int_th = de = sb = 0.0
-        alpha_f, thr, vc_f = self.alpha_trim, self.thr_ref, self.profile.kcas
+        n = len(self._ref)
+        a = np.zeros(N_CONST + N_STATE + 4 * n + N_IN)
+        a[:N_CONST] = (1.0 - math.exp(-dt / k.alpha_tau_s), 1.0 - math.exp(-dt / k.kcas_tau_s),
+                       k.k_theta, k.k_theta_i, k.k_q, k.k_h, k.k_hi, k.k_hdot, k.theta_cmd_limit,
+                       k.k_v, k.k_vi, k.k_vdot, k.k_gamma, k.qbar_ref_psf, k.schedule_max,
+                       *self.elevator_range_rad, self.thr_ref ** 2,
+                       1.0 / k.u_speedbrake if k.u_speedbrake > 0 else 0.0,
+                       self.theta_ref - self.alpha_trim,  # theta - alpha of the (wings-level) trim
+                       dt, n)
+        s = N_CONST
+        a[s + X_H_R:s + X_VD_R + 1] = self._ref[0]
+        a[s + X_ALPHA_F], a[s + X_THR], a[s + X_VC_F] = self.alpha_trim, self.thr_ref, self.profile.kcas
+        a[N_CONST + N_STATE:N_CONST + N_STATE + 4 * n] = np.ravel(self._ref)
+        return a
+
+    def _stepper(self):
+        """:meth:`step` (and a reader of its state) as closures over the hold's array and its
+        bound property nodes: it runs at every JSBSim step, and attribute look-ups were a third
+        of its cost when it was written in Python."""
+        a = self.array
+        reads = jsb.input_reader(self.getters(), a, a.size - N_IN)
+        mv = memoryview(a)
+        set_de, set_thr, set_sb = self.writers()
+        s = N_CONST
+        i_de, i_thr, i_sb, i_sb_set = s + X_DE, s + X_THR, s + X_SB, s + X_SB_SET
+        o_h, o_vc = a.size - N_IN + IN_H, a.size - N_IN + IN_VC
 
         def step() -> None:
             """One update of elevator, throttle and speedbrake from the current state."""
-            nonlocal i, h_r, hd_r, v_r, vd_r, alpha_f, vc_f, int_h, int_v, int_th, de, thr, sb
-            if i < n:
-                h_r, hd_r, v_r, vd_r = R[i]
-                i += 1
-            # pitch: flight-path command from the altitude error, then the attitude loop
-            alpha_f += a_f * (get_alpha() - alpha_f)
-            e_h = h_r - get_h()
-            inv_vt = 1.0 / get_vt()
-            gamma_ff = hd_r * inv_vt
-            raw = gamma_ff + k_h * e_h + k_hi * int_h + k_hdot * (hd_r - get_hdot())
-            dth = lim if raw > lim else -lim if raw < -lim else raw
-            if dth == raw:
-                int_h += e_h * dt
-            e_th = get_theta() - alpha_f - gamma_0 - dth
-            sch = qbar_0 / get_qbar()  # elevator power scales with qbar
-            if sch > sch_max:
-                sch = sch_max
-            de = sch * (k_theta * e_th + k_thi * int_th + k_q * get_q())
-            if de_lo < de < de_hi:
-                int_th += e_th * dt
-            else:  # the elevator is at a stop: anti-windup
-                de = de_hi if de >= de_hi else de_lo
-            set_de(de)
-            # autothrottle, and the speedbrake for what idle cannot do
-            vc = get_vc()
-            vc_f += a_v * (vc - vc_f) + vc * inv_vt * get_udot() * dt
-            e_v = v_r - vc_f
-            u = u_ref + k_v * e_v + k_vi * int_v + k_vdot * vd_r + k_gamma * gamma_ff
-            if u > 0.0:
-                if u < 1.0:
-                    int_v += e_v * dt
-                    thr = sqrt(u)
-                else:
-                    thr = 1.0
-                if sb:
-                    sb = 0.0
-                    set_sb(0.0)
-            else:  # below idle: the rest of the command extends the speedbrake (split range)
-                thr = 0.0
-                sb = -u * inv_u_sb
-                if sb >= 1.0 or not inv_u_sb:  # saturated (or no speedbrake): anti-windup
-                    sb = 1.0 if inv_u_sb else 0.0
-                else:
-                    int_v += e_v * dt
-                set_sb(sb)
-            for s in set_thr:
-                s(thr)
+            reads()
+            hold_update(a, 0, o_h, o_vc)
+            set_de(mv[i_de])
+            thr = mv[i_thr]
+            for w in set_thr:
+                w(thr)
+            if mv[i_sb_set]:
+                set_sb(mv[i_sb])
 
         def state() -> dict[str, float]:
-            return {"altitude_ref_ft": h_r, "hdot_ref_fps": hd_r, "kcas_ref_kt": v_r,
-                    "kcas_rate_ref_kt_s": vd_r, "int_h_ft_s": int_h, "int_v_kt_s": int_v,
-                    "int_theta_rad_s": int_th, "alpha_filtered_rad": alpha_f, "elevator_rad": de,
-                    "throttle": thr, "speedbrake": sb}
+            return {name: mv[s + i] for name, i in _STATE_KEYS}
 
         return step, state
+
+    def getters(self) -> tuple:
+        """Bound readers of the hold's inputs, in the order of its input block (:data:`HOLD_IN`)."""
+        return tuple(self._get[name] for name in HOLD_IN)
+
+    def writers(self) -> tuple:
+        """``(set_elevator, throttle_setters, set_speedbrake)``: the writers of the commands
+        :func:`hold_update` leaves in the array; ``throttle_setters`` is the list of the engines
+        driven, changed in place by :meth:`release_engine`."""
+        return self._de, self._set_thr, self._sb
+
+
+@jit(fastmath=False)
+def hold_update(b, o, o_h, o_vc):
+    """One update of the hold whose array starts at ``b[o]`` (:data:`HOLD_LAYOUT`), from the
+    reads in its input block and the altitude [ft] and KCAS [kt] at ``b[o_h]``, ``b[o_vc]``: the elevator, throttle and speedbrake commands are left in its
+    state (``X_SB_SET``: whether the speedbrake must be written). The arithmetic of
+    :class:`HoldGains` in the order written there; compiled without contraction of
+    multiply-adds, so it gives bit for bit what the same lines give in Python."""
+    s = o + N_CONST
+    n = int(b[o + C_N])
+    i = int(b[s + X_I])
+    if i < n:
+        r = s + N_STATE + 4 * i
+        b[s + X_H_R], b[s + X_HD_R], b[s + X_V_R], b[s + X_VD_R] = b[r], b[r + 1], b[r + 2], b[r + 3]
+        b[s + X_I] = i + 1
+    x = s + N_STATE + 4 * n
+    h_r, hd_r, v_r, vd_r = b[s + X_H_R], b[s + X_HD_R], b[s + X_V_R], b[s + X_VD_R]
+    dt, lim = b[o + C_DT], b[o + C_LIM]
+    int_h, int_v, int_th, sb = b[s + X_INT_H], b[s + X_INT_V], b[s + X_INT_TH], b[s + X_SB]
+    # pitch: flight-path command from the altitude error, then the attitude loop
+    alpha_f = b[s + X_ALPHA_F]
+    alpha_f += b[o + C_A_F] * (b[x + IN_ALPHA] - alpha_f)
+    e_h = h_r - b[o_h]
+    inv_vt = 1.0 / b[x + IN_VT]
+    gamma_ff = hd_r * inv_vt
+    raw = (gamma_ff + b[o + C_K_H] * e_h + b[o + C_K_HI] * int_h
+           + b[o + C_K_HDOT] * (hd_r - b[x + IN_HDOT]))
+    dth = lim if raw > lim else -lim if raw < -lim else raw
+    if dth == raw:
+        int_h += e_h * dt
+    e_th = b[x + IN_THETA] - alpha_f - b[o + C_GAMMA_0] - dth
+    sch = b[o + C_QBAR0] / b[x + IN_QBAR]  # elevator power scales with qbar
+    if sch > b[o + C_SCH_MAX]:
+        sch = b[o + C_SCH_MAX]
+    de = sch * (b[o + C_K_THETA] * e_th + b[o + C_K_THI] * int_th + b[o + C_K_Q] * b[x + IN_Q])
+    de_lo, de_hi = b[o + C_DE_LO], b[o + C_DE_HI]
+    if de_lo < de < de_hi:
+        int_th += e_th * dt
+    else:  # the elevator is at a stop: anti-windup
+        de = de_hi if de >= de_hi else de_lo
+    # autothrottle, and the speedbrake for what idle cannot do
+    vc = b[o_vc]
+    vc_f = b[s + X_VC_F]
+    vc_f += b[o + C_A_V] * (vc - vc_f) + vc * inv_vt * b[x + IN_UDOT] * dt
+    e_v = v_r - vc_f
+    u = (b[o + C_U_REF] + b[o + C_K_V] * e_v + b[o + C_K_VI] * int_v + b[o + C_K_VDOT] * vd_r
+         + b[o + C_K_GAMMA] * gamma_ff)
+    inv_u_sb = b[o + C_INV_U_SB]
+    sb_set = 0.0
+    if u > 0.0:
+        if u < 1.0:
+            int_v += e_v * dt
+            thr = math.sqrt(u)
+        else:
+            thr = 1.0
+        if sb != 0.0:
+            sb = 0.0
+            sb_set = 1.0
+    else:  # below idle: the rest of the command extends the speedbrake (split range)
+        thr = 0.0
+        sb = -u * inv_u_sb
+        if sb >= 1.0 or inv_u_sb == 0.0:  # saturated (or no speedbrake): anti-windup
+            sb = 1.0 if inv_u_sb != 0.0 else 0.0
+        else:
+            int_v += e_v * dt
+        sb_set = 1.0
+    b[s + X_ALPHA_F], b[s + X_VC_F] = alpha_f, vc_f
+    b[s + X_INT_H], b[s + X_INT_V], b[s + X_INT_TH] = int_h, int_v, int_th
+    b[s + X_DE], b[s + X_THR], b[s + X_SB], b[s + X_SB_SET] = de, thr, sb, sb_set

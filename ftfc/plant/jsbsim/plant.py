@@ -366,7 +366,7 @@ class JsbsimPlant:
         """
         return self._step()
 
-    def stepper(self, checked: bool = True):
+    def stepper(self, checked: bool = True, hold: bool = True):
         """:meth:`step` as a plain function (bound to the current FDM; take it again after a
         :meth:`reset`), for loops that call it at every JSBSim step.
 
@@ -374,22 +374,31 @@ class JsbsimPlant:
         state itself every step (the closed loop checks non-finite outputs, bank angle and
         altitude loss in its per-sample step); a failed JSBSim step still returns False and
         sets :attr:`failure_reason`. Saves the three reads and tests of the checked step
-        (0.9 us of a 7.9 us step measured on the B747).
+        (0.9 us of a 7.9 us step measured on the B747). ``hold=False`` (with
+        ``checked=False``): JSBSim's step alone, for a caller that updates the hold itself
+        (:func:`ftfc.plant.jsbsim.hold.hold_update` on :attr:`hold`'s array, and its
+        writers) and calls :meth:`note_step_failure` when the step returns False.
         """
         if checked:
             return self._step
-        hold, run, get_t = self._hold_step, self._run, self._t
-        plant = self
+        if not hold:
+            return self._run
+        hold_step, run = self._hold_step, self._run
+        note = self.note_step_failure
 
         def step() -> bool:
-            if hold is not None:
-                hold()
+            if hold_step is not None:
+                hold_step()
             if run():
                 return True
-            plant.failure_reason = f"JSBSim run() failed at t = {get_t():.3f} s"
+            note()
             return False
 
         return step
+
+    def note_step_failure(self) -> None:
+        """Set :attr:`failure_reason` for a JSBSim step that returned False."""
+        self.failure_reason = f"JSBSim run() failed at t = {self._t():.3f} s"
 
     def _make_step(self):
         hold, run, get_vt, get_phi, get_agl, get_t = (self._hold_step, self._run, self._vt,
