@@ -341,3 +341,34 @@ transition_s = 5.0
     batch, extra, reason = fly_jsbsim(build_jsbsim_run(sc, design, None), build_plant(sc, design))
     assert reason is None
     assert extra["altitude_ft"][-1] == pytest.approx(17500.0, abs=20.0)
+
+
+def test_the_hold_inside_the_loops_compiled_call_flies_as_the_plants_own_step():
+    """The JSBSim driver updates the longitudinal hold inside its compiled per-sample call
+    (its inputs read with the loop's); the plant's own step updates it from Python. Both are
+    :func:`ftfc.plant.jsbsim.hold.hold_update`: replaying a closed-loop climb's channel
+    commands through ``plant.step()`` on a fresh plant of the same seed gives the same
+    altitude, airspeed and Mach at every sample, bit for bit, and the same hold state at the
+    end (a wrong offset of an input or a command would not)."""
+    from ftfc.experiment.build import build_jsbsim_run, build_plant, cached_design
+    from ftfc.loop.jsbsim import fly_jsbsim
+
+    sc = load_scenario(SC / "b747_climb.toml").with_overrides(
+        {"simulation.duration_s": 20.0, "manoeuvre.0.start_s": 2.0})
+    design, _ = cached_design(sc)
+    flown = build_plant(sc, design)
+    batch, extra, reason = fly_jsbsim(build_jsbsim_run(sc, design, None), flown)
+    assert reason is None
+    u = batch.series["u_cmd"][:, 0, :]
+    plant = build_plant(sc, design)
+    set_ail, set_rud = plant.command_setters()
+    n = u.shape[0]
+    air = np.zeros((n, 3))
+    for k in range(n):
+        air[k] = plant.altitude_ft, plant.kcas, plant.mach
+        set_ail(u[k, 0])
+        set_rud(u[k, 1])
+        assert plant.step()
+    assert np.array_equal(air, np.column_stack([extra["altitude_ft"], extra["kcas"], extra["mach"]]))
+    assert abs(air[-1, 0] - air[0, 0]) > 50.0  # it climbs: the references change
+    assert plant.hold.state() == flown.hold.state()
