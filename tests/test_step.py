@@ -92,17 +92,16 @@ class Case:
         c = 2 * p + 6  # sensor noise, air-data sensor noise, then reference and excitation
         inputs = np.zeros((n_steps, c + q + m + 1))
         if noisy:
-            inputs[:, :2 * p] = (draw_noise([spec.seed], n_steps, 2 * p)[:, 0, :]
-                                 * np.concatenate([std, std]))
+            inputs[:, :2 * p] = draw_noise([spec.seed], n_steps, 2 * p, np.concatenate([std, std]))[0]
         if air_noisy:
-            inputs[:, 2 * p:c] = (draw_noise([spec.seed + AIR_NOISE_SEED_OFFSET], n_steps, 6)[:, 0, :]
-                                  * np.concatenate([self.air_std, self.air_std]))
+            inputs[:, 2 * p:c] = draw_noise([spec.seed + AIR_NOISE_SEED_OFFSET], n_steps, 6,
+                                            np.concatenate([self.air_std, self.air_std]))[0]
         if self.reference is not None:
             inputs[:, c:c + q] = self.reference
         if self.excitation is not None:
             inputs[:, c + q:c + q + m] = self.excitation
         if s_fault is not None and f.kind == "noise":
-            inputs[:, -1] = draw_noise([spec.seed + FAULT_NOISE_SEED_OFFSET], n_steps, 1)[:, 0, 0]
+            inputs[:, -1] = draw_noise([spec.seed + FAULT_NOISE_SEED_OFFSET], n_steps, 1)[0, :, 0]
         record = np.zeros((n_steps + 1, int(ip[I_CR])))
         Ad, Bd = zoh(model.A, model.B, design.dt)
         act = ActuatorModel.from_layout(layout, design.dt)

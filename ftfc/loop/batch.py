@@ -246,12 +246,11 @@ def simulate_linear(
     if noisy or air_noisy:
         noise = np.zeros((R, N, 2 * p + 6))
         if noisy:
-            noise[:, :, :2 * p] = (draw_noise([sp.seed for sp in specs], N, 2 * p)
-                                   .transpose(1, 0, 2) * np.concatenate([std, std]))
+            draw_noise([sp.seed for sp in specs], N, 2 * p, np.concatenate([std, std]),
+                       out=noise[:, :, :2 * p])
         if air_noisy:
-            noise[:, :, 2 * p:] = (draw_noise([sp.seed + AIR_NOISE_SEED_OFFSET for sp in specs],
-                                              N, 6).transpose(1, 0, 2)
-                                   * np.concatenate([air_std, air_std]))
+            draw_noise([sp.seed + AIR_NOISE_SEED_OFFSET for sp in specs], N, 6,
+                       np.concatenate([air_std, air_std]), out=noise[:, :, 2 * p:])
     q = len(design.controller.reference_names)
     shared = np.zeros((1, q + m + 3))
     if ref is not None or exc is not None or air_data is not None:
@@ -268,7 +267,7 @@ def simulate_linear(
     if rows:
         fault_noise = np.zeros((R, N))
         fault_noise[rows] = draw_noise([specs[r].seed + FAULT_NOISE_SEED_OFFSET for r in rows],
-                                       N, 1)[:, :, 0].T
+                                       N, 1)[:, :, 0]
     cr = int(ip[I_CR])
     full = record is True
     q = len(design.controller.reference_names)

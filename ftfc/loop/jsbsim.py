@@ -225,16 +225,16 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     c = 2 * p + 6  # the inputs: the sensors' noise, the air-data sensors', reference, excitation
     inputs = np.zeros((N, c + q + m + 1))
     if noisy:
-        inputs[:, :2 * p] = draw_noise([run.seed], N, 2 * p)[:, 0, :] * np.concatenate([std, std])
+        inputs[:, :2 * p] = draw_noise([run.seed], N, 2 * p, np.concatenate([std, std]))[0]
     if air_noisy:
-        inputs[:, 2 * p:c] = (draw_noise([run.seed + AIR_NOISE_SEED_OFFSET], N, 6)[:, 0, :]
-                              * np.concatenate([air_std, air_std]))
+        inputs[:, 2 * p:c] = draw_noise([run.seed + AIR_NOISE_SEED_OFFSET], N, 6,
+                                        np.concatenate([air_std, air_std]))[0]
     if run.reference is not None:
         inputs[:, c:c + q] = run.reference
     if run.excitation is not None:
         inputs[:, c + q:c + q + m] = run.excitation
     if s_fault is not None and fault.kind == "noise":
-        inputs[:, -1] = draw_noise([run.seed + FAULT_NOISE_SEED_OFFSET], N, 1)[:, 0, 0]
+        inputs[:, -1] = draw_noise([run.seed + FAULT_NOISE_SEED_OFFSET], N, 1)[0, :, 0]
     n_cols = int(ip[I_CR])
     injections: dict[int, list[FaultSpec]] = {}
     for f in ((fault,) if fault is not None and fault.target == "actuator" else ()) + tuple(

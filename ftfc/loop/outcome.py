@@ -99,15 +99,22 @@ class BatchResult:
     cusum_peak_before: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
-def draw_noise(seeds: Sequence[int], n_steps: int, width: int) -> np.ndarray:
-    """Standard-normal draws (n_steps, R, width), one independent stream per seed.
+def draw_noise(seeds: Sequence[int], n_steps: int, width: int, scale: np.ndarray | None = None,
+               out: np.ndarray | None = None) -> np.ndarray:
+    """Standard-normal draws (R, n_steps, width), one independent stream per seed, each times
+    ``scale`` (width,) when given; written into ``out`` (R, n_steps, width, a view may do) when
+    given, one run at a time, so a batch needs no temporary of its own size.
 
     Run r's draws depend on its seed only, so a run gives the same numbers alone or in any
     batch, in either plant.
     """
-    out = np.empty((n_steps, len(seeds), width))
+    if out is None:
+        out = np.empty((len(seeds), n_steps, width))
     for r, s in enumerate(seeds):
-        out[:, r, :] = np.random.default_rng(int(s)).standard_normal((n_steps, width))
+        z = np.random.default_rng(int(s)).standard_normal((n_steps, width))
+        if scale is not None:
+            z *= scale
+        out[r] = z
     return out
 
 
