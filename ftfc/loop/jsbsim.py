@@ -33,7 +33,7 @@ from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE
                             ScheduleData, StepSpec, advance_packed, decide_packed, field, pack,
                             packed_run, set_run)
 from ftfc.plant.jsbsim import adapter as jsb
-from ftfc.plant.jsbsim.hold import N_CONST, N_IN, X_DE, X_SB, X_SB_SET, X_THR, hold_update
+from ftfc.plant.jsbsim.hold import N_IN, hold_update
 
 __all__ = ["JsbsimRun", "fly_jsbsim", "LATERAL_STATES", "LATERAL_INPUTS"]
 
@@ -120,15 +120,12 @@ def advance_held(k, big, ipx):
 
 
 def _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud, cmd, injections,
-         run, div, reads, hold_cmd, advance, decide=decide_packed, DECIDE=CODE_DECIDE,
+         run, div, reads, write_hold, advance, decide=decide_packed, DECIDE=CODE_DECIDE,
          OK=CODE_OK, N_RECONF=SV_N_RECONF):
     """The per-sample loop of :func:`fly_jsbsim`, every name a local. ``run``: one JSBSim step
-    (with the hold when ``hold_cmd`` is None, else bare and ``hold_cmd`` = (commands,
-    elevator, throttle and speedbrake writers, their indices) the hold's update of
-    ``advance`` to write). Returns the last code and the sample it stopped at."""
+    (with the hold when ``write_hold`` is None, else bare, and ``write_hold`` writes the
+    hold's commands that ``advance`` computed). Returns the last code and the sample it stopped at."""
     k = 0
-    if hold_cmd is not None:
-        hv, set_de, set_thr, set_sb, i_de, i_thr, i_sb, i_sb_set = hold_cmd
     while True:
         code = advance(k, big, ipx)
         if code == DECIDE:
@@ -144,13 +141,8 @@ def _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud, cmd,
         if k in injections:
             for f in injections[k]:
                 _inject(plant, f)
-        if hold_cmd is not None:
-            set_de(hv[i_de])
-            thr = hv[i_thr]
-            for w in set_thr:
-                w(thr)
-            if hv[i_sb_set]:
-                set_sb(hv[i_sb])
+        if write_hold is not None:
+            write_hold()
         if div == 1:
             ok = run()
         else:
@@ -272,14 +264,11 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
         # end of its array), the step-ok flag, the loop's
         reads = jsb.input_reader(hold.getters()[2:] + getters, big, nh - N_IN + 2,
                                  flag_at=N_IN - 2)
-        set_de, set_thr, set_sb = hold.writers()
-        x = N_CONST
-        hold_cmd = (memoryview(big), set_de, set_thr, set_sb, x + X_DE, x + X_THR, x + X_SB,
-                    x + X_SB_SET)
+        write_hold = hold.command_writer(big, 0)
         step, advance = plant.stepper(checked=False, hold=False), advance_held
     else:
         reads = jsb.input_reader(getters, big, nh, flag_at=0)
-        hold_cmd, advance = None, advance_packed
+        write_hold, advance = None, advance_packed
         # the step's own checks (non-finite outputs, bank, altitude loss) replace the plant's
         step = plant.stepper(checked=False)
     reads(1.0)
@@ -290,7 +279,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     gc.disable()
     try:
         code, last = _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud,
-                          cmd, injections, step, int(run.rate_divisor), reads, hold_cmd, advance)
+                          cmd, injections, step, int(run.rate_divisor), reads, write_hold, advance)
     finally:
         if gc_was_on:
             gc.enable()

@@ -229,36 +229,43 @@ class LongitudinalHold:
         a = self.array
         reads = jsb.input_reader(self.getters(), a, a.size - N_IN)
         mv = memoryview(a)
-        set_de, set_thr, set_sb = self.writers()
+        write = self.command_writer(a, 0)
         s = N_CONST
-        i_de, i_thr, i_sb, i_sb_set = s + X_DE, s + X_THR, s + X_SB, s + X_SB_SET
         o_h, o_vc = a.size - N_IN + IN_H, a.size - N_IN + IN_VC
 
         def step() -> None:
             """One update of elevator, throttle and speedbrake from the current state."""
             reads()
             hold_update(a, 0, o_h, o_vc)
-            set_de(mv[i_de])
-            thr = mv[i_thr]
-            for w in set_thr:
-                w(thr)
-            if mv[i_sb_set]:
-                set_sb(mv[i_sb])
+            write()
 
         def state() -> dict[str, float]:
             return {name: mv[s + i] for name, i in _STATE_KEYS}
 
         return step, state
 
+    def command_writer(self, buf: np.ndarray, o: int):
+        """A function writing the commands of the last :func:`hold_update` on the hold's array
+        at ``buf[o]`` (its own, or the closed loop's copy of it) to JSBSim: elevator, the
+        throttle of every engine driven, the speedbrake when it changed."""
+        mv = memoryview(buf)
+        set_de, set_thr, set_sb = self._de, self._set_thr, self._sb
+        s = o + N_CONST
+        i_de, i_thr, i_sb, i_sb_set = s + X_DE, s + X_THR, s + X_SB, s + X_SB_SET
+
+        def write() -> None:
+            set_de(mv[i_de])
+            thr = mv[i_thr]
+            for w in set_thr:  # the list release_engine changes in place
+                w(thr)
+            if mv[i_sb_set]:
+                set_sb(mv[i_sb])
+
+        return write
+
     def getters(self) -> tuple:
         """Bound readers of the hold's inputs, in the order of its input block (:data:`HOLD_IN`)."""
         return tuple(self._get[name] for name in HOLD_IN)
-
-    def writers(self) -> tuple:
-        """``(set_elevator, throttle_setters, set_speedbrake)``: the writers of the commands
-        :func:`hold_update` leaves in the array; ``throttle_setters`` is the list of the engines
-        driven, changed in place by :meth:`release_engine`."""
-        return self._de, self._set_thr, self._sb
 
 
 @jit(fastmath=False)

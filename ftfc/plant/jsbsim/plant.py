@@ -376,8 +376,8 @@ class JsbsimPlant:
         sets :attr:`failure_reason`. Saves the three reads and tests of the checked step
         (0.9 us of a 7.9 us step measured on the B747). ``hold=False`` (with
         ``checked=False``): JSBSim's step alone, for a caller that updates the hold itself
-        (:func:`ftfc.plant.jsbsim.hold.hold_update` on :attr:`hold`'s array, and its
-        writers) and calls :meth:`note_step_failure` when the step returns False.
+        (:func:`ftfc.plant.jsbsim.hold.hold_update` on a copy of :attr:`hold`'s array, and
+        ``hold.command_writer``) and calls :meth:`note_step_failure` when the step returns False.
         """
         if checked:
             return self._step
