@@ -5,12 +5,14 @@ flight condition; here it flies the nonlinear composed aircraft
 (:class:`ftfc.plant.jsbsim.plant.JsbsimPlant`) with real actuator dynamics, seeded turbulence
 and seeded sensor noise. Every ``rate_divisor`` JSBSim steps (120 Hz by default) the driver
 reads the outputs, the air data, the effective deflections, the segment positions and the
-measured inputs of the design model (the engines' yaw moment) through
-bound property nodes into the run's exchange field, makes one call of the compiled
-per-sample step (:func:`ftfc.loop.step.advance`, the same step the batch driver uses), and a
-second one (:func:`ftfc.loop.step.decide_sample`) only on the samples where a residual fires
-or a decision is under way; it writes the channel commands, drives the real actuators'
-allocation with the supervisor's gains after a reconfiguration, and steps JSBSim.
+measured inputs of the design model (the engines' yaw moment), and the longitudinal hold's
+inputs, through bound property nodes in one packed read into the run's exchange field and
+the hold's array, makes one call of the compiled per-sample step
+(:func:`ftfc.loop.step.advance`, the same step the batch driver uses) with the hold's update
+(:func:`ftfc.plant.jsbsim.hold.hold_update`) in the same compiled call (:func:`advance_held`),
+and a second one (:func:`ftfc.loop.step.decide_sample`) only on the samples where a residual
+fires or a decision is under way; it writes the channel and hold commands, drives the real
+actuators' allocation with the supervisor's gains after a reconfiguration, and steps JSBSim.
 """
 
 from __future__ import annotations
