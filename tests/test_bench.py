@@ -68,6 +68,9 @@ def test_campaign_benchmarks_in_child_processes(tmp_path):
     assert scal["details"]["bare_jsbsim_2_process_speedup"] > 0
     mem = next(r for r in result["results"] if r["name"] == "peak RSS, linear campaign")
     assert mem["details"]["runs"] >= 24 and mem["unit"] == "MiB"
+    # a smaller campaign of the same kind flew first (the caches warm for the measured one)
+    assert 0 < mem["details"]["primer_runs"] < mem["details"]["runs"]
+    assert mem["details"]["primer_peak_rss_mib"] > 0
 
 
 def test_baseline_detects_as_the_batch():
