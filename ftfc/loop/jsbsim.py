@@ -24,16 +24,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftfc.core.faults import FaultSpec
+from ftfc.core.jit import jit
 from ftfc.ftc.accommodation import SV_N_RECONF
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
                                collect, draw_noise, sensor_index, series_from_record)
-from ftfc.core.jit import jit
 from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
                             CODE_STEP_FAILED, F_INP, I_CR, I_N, I_P, NO_AXES, NO_GRID, O_F,
-                            RunLimits,
-                            ScheduleData, StepSpec, advance_packed, decide_packed, field, pack,
-                            packed_run, set_run)
+                            RunLimits, ScheduleData, StepSpec, advance_packed, decide_packed,
+                            field, pack, packed_offset, packed_run, set_run)
 from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.hold import N_IN, hold_update
 
@@ -116,7 +115,8 @@ def advance_held(k, big, ipx):
     loop's, which hold the altitude and KCAS it needs)."""
     code = advance_packed(k, big, ipx)
     if (code == CODE_OK or code == CODE_DECIDE) and k < ipx[I_N]:
-        o_alt = ipx[ipx.size - 10] + ipx[O_F + F_INP] + 1 + ipx[I_P]  # the run's altitude read
+        # the run's altitude read: its exchange field is outputs, then altitude, KCAS, Mach
+        o_alt = packed_offset(ipx, 1) + ipx[O_F + F_INP] + 1 + ipx[I_P]
         hold_update(big, 0, o_alt, o_alt + 1)
     return code
 

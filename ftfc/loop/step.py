@@ -54,7 +54,7 @@ from ftfc.plant.sensors import SENSOR_FAULT_CODES, measure
 
 __all__ = ["ScheduleData", "NO_GRID", "NO_AXES", "FIELDS", "SCHEDULED", "AIR_DATA", "AIR_UNITS", "RECORD", "RunLimits", "StepSpec",
            "pack", "schedulable_block", "step", "decide", "conclude", "advance", "packed_run",
-           "advance_packed", "decide_packed",
+           "advance_packed", "decide_packed", "packed_offset", "PACKED_PARTS", "N_TAIL",
            "decide_sample", "record_columns", "CODE_OK", "CODE_DECIDE", "CODE_STEP_FAILED", "CODE_BANK", "CODE_ALTITUDE", "CODE_NON_FINITE",
            "CODE_STATE_LIMIT", "DIVERGED_REASONS", "fv"]
 
@@ -648,6 +648,19 @@ def advance(k, b, ip, inputs, record, grid, axes):
                 ip[I_S], q)
 
 
+#: The tail :func:`packed_run` appends to ``ip``: the 7 offsets of its parts in the packed array
+#: (``PACKED_PARTS``, and the end), then the inputs' and the record's columns and the grid's shape.
+PACKED_PARTS = ("prefix", "buf", "inputs", "record", "grid", "axes")
+N_TAIL = len(PACKED_PARTS) + 1 + 4
+
+
+@jit(inline="always")
+def packed_offset(ipx, part):
+    """Where part ``part`` (an index of :data:`PACKED_PARTS`; 6: the end) starts in a
+    :func:`packed_run` array."""
+    return ipx[ipx.size - N_TAIL + part]
+
+
 def packed_run(buf: np.ndarray, ip: np.ndarray, inputs: np.ndarray, record_columns: int,
                grid: np.ndarray, axes: np.ndarray,
                prefix: np.ndarray = NO_AXES) -> tuple[np.ndarray, np.ndarray]:
@@ -674,7 +687,7 @@ def packed_run(buf: np.ndarray, ip: np.ndarray, inputs: np.ndarray, record_colum
 @jit
 def advance_packed(k, big, ipx):
     """:func:`advance` on a :func:`packed_run` array; returns a ``CODE_*``."""
-    t = ipx.size - 11
+    t = ipx.size - N_TAIL
     o = ipx[t:t + 7]
     ci, cr, gr, gc = ipx[t + 7], ipx[t + 8], ipx[t + 9], ipx[t + 10]
     N = (o[3] - o[2]) // ci
@@ -686,7 +699,7 @@ def advance_packed(k, big, ipx):
 @jit
 def decide_packed(k, big, ipx):
     """:func:`decide_sample` on a :func:`packed_run` array."""
-    t = ipx.size - 11
+    t = ipx.size - N_TAIL
     o = ipx[t:t + 7]
     ci, cr = ipx[t + 7], ipx[t + 8]
     N = (o[3] - o[2]) // ci

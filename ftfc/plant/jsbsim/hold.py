@@ -29,8 +29,9 @@ __all__ = ["HoldGains", "LongitudinalHold", "hold_update", "HOLD_LAYOUT",
            "HOLD_IN", "N_CONST", "N_STATE", "N_IN", "X_DE", "X_THR", "X_SB", "X_SB_SET"]
 
 #: The hold's float array: ``N_CONST`` constants (``C_*``), ``N_STATE`` state values (``X_*``,
-#: the commands of the last update among them), the references ``(n, 4)`` (altitude [ft],
-#: vertical speed [ft/s], KCAS [kt], KCAS rate [kt/s], one row a JSBSim step), then ``N_IN``
+#: the commands of the last update among them; ``X_I`` the updates made, which selects the
+#: row of references in use), the references ``(n, 4)`` (altitude [ft], vertical speed [ft/s],
+#: KCAS [kt], KCAS rate [kt/s], one row a JSBSim step, the last held), then ``N_IN``
 #: inputs (``IN_*``, :data:`HOLD_IN`), read before every update (a caller whose own reads hold
 #: the altitude and the calibrated airspeed gives their offsets to :func:`hold_update` and
 #: fills the last ``N_IN - 2``).
@@ -39,18 +40,18 @@ HOLD_LAYOUT = ("const", "state", "references", "inputs")
  C_K_VDOT, C_K_GAMMA, C_QBAR0, C_SCH_MAX, C_DE_LO, C_DE_HI, C_U_REF, C_INV_U_SB, C_GAMMA_0,
  C_DT, C_N) = range(22)
 N_CONST = 22
-(X_I, X_H_R, X_HD_R, X_V_R, X_VD_R, X_ALPHA_F, X_VC_F, X_INT_H, X_INT_V, X_INT_TH, X_DE, X_THR,
- X_SB, X_SB_SET) = range(14)
-N_STATE = 14
+(X_I, X_ALPHA_F, X_VC_F, X_INT_H, X_INT_V, X_INT_TH, X_DE, X_THR, X_SB, X_SB_SET) = range(10)
+N_STATE = 10
 #: The hold's inputs, in the order of its input block (JSBSim properties of the adapter).
 HOLD_IN = ("altitude", "vc", "alpha", "vt", "hdot", "theta", "qbar", "q", "udot")
 (IN_H, IN_VC, IN_ALPHA, IN_VT, IN_HDOT, IN_THETA, IN_QBAR, IN_Q, IN_UDOT) = range(9)
 N_IN = 9
-#: :meth:`LongitudinalHold.state` keys and their state index.
-_STATE_KEYS = (("altitude_ref_ft", X_H_R), ("hdot_ref_fps", X_HD_R), ("kcas_ref_kt", X_V_R),
-               ("kcas_rate_ref_kt_s", X_VD_R), ("int_h_ft_s", X_INT_H), ("int_v_kt_s", X_INT_V),
-               ("int_theta_rad_s", X_INT_TH), ("alpha_filtered_rad", X_ALPHA_F),
-               ("elevator_rad", X_DE), ("throttle", X_THR), ("speedbrake", X_SB))
+#: :meth:`LongitudinalHold.state` keys: the references in use (columns of the references) and
+#: the state values.
+_REF_KEYS = ("altitude_ref_ft", "hdot_ref_fps", "kcas_ref_kt", "kcas_rate_ref_kt_s")
+_STATE_KEYS = (("int_h_ft_s", X_INT_H), ("int_v_kt_s", X_INT_V), ("int_theta_rad_s", X_INT_TH),
+               ("alpha_filtered_rad", X_ALPHA_F), ("elevator_rad", X_DE), ("throttle", X_THR),
+               ("speedbrake", X_SB))
 
 
 @dataclass(frozen=True)
@@ -217,7 +218,6 @@ class LongitudinalHold:
                        self.theta_ref - self.alpha_trim,  # theta - alpha of the (wings-level) trim
                        dt, n)
         s = N_CONST
-        a[s + X_H_R:s + X_VD_R + 1] = self._ref[0]
         a[s + X_ALPHA_F], a[s + X_THR], a[s + X_VC_F] = self.alpha_trim, self.thr_ref, self.profile.kcas
         a[N_CONST + N_STATE:N_CONST + N_STATE + 4 * n] = np.ravel(self._ref)
         return a
@@ -239,8 +239,12 @@ class LongitudinalHold:
             hold_update(a, 0, o_h, o_vc)
             write()
 
+        n = len(self._ref)
+
         def state() -> dict[str, float]:
-            return {name: mv[s + i] for name, i in _STATE_KEYS}
+            row = s + N_STATE + 4 * _ref_row(int(mv[s + X_I]), n)
+            refs = {name: mv[row + j] for j, name in enumerate(_REF_KEYS)}
+            return {**refs, **{name: mv[s + i] for name, i in _STATE_KEYS}}
 
         return step, state
 
@@ -268,6 +272,13 @@ class LongitudinalHold:
         return tuple(self._get[name] for name in HOLD_IN)
 
 
+@jit(inline="always")
+def _ref_row(i, n):
+    """The row of references in use after ``i`` updates (of ``n`` rows): row ``i - 1``, the
+    first before any update, the last held after the last."""
+    return 0 if i == 0 else (i - 1 if i <= n else n - 1)
+
+
 @jit(fastmath=False)
 def hold_update(b, o, o_h, o_vc):
     """One update of the hold whose array starts at ``b[o]`` (:data:`HOLD_LAYOUT`), from the
@@ -279,11 +290,11 @@ def hold_update(b, o, o_h, o_vc):
     n = int(b[o + C_N])
     i = int(b[s + X_I])
     if i < n:
-        r = s + N_STATE + 4 * i
-        b[s + X_H_R], b[s + X_HD_R], b[s + X_V_R], b[s + X_VD_R] = b[r], b[r + 1], b[r + 2], b[r + 3]
-        b[s + X_I] = i + 1
+        i += 1
+        b[s + X_I] = i
+    r = s + N_STATE + 4 * _ref_row(i, n)
     x = s + N_STATE + 4 * n
-    h_r, hd_r, v_r, vd_r = b[s + X_H_R], b[s + X_HD_R], b[s + X_V_R], b[s + X_VD_R]
+    h_r, hd_r, v_r, vd_r = b[r], b[r + 1], b[r + 2], b[r + 3]
     dt, lim = b[o + C_DT], b[o + C_LIM]
     int_h, int_v, int_th, sb = b[s + X_INT_H], b[s + X_INT_V], b[s + X_INT_TH], b[s + X_SB]
     # pitch: flight-path command from the altitude error, then the attitude loop
