@@ -16,20 +16,16 @@ else:
 
 
 def pytest_configure(config):
-    """Compile the two drivers' kernels once, before any test, into this session's cache: the
-    batch driver's in a child process while this one compiles the JSBSim driver's. Run in
-    the controlling process only (under pytest-xdist, before its workers start), so no two
-    processes compile the same kernel at once; every test process then loads them from the
-    cache."""
+    """Compile the two drivers' kernels once, before any test, into this session's cache, each
+    in a child process at once (:func:`ftfc.experiment.kernels.prepare_kernels`, what a campaign
+    does). Run in the controlling process only (under pytest-xdist, before its workers start), so
+    no two processes compile the same kernel at once; every test process then loads them from
+    the cache."""
     if hasattr(config, "workerinput"):  # an xdist worker: the controller has compiled
         return
-    import subprocess
-    import sys
+    from ftfc.experiment.kernels import KERNELS, kernels_ready, prepare_kernels
 
-    child = subprocess.Popen([sys.executable, "-c",
-                              "from ftfc.loop import batch; batch.warm_up()"])
-    from ftfc.loop import step
-
-    step.warm_up()
-    if child.wait() != 0:
-        raise RuntimeError("compiling the batch driver failed (see above)")
+    prepare_kernels(KERNELS, concurrent=True)
+    missing = [k for k in KERNELS if not kernels_ready(k)]
+    if missing:
+        raise RuntimeError(f"compiling the kernels {missing} failed (see above)")

@@ -121,8 +121,11 @@ def test_a_worker_killed_once_costs_one_more_attempt_and_nothing_else(small, tmp
 
 
 # ------------------------------------------------------------------------------- one writer
+# Long enough (44 runs of 60,000 iterations, one a task: seconds) that the checks below run
+# while it flies, whatever the machine's speed (the kernels are compiled before it starts)
 SLOW = SMALL.replace("runs_per_point = 2", "runs_per_point = 20").replace(
-    '"simulation.iterations" = 300', '"simulation.iterations" = 1000')
+    '"simulation.iterations" = 300', '"simulation.iterations" = 60000').replace(
+    "chunk_size = 2", "chunk_size = 1")
 
 
 def test_one_writer_per_folder_and_resume_checks_the_code(tmp_path, monkeypatch, capsys):

@@ -574,13 +574,15 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
 
 
 def bench_memory(scenarios: Path, runs: int, chunk_size: int, folder: Path) -> BenchLine:
-    """Peak resident memory of a child process flying a large linear campaign on one worker.
+    """Peak resident memory of a child process flying a large linear campaign on one worker
+    (the larger of its own peak and that of any process it started).
 
     A small campaign of the same kind flies first in a child of its own, so that the measured
-    one loads the compiled kernels and the design from their caches, as every campaign after
-    the first does: compiling the kernels takes more memory than flying (measured 2026-12-22:
-    1,088 MiB with both caches cold, 610 MiB warm). The primer's peak is reported beside it
-    (the cold figure when the caches were cold)."""
+    one loads the design from its cache, as every campaign after the first does. A campaign
+    whose kernels are not compiled yet compiles them in a short-lived child process first
+    (:mod:`ftfc.experiment.kernels`): the primer's peak and its compile child's are reported
+    beside (measured 2026-12-22 with a fresh cache: the campaign process 610 MiB, its compile
+    child 662 MiB; compiled in the campaign process itself, as before, 1,088 MiB)."""
     primer = _write_memory_campaign(folder, scenarios, 1, min(chunk_size, 8),
                                     name="memory_primer")
     prime = _campaign_child(primer, folder / "memory_primer_out", 1, folder)
@@ -593,7 +595,8 @@ def bench_memory(scenarios: Path, runs: int, chunk_size: int, folder: Path) -> B
          "campaign_runs_per_s": info["runs"] / info["wall"] if info["wall"] > 0 else None,
          "caches": "warm (compiled kernels and design loaded; a small campaign flew first)",
          "primer_runs": prime["runs"], "primer_wall_s": prime["wall"],
-         "primer_peak_rss_mib": max(prime["rss"], prime["rss_children"]) / 2**20})
+         "primer_peak_rss_mib": prime["rss"] / 2**20,
+         "primer_children_peak_rss_mib": prime["rss_children"] / 2**20})
 
 
 # ---------------------------------------------------------------------------------------------

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ftfc.core.errors import CampaignError
+from ftfc.experiment.kernels import kernels_for, prepare_kernels
 from ftfc.experiment.plan import PlannedRun, Task
 from ftfc.experiment.rows import make_row
 
@@ -174,6 +175,8 @@ def execute(tasks: Sequence[Task], on_rows: OnRows, workers: int, scheduler: str
     # longest first: a JSBSim run started last would leave the other workers idle at the end
     order = sorted(tasks, key=lambda t: (t.kind != "jsbsim", t.task_id))
     event = on_event or (lambda e: None)
+    if not scheduler:  # compiled in a child whose memory is returned (ftfc.experiment.kernels)
+        prepare_kernels(kernels_for(t.kind for t in order), concurrent=workers > 1)
     if scheduler:
         _execute_dask(order, on_rows, scheduler, key_prefix, event)
     elif workers <= 1 or len(order) <= 1:
@@ -304,10 +307,9 @@ def _warm_up() -> None:
     """A new worker's first job, while the parent makes the designs: import what flying needs
     and load the compiled per-sample step."""
     from ftfc.experiment.runner import run_scenario  # noqa: F401
-    from ftfc.loop import jsbsim as jsbsim_loop  # noqa: F401
-    from ftfc.loop import step
+    from ftfc.loop import jsbsim as jsbsim_loop
 
-    step.warm_up()
+    jsbsim_loop.warm_up()
 
 
 def _execute_dask(tasks: Sequence[Task], on_rows: OnRows, address: str, key_prefix: str,

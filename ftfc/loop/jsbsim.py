@@ -36,7 +36,7 @@ from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE
 from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.hold import N_IN, hold_update
 
-__all__ = ["JsbsimRun", "fly_jsbsim", "LATERAL_STATES", "LATERAL_INPUTS"]
+__all__ = ["JsbsimRun", "fly_jsbsim", "LATERAL_STATES", "LATERAL_INPUTS", "warm_up"]
 
 #: The lateral model the JSBSim loop flies (outputs = states, in this order) and its inputs.
 LATERAL_STATES = ("beta", "p", "r", "phi")
@@ -311,3 +311,18 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     extra["ueff_trim"] = np.asarray(spec.ueff_trim, dtype=float)
     extra["steps_flown"] = np.array(last)
     return batch, extra, reason
+
+
+def warm_up() -> None:
+    """Load this driver's compiled code now (from the on-disk cache, or compile it on the
+    first use after an install), for the types :func:`fly_jsbsim` gives it:
+    :func:`advance_held`, the step's packed entry points (a run of several JSBSim steps a
+    sample calls them directly) and the hold's update the plant's own step calls."""
+    from numba import types
+
+    from ftfc.loop import step
+
+    f1, i1 = types.float64[::1], types.int64[::1]
+    step.warm_up()
+    advance_held.compile((types.int64, f1, i1))
+    hold_update.compile((f1, types.int64, types.int64, types.int64))
