@@ -155,6 +155,18 @@ class AccommodationSettings:
         an actuator channel is only while its position monitor flags it: the hardware
         redundancy the paper assumes for switching, used as evidence for isolation. None (the
         default): the comparison is not used.
+    sensor_pair_detection : bool
+        With ``sensor_monitor_threshold``: a pair that disagrees is itself a detection and
+        isolates its sensor, without waiting for the residuals (a duplex comparison monitor;
+        turbulence moves both sensors of a pair alike, so it does not raise the comparison's
+        floor). Which of the two failed is voted by analytical redundancy: the estimate of that
+        output by the sensor bank's observer that does not use it, whichever reading lies
+        closer over the disagreement is kept (:func:`ftfc.loop.step.pair_vote`). False (the
+        default): the residuals alone detect.
+    pair_vote_s : float
+        The shortest vote [s]: the pair's sensor is isolated no earlier than this after the
+        disagreement began (and not before the disagreement is plainly larger than the
+        estimate's own error).
     """
 
     enabled: bool = True
@@ -162,3 +174,5 @@ class AccommodationSettings:
     monitor_tau_s: float = 0.2
     monitor_threshold_rad: float = 0.0035
     sensor_monitor_threshold: tuple[float, ...] | None = None
+    sensor_pair_detection: bool = False
+    pair_vote_s: float = 0.2

@@ -279,6 +279,16 @@ def _sensor_monitor_threshold(scenario: Scenario, model: LinearModel) -> tuple[f
     return tuple(float(sigma * v) for v in std)
 
 
+def _pair_detection(scenario: Scenario) -> bool:
+    """``[accommodation] sensor_pair_detection``, which needs the comparison's threshold."""
+    acc = scenario.section("accommodation")
+    if acc["sensor_pair_detection"] and not acc["sensor_monitor_sigma"] > 0:
+        raise ScenarioError(f"{scenario.path}: accommodation.sensor_pair_detection needs the "
+                            "sensor-pair comparison: set accommodation.sensor_monitor_sigma > 0 "
+                            "(e.g. 4, times each sensor's noise)")
+    return bool(acc["sensor_pair_detection"])
+
+
 def build_design(scenario: Scenario, model: LinearModel | None = None,
                  threshold_values: dict[str, float] | None = None) -> tuple[ClosedLoopDesign, dict]:
     """Design the scenario's closed loop (controller, both banks, signature, settings)."""
@@ -300,7 +310,8 @@ def build_design(scenario: Scenario, model: LinearModel | None = None,
              "cusum_h": cusum_levels(scenario, model) if ev["cusum"] else None},
             AccommodationSettings(acc["enabled"], acc["settle_s"], acc["monitor_tau_s"],
                                   acc["monitor_threshold_deg"] * DEG,
-                                  _sensor_monitor_threshold(scenario, model)),
+                                  _sensor_monitor_threshold(scenario, model),
+                                  _pair_detection(scenario), acc["pair_vote_s"]),
             scenario.section("observers")["unknown_input"] == "gust_where_possible",
         )
     except ScenarioError as exc:

@@ -129,6 +129,8 @@ def design_record(design, info: Mapping[str, Any]) -> dict:
             "monitor_threshold_rad": float(acc.monitor_threshold_rad),
             "sensor_monitor_threshold": (None if acc.sensor_monitor_threshold is None else
                                          dict(zip(m.output_names, acc.sensor_monitor_threshold))),
+            "sensor_pair_detection": acc.sensor_pair_detection,
+            "pair_vote_s": float(acc.pair_vote_s),
         },
         "layout": {
             "channels": list(lay.channels), "per_channel": list(lay.per_channel),

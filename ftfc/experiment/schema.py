@@ -151,6 +151,9 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
         "monitor_tau_s": (float, 0.2, NON_NEGATIVE),
         "monitor_threshold_deg": (float, 0.2, POSITIVE),
         "sensor_monitor_sigma": (float, 0.0, NON_NEGATIVE),
+        # the pair comparison detects and isolates by itself (needs sensor_monitor_sigma > 0)
+        "sensor_pair_detection": (bool, False),
+        "pair_vote_s": (float, 0.2, Bound(0.0, 60.0, lo_open=True)),
         "air_data_monitor_sigma": (float, 0.0, NON_NEGATIVE),
     },
     "actuators": {

@@ -20,7 +20,7 @@ from ftfc.core.jit import jit
 from ftfc.fdi.banks import StackedObservers
 
 __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size", "restart_matrix",
-           "output_inverse", "bank_step"]
+           "output_inverse", "output_estimates", "bank_step"]
 
 
 #: Columns of the block table: state offset, states, residual offset, residuals, W offset.
@@ -83,6 +83,30 @@ def restart_matrix(C: np.ndarray, observers) -> np.ndarray | None:
         return None
     eye = np.eye(C.shape[0])
     return np.vstack([Cp - o.observer.H @ eye[list(o.outputs), :] for o in observers])
+
+
+def output_estimates(C: np.ndarray, observers, output_names) -> tuple[np.ndarray, np.ndarray]:
+    """Each output estimated without its own sensor, for the sensor-pair vote: ``E`` (p, p + nz)
+    with ``y_hat = E [y; z]``, and ``has`` (p,) 1.0 where an estimate exists.
+
+    Row j is the sensor bank's observer that excludes output j (``"sensor:<name>"``, driven by
+    the other outputs ``S``): ``y_hat_j = c_j x_hat = c_j (z + H S y)`` (eq. 12), so column j of
+    the ``y`` part is zero and a fault of sensor j does not reach the estimate. ``observers`` in
+    the stacked order of ``z``. Without such an
+    observer the row is zero and ``has`` 0.
+    """
+    C = np.asarray(C, dtype=float)
+    p = C.shape[0]
+    starts = np.cumsum([0] + [o.observer.F.shape[0] for o in observers])
+    E, has = np.zeros((p, p + int(starts[-1]))), np.zeros(p)
+    for i, o in enumerate(observers):
+        if o.bank != "sensor" or o.component not in output_names:
+            continue
+        j = list(output_names).index(o.component)
+        E[j, list(o.outputs)] = C[j] @ o.observer.H
+        E[j, p + starts[i]:p + starts[i + 1]] = C[j]
+        has[j] = 1.0
+    return E, has
 
 
 @jit(inline="always")

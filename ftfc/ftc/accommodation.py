@@ -31,7 +31,7 @@ import numpy as np
 from ftfc.core.jit import jit
 from ftfc.fdi.isolation import decide_direction, match_pattern
 
-__all__ = ["redistribute", "supervise", "supervisor_rest", "SV_FIELDS", "N_SV",
+__all__ = ["redistribute", "supervise", "supervisor_rest", "pair_detected", "pair_isolate", "reconfigured", "SV_FIELDS", "N_SV",
            "SV_DETECTED", "SV_LABEL", "SV_CANDIDATE", "SV_CAND_COUNT", "SV_BLANK_UNTIL",
            "SV_WINDOW_END", "SV_FIRST_DETECTION", "SV_ISOLATION_STEP", "SV_ISOLATED_FAULT",
            "SV_ACCOMMODATION_STEP", "SV_FAILED_SEGMENT", "SV_N_RECONF", "SV_PENDING",
@@ -187,12 +187,47 @@ def supervise(k, fired, fired_code, norms, threshold, sensitive, own, step_peak,
         redistribute(gains, ch_of, seg)
         if sv[SV_FAILED_SEGMENT] < 0.0:
             sv[SV_FAILED_SEGMENT] = seg
+    reconfigured(k, sv, settle_steps, count)
+    return idx
+
+
+@jit
+def reconfigured(k, sv, settle_steps, count):
+    """A reconfiguration decided at sample ``k`` acts from the next: the accommodation step
+    (the first), the count, the settling time, the observers' restart, no window open, the
+    persistence counts reset."""
     if sv[SV_ACCOMMODATION_STEP] < 0.0:
         sv[SV_ACCOMMODATION_STEP] = k + 1
     sv[SV_N_RECONF] += 1.0
     sv[SV_BLANK_UNTIL] = k + 1 + settle_steps
     sv[SV_PENDING] = 1.0
     sv[SV_WINDOW_END] = -1.0
-    for r in range(n_r):
+    for r in range(count.size):
         count[r] = 0.0
-    return idx
+
+
+@jit
+def pair_detected(k, sv):
+    """A sensor pair disagrees at sample ``k``: a detection (its vote may still be open)."""
+    sv[SV_DETECTED] = 1.0
+    if sv[SV_FIRST_DETECTION] < 0.0:
+        sv[SV_FIRST_DETECTION] = k
+
+
+@jit
+def pair_isolate(k, j, primary_failed, settle_steps, enabled, sv, handled, switched, count):
+    """Sensor ``j``'s pair disagrees at sample ``k`` (``[accommodation]
+    sensor_pair_detection``) and its vote is decided: the isolation of sensor fault ``j``.
+    ``primary_failed`` (the analytical vote): switch to the redundant sensor; else the redundant
+    one failed and the primary stays in use (nothing to reconfigure). Either way the pair is
+    handled: it is never compared again. Returns ``j``."""
+    pair_detected(k, sv)
+    sv[SV_LABEL] = j
+    if sv[SV_ISOLATED_FAULT] < 0.0:
+        sv[SV_ISOLATED_FAULT] = j
+        sv[SV_ISOLATION_STEP] = k
+    handled[j] = 1.0
+    if enabled and primary_failed and switched[j] == 0.0:
+        switched[j] = 1.0
+        reconfigured(k, sv, settle_steps, count)
+    return j

@@ -16,7 +16,7 @@ from ftfc.core.faults import FaultSpec
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
-from ftfc.loop.step import (M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_DET_AFTER, M_ISO_AFTER,
+from ftfc.loop.step import (M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_DET_AFTER, M_ISO_AFTER,
                             M_ISO_AFTER_FAULT, M_ONSET, M_RUNSUM, field as step_field,
                             record_columns)
 
@@ -91,6 +91,10 @@ class BatchResult:
     #: which (index into :data:`ftfc.loop.step.AIR_DATA`, -1: none)
     air_switch_step: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     air_switched: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: per run, the first vote of the sensor-pair detector (1: the primary blamed, 0: the
+    #: redundant, -1: none) and its sensor (output index, -1: none)
+    pair_vote: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    pair_vote_sensor: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     #: per sample, when the whole record was not kept: ``y_true`` (N, R, p) the true output
     #: deviations and ``u_cmd`` (N, R, m) the channel commands
     light: dict[str, np.ndarray] = field(default_factory=dict)
@@ -173,6 +177,8 @@ def collect(bufs: Sequence[np.ndarray], ip: np.ndarray, dt: float, n_steps: int,
         series=series or {},
         air_switch_step=ints(misc[:, M_AIR_SWITCH_STEP]),
         air_switched=ints(misc[:, M_AIR_SWITCHED]),
+        pair_vote=ints(misc[:, M_PAIR_VOTE]),
+        pair_vote_sensor=ints(misc[:, M_PAIR_VOTE_SENSOR]),
         cusum_peak_before=np.array([step_field(b, ip, "cg_peak") for b in bufs]),
     )
 
@@ -225,7 +231,8 @@ def concat(a: BatchResult, b: BatchResult) -> BatchResult:
                  "failed_segment", "unaccommodated_fault", "n_reconfigurations", "diverged",
                  "diverged_step", "diverged_code", "onset_step", "detected_after_onset_step",
                  "isolated_after_onset_step", "isolated_after_onset_fault", "peak_before",
-                 "peak_after", "air_switch_step", "air_switched", "cusum_peak_before"):
+                 "peak_after", "air_switch_step", "air_switched", "pair_vote",
+                 "pair_vote_sensor", "cusum_peak_before"):
         out[name] = np.concatenate([getattr(a, name), getattr(b, name)])
     out["track_sq_cumsum"] = np.concatenate([a.track_sq_cumsum, b.track_sq_cumsum], axis=1)
     out["series"] = {k: np.concatenate([a.series[k], b.series[k]], axis=1) for k in a.series

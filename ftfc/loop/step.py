@@ -44,9 +44,11 @@ import numpy as np
 from ftfc.core.jit import jit
 from ftfc.fdi.evaluation import accumulate, evaluate
 from ftfc.fdi.isolation import RULE_CODES
-from ftfc.fdi.residuals import bank_step, output_inverse, pack_blocks, restart_matrix, work_size
-from ftfc.ftc.accommodation import (SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING, SV_QUIET_UNTIL,
-                                    initial_state, supervise, supervisor_rest)
+from ftfc.fdi.residuals import (bank_step, output_estimates, output_inverse, pack_blocks,
+                                restart_matrix, work_size)
+from ftfc.ftc.accommodation import (SV_BLANK_UNTIL, SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING,
+                                    SV_QUIET_UNTIL, initial_state, pair_detected, pair_isolate,
+                                    supervise, supervisor_rest)
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.ftc.schedule import blend
 from ftfc.plant.actuators import ActuatorModel, actuator_step
@@ -84,30 +86,30 @@ DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angl
 #: max_step, limit, S each) and the run's own parameters and accumulators (``misc``).
 FIELDS = (
     "inp", "cmd",
-    "z", "work", "fz", "act", "mism", "smism", "count", "fired", "norms", "peak_before",
+    "z", "work", "fz", "act", "mism", "smism", "vote", "vote_n", "est_ms", "count", "fired", "norms", "peak_before",
     "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known", "seg", "held", "cos", "sv",
     "union", "wmax", "handled", "gains", "switched", "air_true", "air_p", "air_r", "air_u",
     "air_mism", "air_switched", "misc", "thr_eff", "ms", "cg", "cg_peak",
-    "W", "K", "G", "R0", "u0", "thr", "step_peak",
+    "W", "K", "G", "R0", "u0", "thr", "est", "step_peak",
     "y_trim", "ueff_trim", "d_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
-    "cp",
+    "cp", "has_est",
 )
-(F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_COUNT, F_FIRED, F_NORMS,
+(F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_VOTE, F_VOTE_N, F_EST_MS, F_COUNT, F_FIRED, F_NORMS,
  F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
  F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
- F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_STEP_PEAK,
+ F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_EST, F_STEP_PEAK,
  F_Y_TRIM, F_UEFF_TRIM, F_D_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL,
- F_CUSUM_H, F_CP) = range(len(FIELDS))
+ F_CUSUM_H, F_CP, F_HAS_EST) = range(len(FIELDS))
 #: The schedulable block: these fields, contiguous in a run's float array.
-SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "step_peak")
+SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "est", "step_peak")
 #: The air-data sensors, in the order of the ``inp`` field and of the air-data fields.
 AIR_DATA = ("altitude", "kcas", "mach")
 AIR_UNITS = ("ft", "kt", "-")
 
 # "misc": run parameters and accumulators
 (M_FSTART, M_RUNSUM, M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_S_CODE, M_S_J, M_S_ONSET,
- M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED) = range(13)
-N_MISC = 13
+ M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR, M_PAIR_PRIMARY, M_PAIR_NEW, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR) = range(18)
+N_MISC = 18
 # "scal": design and run scalars
 (S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT, S_AD_ALPHA,
  S_AD_K, S_C_REF) = range(10)
@@ -117,8 +119,8 @@ N_SCAL = 10
 (I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N, I_IDEAL, I_RATE, I_FILTER,
  I_PERSIST, I_RULE, I_WINDOW, I_ISO_PERSIST, I_SETTLE, I_ENABLED, I_USE_SMON, I_RESTART,
  I_BANK, I_ALT, I_NOISY, I_HAS_REF, I_HAS_EXC, I_CI, I_CR, I_SCHED_EVERY, I_NA, I_NV,
- I_AIR_NOISY, I_AIR_MON, I_ADAPTIVE, I_CUSUM, I_ND) = range(36)
-N_HEAD = 36
+ I_AIR_NOISY, I_AIR_MON, I_ADAPTIVE, I_CUSUM, I_ND, I_PAIR, I_PAIR_N) = range(38)
+N_HEAD = 38
 O_F = N_HEAD  # offset table of FIELDS
 INT_FIELDS = ("ch_of", "tracked", "blocks", "rec")
 O_INT = O_F + len(FIELDS) + 1  # offset table of INT_FIELDS
@@ -268,10 +270,11 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     misc[[M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT]] = -1.0
     misc[M_ONSET] = misc[M_S_ONSET] = spec.n_steps
     misc[M_AIR_SWITCH_STEP] = misc[M_AIR_SWITCHED] = -1.0
+    misc[M_PAIR] = misc[M_PAIR_NEW] = misc[M_PAIR_VOTE] = misc[M_PAIR_VOTE_SENSOR] = -1.0
     work = work_size(blocks)
     values = {
         "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S + nd)]), "cmd": m,
-        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "count": no,
+        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "vote": p, "vote_n": p, "est_ms": p, "count": no,
         "fired": no, "norms": no, "peak_before": no, "peak_after": no, "y_true": p, "y_p": p,
         "y_r": p, "y_u": p, "u": m, "u_known": m + nd, "seg": S, "held": 2, "cos": nf,
         "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
@@ -288,6 +291,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
         # C^+ (n x p): the observers' first state is (R0 - C^+) y0, x_hat = the trim
         "cp": output_inverse(design.model.C) if R0 is not None else 0,
+        "has_est": _estimates(design)[1],
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]
@@ -324,6 +328,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     head[I_ADAPTIVE] = int(ev.adaptive_k > 0)
     head[I_CUSUM] = int(ev.cusum)
     head[I_ND] = nd
+    head[I_PAIR] = int(acc.sensor_pair_detection and s_thr is not None)
+    head[I_PAIR_N] = max(1, int(round(acc.pair_vote_s / dt)))
     int_off = np.cumsum([O_INT + len(INT_FIELDS) + 1] + [a.size for a in ints])
     ip = np.concatenate([head, off, int_off, *ints]).astype(np.int64)
     return buf, ip
@@ -341,7 +347,15 @@ def schedulable_values(design: ClosedLoopDesign) -> dict[str, np.ndarray]:
             "R0": R0 if R0 is not None else np.zeros(0),
             "u0": np.broadcast_to(np.asarray(c.u0, dtype=float), (m,)),
             "thr": design.evaluation.vector(design.signature.residuals),
+            "est": _estimates(design)[0],
             "step_peak": design.signature.step_peak}
+
+
+def _estimates(design: ClosedLoopDesign) -> tuple[np.ndarray, np.ndarray]:
+    """The outputs' estimates without their own sensors (the sensor-pair vote):
+    :func:`ftfc.fdi.residuals.output_estimates` over the stacked observers."""
+    return output_estimates(design.model.C, design.sensor_bank.observers +
+                            design.actuator_bank.observers, design.model.output_names)
 
 
 def schedulable_block(design: ClosedLoopDesign) -> np.ndarray:
@@ -419,6 +433,76 @@ def finish(k, b, ip, rec, rprev, p, m, S):
     return CODE_OK
 
 
+#: The vote is taken once the pair's disagreement is this many times the RMS of the estimate's
+#: own fault-free error (below it the estimate cannot tell the two readings apart).
+PAIR_MARGIN = 3.0
+
+
+@jit(inline="always")
+def pair_vote(k, b, ip, fresh, p):
+    """The sensor-pair comparison as a detector (``[accommodation] sensor_pair_detection``).
+
+    A pair not yet handled whose smoothed disagreement exceeds its threshold (outside a
+    settling time) is a detection at its first such sample (``misc[M_PAIR_NEW]``). Which of
+    the two failed is then voted by analytical redundancy: ``y_hat``, the output's estimate
+    without its own sensor (``est``: the sensor bank's observer that excludes it, from the
+    observers' state before this sample's update, so not on a sample where they restart);
+    each sample of the disagreement adds ``|y_p - y_hat| - |y_r - y_hat|`` (> 0: the primary
+    lies farther). While the pair agrees, the estimate's error against the reading in use is
+    tracked as a moving mean square (``est_ms``, the adaptive thresholds' time constant; the
+    plain mean over the first samples). The vote is decided (``misc[M_PAIR]``, the primary
+    blamed: ``misc[M_PAIR_PRIMARY]``) by its sign once it has lasted ``pair_vote_s`` and the
+    disagreement is at least :data:`PAIR_MARGIN` times the estimate's RMS error: a fault
+    smaller than the estimate's error is detected but not isolated by the pair (the residuals
+    may still isolate it). Without an estimate at once, against the primary (the one in use,
+    as the air-data monitor). A pair that agrees again starts its vote afresh."""
+    o = O_F
+    misc, sv = ip[o + F_MISC], ip[o + F_SV]
+    y_p, y_r, y_u, z = ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U], ip[o + F_Z]
+    smism, s_thr = ip[o + F_SMISM], ip[o + F_S_THR]
+    vote, vote_n, est_ms = ip[o + F_VOTE], ip[o + F_VOTE_N], ip[o + F_EST_MS]
+    est, has, handled = ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED]
+    nz, n_min = ip[I_NZ], ip[I_PAIR_N]
+    a_ms = b[ip[o + F_SCAL] + S_AD_ALPHA]
+    if a_ms < 1.0 / (k + 1.0):
+        a_ms = 1.0 / (k + 1.0)
+    w = p + nz
+    pair, primary, new = -1, 1.0, -1
+    for i in range(p):
+        yh = 0.0
+        valid = b[has + i] != 0.0 and not fresh
+        if valid:
+            row = est + i * w
+            for j in range(p):
+                yh += b[row + j] * b[y_u + j]
+            for j in range(nz):
+                yh += b[row + p + j] * b[z + j]
+        if (b[handled + i] != 0.0 or b[smism + i] <= b[s_thr + i]
+                or k < b[sv + SV_BLANK_UNTIL]):
+            b[vote + i] = 0.0
+            b[vote_n + i] = 0.0
+            if valid:
+                e = yh - b[y_u + i]
+                b[est_ms + i] += a_ms * (e * e - b[est_ms + i])
+            continue
+        if b[vote_n + i] == 0.0 and new < 0:
+            new = i
+        b[vote_n + i] += 1.0
+        if valid:
+            b[vote + i] += abs(b[y_p + i] - yh) - abs(b[y_r + i] - yh)
+        if pair >= 0:
+            continue
+        if b[has + i] == 0.0:
+            pair, primary = i, 1.0
+        elif (b[vote_n + i] >= n_min
+              and b[smism + i] * b[smism + i] >= PAIR_MARGIN * PAIR_MARGIN * b[est_ms + i]):
+            pair = i
+            primary = 1.0 if b[vote + i] >= 0.0 else 0.0
+    b[misc + M_PAIR] = pair
+    b[misc + M_PAIR_PRIMARY] = primary
+    b[misc + M_PAIR_NEW] = new
+
+
 @jit(inline="always")
 def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p, m, no, S, q):
     """Sample ``k`` of one run from the plant's reads in the ``inp`` field (see the module
@@ -482,6 +566,10 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
         rec[rk, r_yu + i] = yu
         rec[rk, r_yp + i] = yp
         rec[rk, r_yr + i] = yr
+    first = k == 0
+    fresh = first or b[sv + SV_PENDING] != 0.0
+    if ip[I_PAIR] != 0:
+        pair_vote(k, b, ip, fresh, p)
     # ---- controller: u = u0 - K y + G r (+ excitation)
     K, G, u, u0, cmd = ip[o + F_K], ip[o + F_G], ip[o + F_U], ip[o + F_U0], ip[o + F_CMD]
     has_ref = ip[I_HAS_REF] != 0
@@ -526,8 +614,6 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
     # estimate: a start-up transient up to 0.76 x threshold at 35,000 ft, issue 13). After a
     # reconfiguration they restart from the state that matches the measurements now in use
     # (z = R0 y: the residual starts at zero) and the filter from the residual.
-    first = k == 0
-    fresh = first or b[sv + SV_PENDING] != 0.0
     norms = ip[o + F_NORMS]
     bank_step(b, y_u, uk, ip[o + F_Z], ip[o + F_W], ip[o + F_R0], ip[o + F_FZ],
               ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m + nd,
@@ -550,7 +636,8 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
             b[pk + i] = x
     rec[rk, _rc(ip, R_FIRED_BITS)] = code
     # ---- the supervisor only when something fires or a decision is under way
-    if (code != 0 or b[sv + SV_IDLE] == 0.0) and k >= b[sv + SV_QUIET_UNTIL]:
+    if ((code != 0 or b[sv + SV_IDLE] == 0.0 or b[misc + M_PAIR] >= 0.0
+         or b[misc + M_PAIR_NEW] >= 0.0) and k >= b[sv + SV_QUIET_UNTIL]):
         return CODE_DECIDE
     rec[rk, _rc(ip, R_DETECTED)] = 0.0
     rec[rk, _rc(ip, R_LABEL)] = -1.0
@@ -603,6 +690,16 @@ def decide(k, b, ip, shared, ks, rec, rk):
                     fv(b, ip, F_WMAX), fv(b, ip, F_HANDLED), fv(b, ip, F_GAINS),
                     fv(b, ip, F_SWITCHED), fv(b, ip, F_MISM), fv(b, ip, F_SMISM),
                     fv(b, ip, F_COUNT), fv(b, ip, F_COS))
+    if misc[M_PAIR_NEW] >= 0.0 or misc[M_PAIR] >= 0.0:  # a sensor pair disagrees: detected
+        pair_detected(k, sv)
+    if misc[M_PAIR] >= 0.0 and iso < 0:  # ... and its vote decided: isolated
+        primary = misc[M_PAIR_PRIMARY] != 0.0
+        iso = pair_isolate(k, int(misc[M_PAIR]), primary, ip[I_SETTLE], ip[I_ENABLED] != 0, sv,
+                           fv(b, ip, F_HANDLED), fv(b, ip, F_SWITCHED), fv(b, ip, F_COUNT))
+        if misc[M_PAIR_VOTE] < 0.0:  # the first vote, for the run's summary
+            misc[M_PAIR_VOTE] = 1.0 if primary else 0.0
+            misc[M_PAIR_VOTE_SENSOR] = iso
+    misc[M_PAIR] = misc[M_PAIR_NEW] = -1.0
     supervisor_rest(k, sv)
     if k >= misc[M_ONSET]:
         if misc[M_DET_AFTER] < 0.0 and sv[SV_DETECTED] != 0.0:

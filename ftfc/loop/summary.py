@@ -38,7 +38,7 @@ def _fault_name(component: str, sig) -> str | None:
     air-data switch), None when nothing was isolated."""
     if not component:
         return None
-    if component in AIR_DATA:
+    if component in AIR_DATA or component.endswith(" (redundant)"):
         return f"sensor:{component}"
     return next(f for f in sig.faults if f.split(":", 1)[1] == component)
 
@@ -123,6 +123,13 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
     iso_after_comp = comp(iso_after)
     iso_first_step, iso_first_comp = int(batch.isolation_step[r]), comp(iso_first)
     acc_first = int(batch.accommodation_step[r])
+    # the sensor-pair detector blamed the redundant sensor: the isolation names it (the
+    # testbed's sensor faults act on the primary, so that isolation is not the fault's)
+    voted = int(batch.pair_vote[r]) if batch.pair_vote.size else -1
+    if voted == 0:
+        blamed = comp(int(batch.pair_vote_sensor[r]))
+        mark = lambda c: f"{c} (redundant)" if c == blamed else c  # noqa: E731
+        iso_after_comp, iso_first_comp = mark(iso_after_comp), mark(iso_first_comp)
     air_k = int(batch.air_switch_step[r]) if batch.air_switch_step.size else -1
     air_name = AIR_DATA[int(batch.air_switched[r])] if air_k >= 0 else None
     if air_k >= 0:
@@ -161,6 +168,7 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
         "isolated_step": _s(iso_after_step) if f else _s(iso_first_step),
         "isolated_time_s": _t(iso_after_step, dt) if f else _t(iso_first_step, dt),
         "isolation_correct": bool(metrics.isolation_correct),
+        "sensor_pair_vote": {1: "primary", 0: "redundant"}.get(voted),
         "accommodated_step": _s(acc_step),
         "accommodated_time_s": _t(acc_step, dt),
         "accommodation": None if acc_step < 0 else (

@@ -1,0 +1,108 @@
+"""The sensor-pair comparison as a detector, voted by analytical redundancy (issue 13).
+
+``[accommodation] sensor_pair_detection``: a primary/redundant pair whose smoothed disagreement
+exceeds its threshold detects and isolates its sensor at once; which of the two failed is voted
+by the output's estimate from the sensor bank's observer that does not use that output
+(:func:`ftfc.fdi.residuals.output_estimates`). Defining properties: the estimate is the output
+itself when the observer's state estimate is exact, and no reading of its own sensor enters it;
+the vote's two outcomes reconfigure as they say; on the real JSBSim B747 in light turbulence a
+0.3 deg/s roll-rate bias, which the residuals miss, is detected within 1 s and not wrongly
+isolated, a 2 deg side-slip bias is detected, voted against the primary and switched out within
+1 s, and the fault-free run raises nothing.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftfc.core.errors import ScenarioError
+from ftfc.experiment.build import build_design
+from ftfc.experiment.runner import run_scenario
+from ftfc.experiment.scenarios import load_scenario
+from ftfc.fdi.residuals import output_estimates
+from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_BLANK_UNTIL, SV_FIRST_DETECTION,
+                                    SV_ISOLATED_FAULT, SV_PENDING, initial_state, pair_isolate)
+
+ROOT = Path(__file__).resolve().parents[1]
+SC = ROOT / "scenarios"
+
+
+def test_each_outputs_estimate_without_its_own_sensor_is_exact_when_the_observer_is():
+    """``y_hat_j = E_j [y; z]`` with every observer at the state that makes its estimate exact
+    (``z = x - H S y``, eq. 12) is ``C_j x`` for any state; column j of the ``y`` part is zero."""
+    design, _ = build_design(load_scenario(SC / "b747_nominal.toml").without_faults())
+    obs = design.sensor_bank.observers + design.actuator_bank.observers
+    C = design.model.C
+    p, n = C.shape
+    E, has = output_estimates(C, obs, design.model.output_names)
+    assert has.tolist() == [1.0] * p  # every output has a sensor-bank observer without it
+    rng = np.random.default_rng(3)
+    eye = np.eye(p)
+    for _ in range(5):
+        x = rng.standard_normal(n)
+        y = C @ x
+        z = np.concatenate([x - o.observer.H @ eye[list(o.outputs)] @ y for o in obs])
+        assert np.allclose(E @ np.concatenate([y, z]), y, atol=1e-9)
+    for j in range(p):
+        assert E[j, j] == 0.0  # its own sensor does not enter
+        nonzero = np.flatnonzero(E[j, p:])
+        k = [i for i, o in enumerate(obs) if o.name == f"sensor:{design.model.output_names[j]}"][0]
+        assert nonzero.min() >= k * n and nonzero.max() < (k + 1) * n  # that observer's state only
+
+
+def test_the_vote_switches_a_failed_primary_out_and_keeps_it_when_the_redundant_failed():
+    for primary_failed in (True, False):
+        sv, handled, switched, count = initial_state(), np.zeros(6), np.zeros(4), np.ones(6)
+        assert pair_isolate(100, 2, primary_failed, 60, True, sv, handled, switched, count) == 2
+        assert sv[SV_FIRST_DETECTION] == 100 and sv[SV_ISOLATED_FAULT] == 2
+        assert handled.tolist() == [0, 0, 1, 0, 0, 0]  # never compared again
+        if primary_failed:
+            assert switched.tolist() == [0, 0, 1, 0]
+            assert sv[SV_ACCOMMODATION_STEP] == 101 and sv[SV_PENDING] == 1.0
+            assert sv[SV_BLANK_UNTIL] == 161 and not count.any()
+        else:  # the primary in use is the healthy one: nothing to reconfigure
+            assert not switched.any() and sv[SV_ACCOMMODATION_STEP] == -1.0
+            assert sv[SV_PENDING] == 0.0 and count.all()
+    # accommodation off: isolated, never switched
+    sv, handled, switched = initial_state(), np.zeros(6), np.zeros(4)
+    pair_isolate(5, 1, True, 60, False, sv, handled, switched, np.zeros(6))
+    assert handled[1] == 1.0 and not switched.any()
+
+
+def test_pair_detection_needs_the_comparison_and_says_so():
+    sc = load_scenario(SC / "b747_nominal.toml").with_overrides(
+        {"accommodation.sensor_pair_detection": True, "accommodation.sensor_monitor_sigma": 0.0})
+    with pytest.raises(ScenarioError, match="sensor_pair_detection needs the sensor-pair comparison"):
+        build_design(sc)
+
+
+def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vote_can_tell():
+    # 20,000 ft / 300 KCAS, light turbulence, sensor noise, the doublet, faults at 12 s on the
+    # primary sensor. A 0.3 deg/s roll-rate gyro bias (noise 0.03 deg/s): the residuals miss it
+    # (measured in scenarios/campaigns/slow_faults.toml: none of 5 runs), the pair detects it
+    # within 1 s; the roll-rate estimate without the gyro errs by more than a third of it, so
+    # the vote does not decide and nothing is isolated wrongly. A side-slip vane bias:
+    # detected, voted against the primary, switched out, within 1 s (at 2 deg; 1 deg, within
+    # 3 x the estimate's own error here, waits: slow_faults.toml isolates it in 0.46-0.82 s).
+    def fly(component, magnitude_deg, pair):
+        sc = load_scenario(SC / "b747_turbulence.toml").with_overrides(
+            {"simulation.duration_s": 20.0, "accommodation.sensor_pair_detection": pair,
+             "faults": [{"target": "sensor", "component": component, "kind": "bias",
+                         "magnitude_deg": magnitude_deg, "onset_s": 12.0}]})
+        return sc, run_scenario(sc, twin=False).summary
+
+    _, off = fly("p", 0.3, False)
+    assert off["first_detection_step"] is None and not off["false_alarm"]
+    sc, s = fly("p", 0.3, True)
+    assert not s["diverged"] and not s["false_alarm"]
+    assert 0.0 <= s["detected_time_s"] - 12.0 < 1.0
+    assert s["isolated"] is None and s["sensor_pair_vote"] is None
+    _, s = fly("beta", 2.0, True)
+    assert not s["diverged"] and not s["false_alarm"]
+    assert s["isolated_fault"] == "sensor:beta" and s["isolation_correct"]
+    assert s["sensor_pair_vote"] == "primary"
+    assert 0.0 <= s["detected_time_s"] - 12.0 <= s["isolated_time_s"] - 12.0 < 1.0
+    assert s["accommodated_step"] == s["isolated_step"] + 1  # the primary switched out
+    free = run_scenario(sc.without_faults(), twin=False).summary
+    assert free["first_detection_step"] is None and not free["false_alarm"]
