@@ -8,7 +8,8 @@ plant steps, for any numbers of outputs, inputs, actuators and observers:
    monitor compares them with the healthy replica (:mod:`ftfc.ftc.accommodation`), and the
    divergence limits are checked (bank angle, altitude loss, non-finite or far out of range);
 2. the sensors (:func:`ftfc.plant.sensors.measure`: seeded noise, the sensor fault on the
-   primary), the sensor-pair comparison, the selection of primary or redundant readings;
+   primary), the sensor-pair comparison, the selection of primary or redundant readings, and
+   by option the pair as a detector voted by analytical redundancy (:func:`pair_vote`);
 3. the controller ``u = u0 - K y + G r (+ excitation)`` on deviations from the trim point;
 4. the segment commands ``a_k u_i`` and the healthy actuator replica
    (:func:`ftfc.plant.actuators.actuator_step`), summed per channel: the input the observers
@@ -86,16 +87,16 @@ DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angl
 #: max_step, limit, S each) and the run's own parameters and accumulators (``misc``).
 FIELDS = (
     "inp", "cmd",
-    "z", "work", "fz", "act", "mism", "smism", "vote", "vote_n", "est_ms", "count", "fired", "norms", "peak_before",
-    "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known", "seg", "held", "cos", "sv",
+    "z", "work", "fz", "act", "mism", "smism", "vote", "vote_n", "est_ms", "count", "fired",
+    "norms", "peak_before", "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known", "seg", "held", "cos", "sv",
     "union", "wmax", "handled", "gains", "switched", "air_true", "air_p", "air_r", "air_u",
     "air_mism", "air_switched", "misc", "thr_eff", "ms", "cg", "cg_peak",
     "W", "K", "G", "R0", "u0", "thr", "est", "step_peak",
     "y_trim", "ueff_trim", "d_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
     "cp", "has_est",
 )
-(F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_VOTE, F_VOTE_N, F_EST_MS, F_COUNT, F_FIRED, F_NORMS,
- F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
+(F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_VOTE, F_VOTE_N, F_EST_MS, F_COUNT,
+ F_FIRED, F_NORMS, F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
  F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
  F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_EST, F_STEP_PEAK,
  F_Y_TRIM, F_UEFF_TRIM, F_D_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL,
@@ -108,7 +109,8 @@ AIR_UNITS = ("ft", "kt", "-")
 
 # "misc": run parameters and accumulators
 (M_FSTART, M_RUNSUM, M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_S_CODE, M_S_J, M_S_ONSET,
- M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR, M_PAIR_PRIMARY, M_PAIR_NEW, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR) = range(18)
+ M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR, M_PAIR_PRIMARY, M_PAIR_NEW,
+ M_PAIR_VOTE, M_PAIR_VOTE_SENSOR) = range(18)
 N_MISC = 18
 # "scal": design and run scalars
 (S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT, S_AD_ALPHA,
@@ -274,7 +276,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     work = work_size(blocks)
     values = {
         "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S + nd)]), "cmd": m,
-        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "vote": p, "vote_n": p, "est_ms": p, "count": no,
+        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "vote": p,
+        "vote_n": p, "est_ms": p, "count": no,
         "fired": no, "norms": no, "peak_before": no, "peak_after": no, "y_true": p, "y_p": p,
         "y_r": p, "y_u": p, "u": m, "u_known": m + nd, "seg": S, "held": 2, "cos": nf,
         "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
