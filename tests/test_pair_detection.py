@@ -51,6 +51,55 @@ def test_each_outputs_estimate_without_its_own_sensor_is_exact_when_the_observer
         assert nonzero.min() >= k * n and nonzero.max() < (k + 1) * n  # that observer's state only
 
 
+def _voting_run(vote_s=0.2):
+    """The B747 design's packed run, pair detection on, and a setter of one sample's readings
+    (observers' state and readings in use at zero: every estimate is 0)."""
+    from ftfc.loop import step
+
+    sc = load_scenario(SC / "b747_nominal.toml").without_faults().with_overrides(
+        {"accommodation.sensor_pair_detection": True, "accommodation.pair_vote_s": vote_s})
+    design, _ = build_design(sc)
+    p = design.model.n_outputs
+    spec = step.StepSpec(100, np.zeros(p), np.zeros(design.model.n_inputs), step.RunLimits())
+    b, ip = step.pack(design, spec)
+    f = lambda name: step.field(b, ip, name)  # noqa: E731
+    f("s_thr")[:] = 0.01
+    f("est_ms")[:] = 0.1 ** 2  # the estimate's fault-free RMS error: 0.1, its band 0.3
+
+    def sample(k, yp, yr, agree=False):
+        f("y_p")[0], f("y_r")[0] = yp, yr
+        f("smism")[0] = 0.0 if agree else abs(yp - yr)
+        step.pair_vote(k, b, ip, False, p)
+        m = f("misc")
+        return int(m[step.M_PAIR]), m[step.M_PAIR_PRIMARY], int(m[step.M_PAIR_NEW])
+
+    return design, sample, int(ip[step.I_PAIR_N])
+
+
+def test_the_vote_blames_the_reading_outside_the_estimates_band_and_waits_otherwise():
+    for yp, yr, blamed in ((1.0, 0.05, 1.0), (0.05, 1.0, 0.0)):
+        _, sample, n = _voting_run()
+        assert sample(0, yp, yr) == (-1, 1.0, 0)  # the disagreement's first sample: a detection
+        for k in range(1, n - 1):
+            assert sample(k, yp, yr)[:1] == (-1,)  # no vote before pair_vote_s
+        pair, primary, new = sample(n - 1, yp, yr)
+        assert (pair, primary, new) == (0, blamed, -1)
+    # both readings inside the band (a fault smaller than the estimate's error) or both outside
+    # (the estimate is off): detected, never isolated
+    for yp, yr in ((0.2, -0.05), (1.0, 2.0)):
+        _, sample, n = _voting_run()
+        assert all(sample(k, yp, yr)[0] == -1 for k in range(3 * n))
+    # a pair that agrees again starts afresh: its next disagreement is a new detection and a
+    # new vote of its own length
+    _, sample, n = _voting_run()
+    for k in range(n - 2):
+        sample(k, 1.0, 0.0)
+    sample(n - 2, 0.0, 0.0, agree=True)
+    assert sample(n - 1, 1.0, 0.0)[2] == 0
+    assert all(sample(n + k, 1.0, 0.0)[0] == -1 for k in range(n - 2))
+    assert sample(2 * n - 2, 1.0, 0.0)[0] == 0
+
+
 def test_the_vote_switches_a_failed_primary_out_and_keeps_it_when_the_redundant_failed():
     for primary_failed in (True, False):
         sv, handled, switched, count = initial_state(), np.zeros(6), np.zeros(4), np.ones(6)

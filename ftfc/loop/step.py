@@ -87,15 +87,17 @@ DIVERGED_REASONS = {CODE_STEP_FAILED: "plant step failed", CODE_BANK: "bank angl
 #: max_step, limit, S each) and the run's own parameters and accumulators (``misc``).
 FIELDS = (
     "inp", "cmd",
-    "z", "work", "fz", "act", "mism", "smism", "vote", "vote_n", "est_ms", "count", "fired",
-    "norms", "peak_before", "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known", "seg", "held", "cos", "sv",
+    "z", "work", "fz", "act", "mism", "smism", "vote_p", "vote_r", "vote_n", "est_ms", "count",
+    "fired", "norms", "peak_before", "peak_after", "y_true", "y_p", "y_r", "y_u", "u", "u_known",
+    "seg", "held", "cos", "sv",
     "union", "wmax", "handled", "gains", "switched", "air_true", "air_p", "air_r", "air_u",
     "air_mism", "air_switched", "misc", "thr_eff", "ms", "cg", "cg_peak",
     "W", "K", "G", "R0", "u0", "thr", "est", "step_peak",
     "y_trim", "ueff_trim", "d_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
     "cp", "has_est",
 )
-(F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_VOTE, F_VOTE_N, F_EST_MS, F_COUNT,
+(F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_VOTE_P, F_VOTE_R, F_VOTE_N, F_EST_MS,
+ F_COUNT,
  F_FIRED, F_NORMS, F_PEAK_BEFORE, F_PEAK_AFTER, F_Y_TRUE, F_Y_P, F_Y_R, F_Y_U, F_U, F_U_KNOWN, F_SEG, F_HELD,
  F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
  F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_EST, F_STEP_PEAK,
@@ -276,8 +278,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     work = work_size(blocks)
     values = {
         "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S + nd)]), "cmd": m,
-        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "vote": p,
-        "vote_n": p, "est_ms": p, "count": no,
+        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "vote_p": p,
+        "vote_r": p, "vote_n": p, "est_ms": p, "count": no,
         "fired": no, "norms": no, "peak_before": no, "peak_after": no, "y_true": p, "y_p": p,
         "y_r": p, "y_u": p, "u": m, "u_known": m + nd, "seg": S, "held": 2, "cos": nf,
         "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
@@ -436,8 +438,8 @@ def finish(k, b, ip, rec, rprev, p, m, S):
     return CODE_OK
 
 
-#: The vote is taken once the pair's disagreement is this many times the RMS of the estimate's
-#: own fault-free error (below it the estimate cannot tell the two readings apart).
+#: The estimate's error band: this many times the RMS of its own fault-free error. A reading
+#: inside it agrees with the estimate, one outside does not.
 PAIR_MARGIN = 3.0
 
 
@@ -450,20 +452,23 @@ def pair_vote(k, b, ip, fresh, p):
     the two failed is then voted by analytical redundancy: ``y_hat``, the output's estimate
     without its own sensor (``est``: the sensor bank's observer that excludes it, from the
     observers' state before this sample's update, so not on a sample where they restart);
-    each sample of the disagreement adds ``|y_p - y_hat| - |y_r - y_hat|`` (> 0: the primary
-    lies farther). While the pair agrees, the estimate's error against the reading in use is
-    tracked as a moving mean square (``est_ms``, the adaptive thresholds' time constant; the
-    plain mean over the first samples). The vote is decided (``misc[M_PAIR]``, the primary
-    blamed: ``misc[M_PAIR_PRIMARY]``) by its sign once it has lasted ``pair_vote_s`` and the
-    disagreement is at least :data:`PAIR_MARGIN` times the estimate's RMS error: a fault
-    smaller than the estimate's error is detected but not isolated by the pair (the residuals
-    may still isolate it). Without an estimate at once, against the primary (the one in use,
-    as the air-data monitor). A pair that agrees again starts its vote afresh."""
+    over the disagreement the mean distances ``|y_p - y_hat|`` and ``|y_r - y_hat|`` are
+    kept. While the pair agrees, the estimate's error against the reading in use is tracked
+    as a moving mean square (``est_ms``, the adaptive thresholds' time constant; the plain
+    mean over the first samples). The vote is decided (``misc[M_PAIR]``, the primary blamed:
+    ``misc[M_PAIR_PRIMARY]``) once it has lasted ``pair_vote_s`` and one reading's mean
+    distance lies inside the estimate's error band (:data:`PAIR_MARGIN` times its RMS error)
+    and the other's outside: that one failed. Otherwise (both inside: a fault smaller than the
+    estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
+    detected but not isolated, and waits (the residuals may still isolate). Without an
+    estimate at once, against the primary (the one in use, as the air-data monitor). A pair
+    that agrees again starts its vote afresh."""
     o = O_F
     misc, sv = ip[o + F_MISC], ip[o + F_SV]
     y_p, y_r, y_u, z = ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U], ip[o + F_Z]
     smism, s_thr = ip[o + F_SMISM], ip[o + F_S_THR]
-    vote, vote_n, est_ms = ip[o + F_VOTE], ip[o + F_VOTE_N], ip[o + F_EST_MS]
+    vote_p, vote_r = ip[o + F_VOTE_P], ip[o + F_VOTE_R]
+    vote_n, est_ms = ip[o + F_VOTE_N], ip[o + F_EST_MS]
     est, has, handled = ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED]
     nz, n_min = ip[I_NZ], ip[I_PAIR_N]
     a_ms = b[ip[o + F_SCAL] + S_AD_ALPHA]
@@ -482,7 +487,8 @@ def pair_vote(k, b, ip, fresh, p):
                 yh += b[row + p + j] * b[z + j]
         if (b[handled + i] != 0.0 or b[smism + i] <= b[s_thr + i]
                 or k < b[sv + SV_BLANK_UNTIL]):
-            b[vote + i] = 0.0
+            b[vote_p + i] = 0.0
+            b[vote_r + i] = 0.0
             b[vote_n + i] = 0.0
             if valid:
                 e = yh - b[y_u + i]
@@ -492,15 +498,18 @@ def pair_vote(k, b, ip, fresh, p):
             new = i
         b[vote_n + i] += 1.0
         if valid:
-            b[vote + i] += abs(b[y_p + i] - yh) - abs(b[y_r + i] - yh)
+            b[vote_p + i] += abs(b[y_p + i] - yh)
+            b[vote_r + i] += abs(b[y_r + i] - yh)
         if pair >= 0:
             continue
         if b[has + i] == 0.0:
             pair, primary = i, 1.0
-        elif (b[vote_n + i] >= n_min
-              and b[smism + i] * b[smism + i] >= PAIR_MARGIN * PAIR_MARGIN * b[est_ms + i]):
-            pair = i
-            primary = 1.0 if b[vote + i] >= 0.0 else 0.0
+        elif b[vote_n + i] >= n_min:
+            band = PAIR_MARGIN * np.sqrt(b[est_ms + i]) * b[vote_n + i]  # against the sums
+            p_in, r_in = b[vote_p + i] <= band, b[vote_r + i] <= band
+            if p_in != r_in:
+                pair = i
+                primary = 0.0 if p_in else 1.0
     b[misc + M_PAIR] = pair
     b[misc + M_PAIR_PRIMARY] = primary
     b[misc + M_PAIR_NEW] = new
