@@ -134,11 +134,12 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     # the vote does not decide and nothing is isolated wrongly. A side-slip vane bias:
     # detected, voted against the primary, switched out, within 1 s (at 2 deg; 1 deg, within
     # 3 x the estimate's own error here, waits: slow_faults.toml isolates it in 0.46-0.82 s).
-    def fly(component, magnitude_deg, pair):
+    def fly(component, magnitude_deg, pair, segment=1):
         sc = load_scenario(SC / "b747_turbulence.toml").with_overrides(
             {"simulation.duration_s": 20.0, "accommodation.sensor_pair_detection": pair,
              "faults": [{"target": "sensor", "component": component, "kind": "bias",
-                         "magnitude_deg": magnitude_deg, "onset_s": 12.0}]})
+                         "magnitude_deg": magnitude_deg, "onset_s": 12.0,
+                         "segment": segment}]})
         return sc, run_scenario(sc, twin=False).summary
 
     _, off = fly("p", 0.3, False)
@@ -153,5 +154,26 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     assert s["sensor_pair_vote"] == "primary"
     assert 0.0 <= s["detected_time_s"] - 12.0 <= s["isolated_time_s"] - 12.0 < 1.0
     assert s["accommodated_step"] == s["isolated_step"] + 1  # the primary switched out
+    # the same bias on the redundant vane (segment 2): the residuals cannot see it (the primary
+    # is in use), the pair detects it and its vote names the redundant vane; nothing switched
+    _, s = fly("beta", 2.0, True, segment=2)
+    assert not s["diverged"] and not s["false_alarm"]
+    assert s["sensor_pair_vote"] == "redundant"
+    assert s["isolated"] == "beta (redundant)" and s["isolation_correct"]
+    assert 0.0 <= s["isolated_time_s"] - 12.0 < 1.0 and s["accommodated_step"] is None
     free = run_scenario(sc.without_faults(), twin=False).summary
     assert free["first_detection_step"] is None and not free["false_alarm"]
+
+
+def test_a_sensor_faults_segment_names_one_sensor_of_the_pair():
+    from ftfc.core.faults import FaultSpec
+
+    assert FaultSpec("sensor", "p", "bias", 1.0, 0.01, 1).redundant
+    assert not FaultSpec("sensor", "p", "bias", 1.0, 0.01).redundant
+    assert not FaultSpec("actuator", "aileron", "bias", 1.0, 0.01, 1).redundant
+    with pytest.raises(ScenarioError, match="which sensor of the pair, 1 .* or 2"):
+        FaultSpec("sensor", "p", "bias", 1.0, 0.01, 2)
+    sc = load_scenario(SC / "b747_nominal.toml")
+    with pytest.raises(ScenarioError, match="redundant air-data sensor is not modelled"):
+        sc.with_overrides({"faults": [{"target": "sensor", "component": "kcas", "kind": "bias",
+                                       "magnitude": 5.0, "onset_s": 1.0, "segment": 2}]})

@@ -86,7 +86,7 @@ class Case:
         f = spec.fault
         onset = n_steps if f is None else int(round(f.onset_s / design.dt))
         s_fault = None if f is None or f.target != "sensor" else (
-            sensor_index(model, f.component), f.kind, f.magnitude)
+            sensor_index(model, f.component), f.kind, f.magnitude, f.redundant)
         set_run(buf, ip, onset, s_fault)
         q = len(design.controller.reference_names)
         c = 2 * p + 6  # sensor noise, air-data sensor noise, then reference and excitation

@@ -79,6 +79,8 @@ class FaultSpec:
         See the module table; in rad, rad/s, unit/s or a fraction.
     segment : int
         Actuator faults: which actuator of the channel, counted from 0 (files count from 1).
+        Sensor faults: which sensor of the pair, 0 the primary (the default), 1 the redundant
+        one (files: 1 and 2).
     """
 
     target: str
@@ -113,6 +115,10 @@ class FaultSpec:
             raise ScenarioError("a noise fault needs a positive standard deviation as magnitude")
         if self.segment < 0:
             raise ScenarioError(f"actuator segment {self.segment + 1} must be counted from 1")
+        if self.target == "sensor" and self.segment > 1:
+            raise ScenarioError(f"sensor fault segment {self.segment + 1}: a sensor fault's "
+                                "segment is which sensor of the pair, 1 (the primary) or 2 (the "
+                                "redundant one)")
 
     @property
     def engine_index(self) -> int:
@@ -120,6 +126,11 @@ class FaultSpec:
         if self.target != "engine":
             raise ScenarioError(f"{self.name} is not an engine fault")
         return int(self.component[len("engine_"):]) - 1
+
+    @property
+    def redundant(self) -> bool:
+        """A fault of the redundant sensor of a pair (not the primary, which is in use)."""
+        return self.target == "sensor" and self.segment == 1
 
     @property
     def name(self) -> str:

@@ -466,6 +466,10 @@ def _fault(raw: dict[str, Any], f: dict[str, Any], origin: str, i: int) -> Fault
         _check_engine_fault(raw, f, origin, where)
     kind = f["kind"]
     air = f["target"] == "sensor" and f["component"] in AIR_DATA_SENSORS
+    if air and f["segment"] == 2:
+        raise bad_value(origin, f"{where}.segment", "cannot be 2 for an air-data sensor: a fault of "
+                   "the redundant air-data sensor is not modelled (its pair monitor switches to the "
+                   "redundant one); give 1 (the primary)", f["segment"])
     if air and f["magnitude_deg"] is not None:
         raise bad_value(origin, f"{where}.magnitude_deg", "cannot be given: an air-data sensor's "
                    f"magnitude is in its own unit ({AIR_DATA_SENSORS[f['component']]}); use "

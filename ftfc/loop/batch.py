@@ -239,7 +239,7 @@ def simulate_linear(
         onset = N if f is None else int(round(f.onset_s / dt))
         s_fault = None
         if f is not None and f.target == "sensor":
-            s_fault = (sensor_index(plant, f.component), f.kind, float(f.magnitude))
+            s_fault = (sensor_index(plant, f.component), f.kind, float(f.magnitude), f.redundant)
         set_run(bufs[r], ip, onset, s_fault)
     # per-sample inputs: scaled noise per run, shared reference and excitation, fault noise
     noise = np.zeros((R, 1, 2 * p + 6))

@@ -214,7 +214,8 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     onset = N if fault is None else int(round(fault.onset_s / dt))
     s_fault = None
     if fault is not None and fault.target == "sensor":
-        s_fault = (sensor_index(model, fault.component), fault.kind, float(fault.magnitude))
+        s_fault = (sensor_index(model, fault.component), fault.kind, float(fault.magnitude),
+                   fault.redundant)
     set_run(buf, ip, onset, s_fault, h0)
     c = 2 * p + 6  # the inputs: the sensors' noise, the air-data sensors', reference, excitation
     inputs = np.zeros((N, c + q + m + 1))

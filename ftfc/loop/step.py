@@ -112,8 +112,8 @@ AIR_UNITS = ("ft", "kt", "-")
 # "misc": run parameters and accumulators
 (M_FSTART, M_RUNSUM, M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_S_CODE, M_S_J, M_S_ONSET,
  M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR, M_PAIR_PRIMARY, M_PAIR_NEW,
- M_PAIR_VOTE, M_PAIR_VOTE_SENSOR) = range(18)
-N_MISC = 18
+ M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_S_REDUNDANT) = range(19)
+N_MISC = 19
 # "scal": design and run scalars
 (S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT, S_AD_ALPHA,
  S_AD_K, S_C_REF) = range(10)
@@ -378,15 +378,17 @@ def field(buf: np.ndarray, ip: np.ndarray, name: str) -> np.ndarray:
 def set_run(buf: np.ndarray, ip: np.ndarray, onset: int, sensor_fault=None,
             altitude_reference_ft: float = 0.0) -> None:
     """A run's own data: the fault onset sample (splits residual peaks and decisions), the
-    primary sensor's fault ``(output index, kind, magnitude)`` or None, and the altitude the
-    altitude-loss limit counts from [ft] (where the plant gives air data)."""
+    sensor fault ``(output index, kind, magnitude, redundant)`` (``redundant``: of the pair's
+    redundant sensor, else of the primary) or None, and the altitude the altitude-loss limit
+    counts from [ft] (where the plant gives air data)."""
     misc = field(buf, ip, "misc")
     misc[M_ONSET] = onset
     misc[M_H0] = altitude_reference_ft
     if sensor_fault is not None:
-        j, kind, mag = sensor_fault
+        j, kind, mag, redundant = sensor_fault
         misc[M_S_CODE], misc[M_S_J], misc[M_S_ONSET], misc[M_S_MAG] = (
             SENSOR_FAULT_CODES[kind], j, onset, mag)
+        misc[M_S_REDUNDANT] = 1.0 if redundant else 0.0
 
 
 @jit(inline="always")
@@ -569,7 +571,8 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
         b[y_true + i] = y
         rec[rk, i] = y
     measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, kn, 0, ip[I_NOISY] != 0,
-            s_code if s_j < p else 0, s_j, s_onset, s_mag, fault_noise, dt)
+            s_code if s_j < p else 0, s_j, s_onset, s_mag, fault_noise, dt,
+            b[misc + M_S_REDUNDANT] != 0.0)
     for i in range(p):
         yp, yr = b[y_p + i], b[y_r + i]
         b[smism + i] += a * (abs(yp - yr) - b[smism + i])

@@ -51,17 +51,18 @@ def fault_dict(fault: FaultSpec | None, magnitude_unit: str = "") -> dict | None
     d = {"target": fault.target, "component": fault.component, "kind": fault.kind,
          "magnitude_si": fault.magnitude, "magnitude_unit": magnitude_unit,
          "onset_s": fault.onset_s, "name": fault.name}
-    if fault.target == "actuator":
+    if fault.target == "actuator" or fault.redundant:
         d["segment"] = fault.segment + 1
     return d
 
 
 def true_component(fault: FaultSpec | None) -> str:
     """The component the banks should name: the faulty sensor or channel; "none" for a
-    fault-free run and for an engine failure (not a fault of a sensor or an actuator)."""
+    fault-free run and for an engine failure (not a fault of a sensor or an actuator); a fault
+    of a redundant sensor is ``"<name> (redundant)"`` (what the sensor-pair vote names)."""
     if fault is None or fault.target == "engine":
         return NO_COMPONENT
-    return fault.component
+    return f"{fault.component} (redundant)" if fault.redundant else fault.component
 
 
 def accommodation_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,

@@ -2,7 +2,8 @@
 
 Both sensors of a variable read the true output plus their own white noise (pre-drawn,
 seeded, already scaled by the noise standard deviation); a sensor fault acts on the *primary*
-only (the redundant sensor stays healthy: the paper's redundancy assumption).
+(the redundant sensor stays healthy: the paper's redundancy assumption), or, given so, on the
+redundant sensor (the primary stays healthy: what a sensor-pair vote must tell apart).
 
 =========  =====================================  ============
 kind       effect after onset                     magnitude
@@ -28,14 +29,15 @@ SENSOR_FAULT_CODES = {"none": 0, "bias": 1, "drift": 2, "stuck": 3, "noise": 4}
 
 @jit(inline="always")
 def measure(k, b, o_true, o_primary, o_redundant, o_held, p, noise, kn, c_noise, noisy, code, j,
-            onset, magnitude, fault_noise, dt):
+            onset, magnitude, fault_noise, dt, redundant=False):
     """Readings of sample ``k``: ``b[o_primary:]`` and ``b[o_redundant:]`` (p each) from the
     true values ``b[o_true:]``.
 
     ``noise[kn, c_noise:]`` (2p,) holds the scaled noise of the primary then the redundant
     sensors (read only when ``noisy``); the fault (``code``, output ``j``, ``onset`` sample,
     ``magnitude``, ``fault_noise`` the standard-normal draw of this sample for a noise fault)
-    acts on primary ``j`` (``code`` 0: no fault here); ``b[o_held]`` keeps a stuck reading.
+    acts on primary ``j`` (on the redundant sensor ``j`` when ``redundant``; ``code`` 0: no fault
+    here); ``b[o_held]`` keeps a stuck reading.
     """
     for i in range(p):
         y = b[o_true + i]
@@ -46,14 +48,15 @@ def measure(k, b, o_true, o_primary, o_redundant, o_held, p, noise, kn, c_noise,
             b[o_primary + i] = y
             b[o_redundant + i] = y
     if code != 0 and k >= onset:
-        v = b[o_primary + j]
+        o = o_redundant if redundant else o_primary
+        v = b[o + j]
         if code == 1:  # bias
-            b[o_primary + j] = v + magnitude
+            b[o + j] = v + magnitude
         elif code == 2:  # drift
-            b[o_primary + j] = v + magnitude * ((k - onset) * dt)
+            b[o + j] = v + magnitude * ((k - onset) * dt)
         elif code == 3:  # stuck at the reading of the onset sample
             if k == onset:
                 b[o_held] = v
-            b[o_primary + j] = b[o_held]
+            b[o + j] = b[o_held]
         else:  # noise
-            b[o_primary + j] = v + magnitude * fault_noise
+            b[o + j] = v + magnitude * fault_noise
