@@ -1,14 +1,16 @@
 """The sensor-pair comparison as a detector, voted by analytical redundancy (issue 13).
 
 ``[accommodation] sensor_pair_detection``: a primary/redundant pair whose smoothed disagreement
-exceeds its threshold detects and isolates its sensor at once; which of the two failed is voted
-by the output's estimate from the sensor bank's observer that does not use that output
+exceeds its threshold is a detection; which of the two failed is voted by the output's estimate
+from the sensor bank's observer that does not use that output
 (:func:`ftfc.fdi.residuals.output_estimates`). Defining properties: the estimate is the output
 itself when the observer's state estimate is exact, and no reading of its own sensor enters it;
-the vote's two outcomes reconfigure as they say; on the real JSBSim B747 in light turbulence a
-0.3 deg/s roll-rate bias, which the residuals miss, is detected within 1 s and not wrongly
-isolated, a 2 deg side-slip bias is detected, voted against the primary and switched out within
-1 s, and the fault-free run raises nothing.
+the vote blames the reading outside the estimate's error band while the other is inside, and
+waits otherwise; its two outcomes reconfigure as they say. On the real JSBSim B747 in light
+turbulence: a 0.3 deg/s roll-rate bias, which the residuals miss, is detected within 1 s and
+never blamed on the healthy gyro; a 2 deg side-slip bias of the primary or of the redundant
+vane is detected and the vote names the faulty vane within 1 s (the primary switched out, or
+kept); the fault-free run raises nothing.
 """
 
 from pathlib import Path
@@ -130,8 +132,8 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     # 20,000 ft / 300 KCAS, light turbulence, sensor noise, the doublet, faults at 12 s on the
     # primary sensor. A 0.3 deg/s roll-rate gyro bias (noise 0.03 deg/s): the residuals miss it
     # (measured in scenarios/campaigns/slow_faults.toml: none of 5 runs), the pair detects it
-    # within 1 s; the roll-rate estimate without the gyro errs by more than a third of it, so
-    # the vote does not decide and nothing is isolated wrongly. A side-slip vane bias:
+    # within 1 s; the roll-rate estimate without the gyro errs by about a third of it, so the
+    # vote may wait, and never blames the healthy redundant gyro. A side-slip vane bias:
     # detected, voted against the primary, switched out, within 1 s (at 2 deg; 1 deg, within
     # 3 x the estimate's own error here, waits: slow_faults.toml isolates it in 0.46-0.82 s).
     def fly(component, magnitude_deg, pair, segment=1):
@@ -147,7 +149,8 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     sc, s = fly("p", 0.3, True)
     assert not s["diverged"] and not s["false_alarm"]
     assert 0.0 <= s["detected_time_s"] - 12.0 < 1.0
-    assert s["isolated"] is None and s["sensor_pair_vote"] is None
+    if s["isolated"] is not None:  # the vote decided: it must have named the primary
+        assert s["isolation_correct"] and s["sensor_pair_vote"] == "primary"
     _, s = fly("beta", 2.0, True)
     assert not s["diverged"] and not s["false_alarm"]
     assert s["isolated_fault"] == "sensor:beta" and s["isolation_correct"]

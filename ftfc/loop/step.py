@@ -116,8 +116,8 @@ AIR_UNITS = ("ft", "kt", "-")
 N_MISC = 19
 # "scal": design and run scalars
 (S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT, S_AD_ALPHA,
- S_AD_K, S_C_REF) = range(10)
-N_SCAL = 10
+ S_AD_K, S_C_REF, S_V_ALPHA) = range(11)
+N_SCAL = 11
 
 # ip header: dimensions, switches, then the offsets of FIELDS (len + 1), then integer fields
 (I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N, I_IDEAL, I_RATE, I_FILTER,
@@ -267,6 +267,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     scal[S_AD_ALPHA] = 1.0 - np.exp(-dt / ev.adaptive_tau_s)
     scal[S_AD_K] = ev.adaptive_k
     scal[S_C_REF] = ev.cusum_reference
+    scal[S_V_ALPHA] = 1.0 - np.exp(-dt / acc.pair_vote_s)
     lim = spec.limits
     scal[S_MAX_BANK], scal[S_MAX_LOSS], scal[S_STATE_LIMIT] = (
         lim.max_bank_rad, lim.max_altitude_loss_ft, lim.state_limit)
@@ -278,8 +279,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     work = work_size(blocks)
     values = {
         "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S + nd)]), "cmd": m,
-        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "vote_p": p,
-        "vote_r": p, "vote_n": p, "est_ms": p, "count": no,
+        "z": nz, "work": work, "fz": nr, "act": 4 * S, "mism": S, "smism": p, "vote_p": np.full(p, -1.0),
+        "vote_r": np.full(p, -1.0), "vote_n": p, "est_ms": p, "count": no,
         "fired": no, "norms": no, "peak_before": no, "peak_after": no, "y_true": p, "y_p": p,
         "y_r": p, "y_u": p, "u": m, "u_known": m + nd, "seg": S, "held": 2, "cos": nf,
         "sv": initial_state(), "union": no, "wmax": no, "handled": nf,
@@ -454,11 +455,12 @@ def pair_vote(k, b, ip, fresh, p):
     the two failed is then voted by analytical redundancy: ``y_hat``, the output's estimate
     without its own sensor (``est``: the sensor bank's observer that excludes it, from the
     observers' state before this sample's update, so not on a sample where they restart);
-    over the disagreement the mean distances ``|y_p - y_hat|`` and ``|y_r - y_hat|`` are
-    kept. While the pair agrees, the estimate's error against the reading in use is tracked
+    over the disagreement the distances ``|y_p - y_hat|`` and ``|y_r - y_hat|`` are smoothed
+    (time constant ``pair_vote_s``, from their first values: an estimate that was off a
+    while ago does not weigh on the vote now). While the pair agrees, the estimate's error against the reading in use is tracked
     as a moving mean square (``est_ms``, the adaptive thresholds' time constant; the plain
     mean over the first samples). The vote is decided (``misc[M_PAIR]``, the primary blamed:
-    ``misc[M_PAIR_PRIMARY]``) once it has lasted ``pair_vote_s`` and one reading's mean
+    ``misc[M_PAIR_PRIMARY]``) once it has lasted ``pair_vote_s`` and one reading's smoothed
     distance lies inside the estimate's error band (:data:`PAIR_MARGIN` times its RMS error)
     and the other's outside: that one failed. Otherwise (both inside: a fault smaller than the
     estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
@@ -473,7 +475,7 @@ def pair_vote(k, b, ip, fresh, p):
     vote_n, est_ms = ip[o + F_VOTE_N], ip[o + F_EST_MS]
     est, has, handled = ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED]
     nz, n_min = ip[I_NZ], ip[I_PAIR_N]
-    a_ms = b[ip[o + F_SCAL] + S_AD_ALPHA]
+    a_ms, a_v = b[ip[o + F_SCAL] + S_AD_ALPHA], b[ip[o + F_SCAL] + S_V_ALPHA]
     if a_ms < 1.0 / (k + 1.0):
         a_ms = 1.0 / (k + 1.0)
     w = p + nz
@@ -489,8 +491,8 @@ def pair_vote(k, b, ip, fresh, p):
                 yh += b[row + p + j] * b[z + j]
         if (b[handled + i] != 0.0 or b[smism + i] <= b[s_thr + i]
                 or k < b[sv + SV_BLANK_UNTIL]):
-            b[vote_p + i] = 0.0
-            b[vote_r + i] = 0.0
+            b[vote_p + i] = -1.0  # no smoothed distance yet
+            b[vote_r + i] = -1.0
             b[vote_n + i] = 0.0
             if valid:
                 e = yh - b[y_u + i]
@@ -500,14 +502,18 @@ def pair_vote(k, b, ip, fresh, p):
             new = i
         b[vote_n + i] += 1.0
         if valid:
-            b[vote_p + i] += abs(b[y_p + i] - yh)
-            b[vote_r + i] += abs(b[y_r + i] - yh)
+            dp, dr = abs(b[y_p + i] - yh), abs(b[y_r + i] - yh)
+            if b[vote_p + i] < 0.0:
+                b[vote_p + i], b[vote_r + i] = dp, dr
+            else:
+                b[vote_p + i] += a_v * (dp - b[vote_p + i])
+                b[vote_r + i] += a_v * (dr - b[vote_r + i])
         if pair >= 0:
             continue
         if b[has + i] == 0.0:
             pair, primary = i, 1.0
-        elif b[vote_n + i] >= n_min:
-            band = PAIR_MARGIN * np.sqrt(b[est_ms + i]) * b[vote_n + i]  # against the sums
+        elif b[vote_n + i] >= n_min and b[vote_p + i] >= 0.0:
+            band = PAIR_MARGIN * np.sqrt(b[est_ms + i])
             p_in, r_in = b[vote_p + i] <= band, b[vote_r + i] <= band
             if p_in != r_in:
                 pair = i
