@@ -20,7 +20,9 @@ the first detection), and the reconfiguration, which takes effect at the next sa
 After a reconfiguration the residuals are ignored for a settling time (the observers'
 transient after the switch) and monitoring goes on against the reconfigured system. A fault is
 handled at most once: it is never a candidate again, so the configuration cannot chatter and a
-second fault can still be isolated. The settings are
+second fault can still be isolated. By option a sensor pair that disagrees detects by itself
+and, once its analytical vote is decided (:func:`ftfc.loop.step.pair_vote`), isolates its
+sensor (:func:`pair_detected`, :func:`pair_isolate`). The settings are
 :class:`ftfc.core.settings.AccommodationSettings`.
 """
 
@@ -31,7 +33,8 @@ import numpy as np
 from ftfc.core.jit import jit
 from ftfc.fdi.isolation import decide_direction, match_pattern
 
-__all__ = ["redistribute", "supervise", "supervisor_rest", "pair_detected", "pair_isolate", "reconfigured", "SV_FIELDS", "N_SV",
+__all__ = ["redistribute", "supervise", "supervisor_rest", "pair_detected", "pair_isolate",
+           "reconfigured", "SV_FIELDS", "N_SV",
            "SV_DETECTED", "SV_LABEL", "SV_CANDIDATE", "SV_CAND_COUNT", "SV_BLANK_UNTIL",
            "SV_WINDOW_END", "SV_FIRST_DETECTION", "SV_ISOLATION_STEP", "SV_ISOLATED_FAULT",
            "SV_ACCOMMODATION_STEP", "SV_FAILED_SEGMENT", "SV_N_RECONF", "SV_PENDING",

@@ -124,8 +124,8 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
     iso_after_comp = comp(iso_after)
     iso_first_step, iso_first_comp = int(batch.isolation_step[r]), comp(iso_first)
     acc_first = int(batch.accommodation_step[r])
-    # the sensor-pair detector blamed the redundant sensor: the isolation names it (the
-    # testbed's sensor faults act on the primary, so that isolation is not the fault's)
+    # the sensor-pair detector blamed the redundant sensor: the isolation names it, right only
+    # for a fault of the redundant sensor (true_component)
     voted = int(batch.pair_vote[r]) if batch.pair_vote.size else -1
     if voted == 0:
         blamed = comp(int(batch.pair_vote_sensor[r]))
