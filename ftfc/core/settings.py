@@ -163,6 +163,14 @@ class AccommodationSettings:
         output by the sensor bank's observer that does not use it, whichever reading lies
         closer over the disagreement is kept (:func:`ftfc.loop.step.pair_vote`). False (the
         default): the residuals alone detect.
+    actuator_monitor_detection : bool
+        The actuator position monitor as a detector: an actuator whose smoothed mismatch
+        exceeds ``monitor_threshold_rad`` detects, isolates its channel and is switched off at
+        once (its channel's others take over), as fly-by-wire actuator monitors do, without
+        waiting for the residuals. The measured surface positions are exact in this testbed, so
+        the threshold covers only the healthy actuator model's mismatch; a real one must also
+        cover the position sensors' errors. False (the default): the monitor only names the
+        failed actuator of a channel the residuals isolated.
     pair_vote_s : float
         The shortest vote [s]: the pair's sensor is isolated no earlier than this after the
         disagreement began (and not before the disagreement is plainly larger than the
@@ -176,3 +184,4 @@ class AccommodationSettings:
     sensor_monitor_threshold: tuple[float, ...] | None = None
     sensor_pair_detection: bool = False
     pair_vote_s: float = 0.2
+    actuator_monitor_detection: bool = False

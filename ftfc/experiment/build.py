@@ -311,7 +311,8 @@ def build_design(scenario: Scenario, model: LinearModel | None = None,
             AccommodationSettings(acc["enabled"], acc["settle_s"], acc["monitor_tau_s"],
                                   acc["monitor_threshold_deg"] * DEG,
                                   _sensor_monitor_threshold(scenario, model),
-                                  _pair_detection(scenario), acc["pair_vote_s"]),
+                                  _pair_detection(scenario), acc["pair_vote_s"],
+                                  acc["actuator_monitor_detection"]),
             scenario.section("observers")["unknown_input"] == "gust_where_possible",
         )
     except ScenarioError as exc:

@@ -131,6 +131,7 @@ def design_record(design, info: Mapping[str, Any]) -> dict:
                                          dict(zip(m.output_names, acc.sensor_monitor_threshold))),
             "sensor_pair_detection": acc.sensor_pair_detection,
             "pair_vote_s": float(acc.pair_vote_s),
+            "actuator_monitor_detection": bool(acc.actuator_monitor_detection),
         },
         "layout": {
             "channels": list(lay.channels), "per_channel": list(lay.per_channel),

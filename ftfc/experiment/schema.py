@@ -154,6 +154,8 @@ SCHEMA: dict[str, dict[str, tuple[Any, ...]]] = {
         # the pair comparison detects and isolates by itself (needs sensor_monitor_sigma > 0)
         "sensor_pair_detection": (bool, False),
         "pair_vote_s": (float, 0.2, Bound(0.0, 60.0, lo_open=True)),
+        # the actuator position monitor detects and isolates by itself
+        "actuator_monitor_detection": (bool, False),
         "air_data_monitor_sigma": (float, 0.0, NON_NEGATIVE),
     },
     "actuators": {

@@ -34,7 +34,7 @@ from ftfc.core.jit import jit
 from ftfc.fdi.isolation import decide_direction, match_pattern
 
 __all__ = ["redistribute", "supervise", "supervisor_rest", "pair_detected", "pair_isolate",
-           "reconfigured", "SV_FIELDS", "N_SV",
+           "reconfigured", "monitor_isolate", "SV_FIELDS", "N_SV",
            "SV_DETECTED", "SV_LABEL", "SV_CANDIDATE", "SV_CAND_COUNT", "SV_BLANK_UNTIL",
            "SV_WINDOW_END", "SV_FIRST_DETECTION", "SV_ISOLATION_STEP", "SV_ISOLATED_FAULT",
            "SV_ACCOMMODATION_STEP", "SV_FAILED_SEGMENT", "SV_N_RECONF", "SV_PENDING",
@@ -207,6 +207,34 @@ def reconfigured(k, sv, settle_steps, count):
     sv[SV_WINDOW_END] = -1.0
     for r in range(count.size):
         count[r] = 0.0
+
+
+@jit
+def monitor_isolate(k, seg, ch_of, n_sensors, settle_steps, enabled, sv, handled, gains, count):
+    """Actuator ``seg``'s position monitor flags it at sample ``k`` (``[accommodation]
+    actuator_monitor_detection``): a detection, the isolation of its channel's fault and, with
+    accommodation on and another actuator of the channel healthy, its gain to 0 and the
+    others' to ``1/(n-1)`` (:func:`redistribute`). Returns the channel's fault index."""
+    idx = n_sensors + ch_of[seg]
+    pair_detected(k, sv)
+    sv[SV_LABEL] = idx
+    if sv[SV_ISOLATED_FAULT] < 0.0:
+        sv[SV_ISOLATED_FAULT] = idx
+        sv[SV_ISOLATION_STEP] = k
+    handled[idx] = 1.0
+    if not enabled:
+        return idx
+    n_healthy = 0
+    for s in range(gains.size):
+        if ch_of[s] == ch_of[seg] and gains[s] > 0.0:
+            n_healthy += 1
+    if n_healthy <= 1:
+        return idx  # no healthy actuator left to take over
+    redistribute(gains, ch_of, seg)
+    if sv[SV_FAILED_SEGMENT] < 0.0:
+        sv[SV_FAILED_SEGMENT] = seg
+    reconfigured(k, sv, settle_steps, count)
+    return idx
 
 
 @jit

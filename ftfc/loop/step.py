@@ -48,8 +48,8 @@ from ftfc.fdi.isolation import RULE_CODES
 from ftfc.fdi.residuals import (bank_step, output_estimates, output_inverse, pack_blocks,
                                 restart_matrix, work_size)
 from ftfc.ftc.accommodation import (SV_BLANK_UNTIL, SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING,
-                                    SV_QUIET_UNTIL, initial_state, pair_detected, pair_isolate,
-                                    supervise, supervisor_rest)
+                                    SV_QUIET_UNTIL, initial_state, monitor_isolate, pair_detected,
+                                    pair_isolate, supervise, supervisor_rest)
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.ftc.schedule import blend
 from ftfc.plant.actuators import ActuatorModel, actuator_step
@@ -112,8 +112,8 @@ AIR_UNITS = ("ft", "kt", "-")
 # "misc": run parameters and accumulators
 (M_FSTART, M_RUNSUM, M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_S_CODE, M_S_J, M_S_ONSET,
  M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR, M_PAIR_PRIMARY, M_PAIR_NEW,
- M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_S_REDUNDANT) = range(19)
-N_MISC = 19
+ M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_S_REDUNDANT, M_ACT_FLAG) = range(20)
+N_MISC = 20
 # "scal": design and run scalars
 (S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT, S_AD_ALPHA,
  S_AD_K, S_C_REF, S_V_ALPHA) = range(11)
@@ -123,8 +123,8 @@ N_SCAL = 11
 (I_P, I_M, I_NO, I_NZ, I_NR, I_S, I_Q, I_NF, I_NSENS, I_N, I_IDEAL, I_RATE, I_FILTER,
  I_PERSIST, I_RULE, I_WINDOW, I_ISO_PERSIST, I_SETTLE, I_ENABLED, I_USE_SMON, I_RESTART,
  I_BANK, I_ALT, I_NOISY, I_HAS_REF, I_HAS_EXC, I_CI, I_CR, I_SCHED_EVERY, I_NA, I_NV,
- I_AIR_NOISY, I_AIR_MON, I_ADAPTIVE, I_CUSUM, I_ND, I_PAIR, I_PAIR_N) = range(38)
-N_HEAD = 38
+ I_AIR_NOISY, I_AIR_MON, I_ADAPTIVE, I_CUSUM, I_ND, I_PAIR, I_PAIR_N, I_ACT_MON) = range(39)
+N_HEAD = 39
 O_F = N_HEAD  # offset table of FIELDS
 INT_FIELDS = ("ch_of", "tracked", "blocks", "rec")
 O_INT = O_F + len(FIELDS) + 1  # offset table of INT_FIELDS
@@ -276,6 +276,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     misc[M_ONSET] = misc[M_S_ONSET] = spec.n_steps
     misc[M_AIR_SWITCH_STEP] = misc[M_AIR_SWITCHED] = -1.0
     misc[M_PAIR] = misc[M_PAIR_NEW] = misc[M_PAIR_VOTE] = misc[M_PAIR_VOTE_SENSOR] = -1.0
+    misc[M_ACT_FLAG] = -1.0
     work = work_size(blocks)
     values = {
         "inp": np.concatenate([[1.0], np.zeros(p + 3 + m + S + nd)]), "cmd": m,
@@ -336,6 +337,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     head[I_ND] = nd
     head[I_PAIR] = int(acc.sensor_pair_detection and s_thr is not None)
     head[I_PAIR_N] = max(1, int(round(acc.pair_vote_s / dt)))
+    head[I_ACT_MON] = int(acc.actuator_monitor_detection)
     int_off = np.cumsum([O_INT + len(INT_FIELDS) + 1] + [a.size for a in ints])
     ip = np.concatenate([head, off, int_off, *ints]).astype(np.int64)
     return buf, ip
@@ -524,6 +526,27 @@ def pair_vote(k, b, ip, fresh, p):
 
 
 @jit(inline="always")
+def monitor_flag(k, b, ip, S):
+    """The actuator position monitor as a detector (``[accommodation]
+    actuator_monitor_detection``): the first actuator still in use, of a channel not yet
+    handled, whose smoothed mismatch exceeds the monitor threshold outside a settling time:
+    ``misc[M_ACT_FLAG]`` (else -1)."""
+    o = O_F
+    misc, sv, mism = ip[o + F_MISC], ip[o + F_SV], ip[o + F_MISM]
+    gains, handled, ch_of = ip[o + F_GAINS], ip[o + F_HANDLED], ip[O_INT]
+    thr = b[ip[o + F_SCAL] + S_MON_THR]
+    n_sens = ip[I_NSENS]
+    flag = -1
+    if k >= b[sv + SV_BLANK_UNTIL]:
+        for s in range(S):
+            if (b[gains + s] > 0.0 and b[handled + n_sens + ip[ch_of + s]] == 0.0
+                    and b[mism + s] > thr):
+                flag = s
+                break
+    b[misc + M_ACT_FLAG] = flag
+
+
+@jit(inline="always")
 def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p, m, no, S, q):
     """Sample ``k`` of one run from the plant's reads in the ``inp`` field (see the module
     docstring): ``noise[kn]`` (2p + 6,) this sample's scaled noise of the primary and redundant
@@ -657,8 +680,11 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
             b[pk + i] = x
     rec[rk, _rc(ip, R_FIRED_BITS)] = code
     # ---- the supervisor only when something fires or a decision is under way
+    if ip[I_ACT_MON] != 0:
+        monitor_flag(k, b, ip, S)
     if ((code != 0 or b[sv + SV_IDLE] == 0.0 or b[misc + M_PAIR] >= 0.0
-         or b[misc + M_PAIR_NEW] >= 0.0) and k >= b[sv + SV_QUIET_UNTIL]):
+         or b[misc + M_PAIR_NEW] >= 0.0 or b[misc + M_ACT_FLAG] >= 0.0)
+            and k >= b[sv + SV_QUIET_UNTIL]):
         return CODE_DECIDE
     rec[rk, _rc(ip, R_DETECTED)] = 0.0
     rec[rk, _rc(ip, R_LABEL)] = -1.0
@@ -720,7 +746,11 @@ def decide(k, b, ip, shared, ks, rec, rk):
         if misc[M_PAIR_VOTE] < 0.0:  # the first vote, for the run's summary
             misc[M_PAIR_VOTE] = 1.0 if primary else 0.0
             misc[M_PAIR_VOTE_SENSOR] = iso
-    misc[M_PAIR] = misc[M_PAIR_NEW] = -1.0
+    if misc[M_ACT_FLAG] >= 0.0 and iso < 0:  # an actuator's position monitor flags it
+        iso = monitor_isolate(k, int(misc[M_ACT_FLAG]), ip[ip[O_INT]:ip[O_INT + 1]], ip[I_NSENS],
+                              ip[I_SETTLE], ip[I_ENABLED] != 0, sv, fv(b, ip, F_HANDLED),
+                              fv(b, ip, F_GAINS), fv(b, ip, F_COUNT))
+    misc[M_PAIR] = misc[M_PAIR_NEW] = misc[M_ACT_FLAG] = -1.0
     supervisor_rest(k, sv)
     if k >= misc[M_ONSET]:
         if misc[M_DET_AFTER] < 0.0 and sv[SV_DETECTED] != 0.0:
