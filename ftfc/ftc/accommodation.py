@@ -22,7 +22,8 @@ transient after the switch) and monitoring goes on against the reconfigured syst
 handled at most once: it is never a candidate again, so the configuration cannot chatter and a
 second fault can still be isolated. By option a sensor pair that disagrees detects by itself
 and, once its analytical vote is decided (:func:`ftfc.loop.step.pair_vote`), isolates its
-sensor (:func:`pair_detected`, :func:`pair_isolate`). The settings are
+sensor (:func:`pair_detected`, :func:`pair_isolate`); and an actuator its position monitor
+flags can be switched off at once (:func:`monitor_isolate`). The settings are
 :class:`ftfc.core.settings.AccommodationSettings`.
 """
 

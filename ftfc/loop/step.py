@@ -21,7 +21,8 @@ plant steps, for any numbers of outputs, inputs, actuators and observers:
    thresholds and persistence (:func:`ftfc.fdi.evaluation.evaluate`), the residual peaks
    before and after the fault onset;
 7. the supervisor (:func:`ftfc.ftc.accommodation.supervise`), stepped only when a residual
-   fires or a decision is under way; its reconfiguration acts from the next sample;
+   fires, a decision is under way or, by option, a sensor pair or an actuator's position
+   monitor flags (:func:`monitor_flag`); its reconfiguration acts from the next sample;
 8. the tracking error and the record row.
 
 Drivers decide how many runs and which plant: :mod:`ftfc.loop.batch` advances many runs of the
