@@ -217,12 +217,7 @@ def monitor_isolate(k, seg, ch_of, n_sensors, settle_steps, enabled, sv, handled
     accommodation on and another actuator of the channel healthy, its gain to 0 and the
     others' to ``1/(n-1)`` (:func:`redistribute`). Returns the channel's fault index."""
     idx = n_sensors + ch_of[seg]
-    pair_detected(k, sv)
-    sv[SV_LABEL] = idx
-    if sv[SV_ISOLATED_FAULT] < 0.0:
-        sv[SV_ISOLATED_FAULT] = idx
-        sv[SV_ISOLATION_STEP] = k
-    handled[idx] = 1.0
+    isolated_by_monitor(k, idx, sv, handled)
     if not enabled:
         return idx
     n_healthy = 0
@@ -247,18 +242,26 @@ def pair_detected(k, sv):
 
 
 @jit
+def isolated_by_monitor(k, idx, sv, handled):
+    """A hardware monitor (a sensor pair, an actuator's position monitor) detects and isolates
+    fault ``idx`` at sample ``k``: the first detection and isolation, if first, and the fault
+    handled (never a candidate again)."""
+    pair_detected(k, sv)
+    sv[SV_LABEL] = idx
+    if sv[SV_ISOLATED_FAULT] < 0.0:
+        sv[SV_ISOLATED_FAULT] = idx
+        sv[SV_ISOLATION_STEP] = k
+    handled[idx] = 1.0
+
+
+@jit
 def pair_isolate(k, j, primary_failed, settle_steps, enabled, sv, handled, switched, count):
     """Sensor ``j``'s pair disagrees at sample ``k`` (``[accommodation]
     sensor_pair_detection``) and its vote is decided: the isolation of sensor fault ``j``.
     ``primary_failed`` (the analytical vote): switch to the redundant sensor; else the redundant
     one failed and the primary stays in use (nothing to reconfigure). Either way the pair is
     handled: it is never compared again. Returns ``j``."""
-    pair_detected(k, sv)
-    sv[SV_LABEL] = j
-    if sv[SV_ISOLATED_FAULT] < 0.0:
-        sv[SV_ISOLATED_FAULT] = j
-        sv[SV_ISOLATION_STEP] = k
-    handled[j] = 1.0
+    isolated_by_monitor(k, j, sv, handled)
     if enabled and primary_failed and switched[j] == 0.0:
         switched[j] = 1.0
         reconfigured(k, sv, settle_steps, count)
