@@ -161,7 +161,7 @@ class AccommodationSettings:
         turbulence moves both sensors of a pair alike, so it does not raise the comparison's
         floor). Which of the two failed is voted by analytical redundancy: the estimate of that
         output by the sensor bank's observer that does not use it, whichever reading lies
-        closer over the disagreement is kept (:func:`ftfc.loop.step.pair_vote`). False (the
+        closer over the disagreement is kept (:func:`ftfc.fdi.isolation.pair_vote`). False (the
         default): the residuals alone detect.
     actuator_monitor_detection : bool
         The actuator position monitor as a detector: an actuator whose smoothed mismatch

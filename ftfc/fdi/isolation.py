@@ -15,6 +15,9 @@ Two families of rule, both against the signature table of the banks
   monitor flags it; with the sensor-pair comparison on, a sensor only while its primary and
   redundant readings disagree).
 
+Beside them, by option, the sensor pairs themselves (:func:`pair_vote`): a pair that disagrees
+is a detection, and which of its two sensors failed is voted by analytical redundancy.
+
 Faults already handled (isolated and accommodated) are never candidates again.
 """
 
@@ -25,7 +28,7 @@ import numpy as np
 from ftfc.core.jit import jit
 
 __all__ = ["RULE_CODES", "match_pattern", "direction_cosines", "decide_direction",
-           "MIN_COSINE", "MARGIN", "SINGLE_CANDIDATE_MIN_COSINE"]
+           "MIN_COSINE", "MARGIN", "SINGLE_CANDIDATE_MIN_COSINE", "pair_vote", "PAIR_MARGIN"]
 
 #: Isolation rules as compiled codes.
 RULE_CODES = {"bankwise": 0, "strict": 1, "directional": 2}
@@ -150,3 +153,79 @@ def decide_direction(wmax, step_peak, threshold, sensitive, n_sensors, ch_of, mi
             act = f
             n_act += 1
     return act if n_act == 1 else -1
+
+
+#: The estimate's error band: this many times the RMS of its own fault-free error. A reading
+#: inside it agrees with the estimate, one outside does not.
+PAIR_MARGIN = 3.0
+
+
+@jit(inline="always")
+def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, o_vote_n,
+              o_est_ms, o_est, o_has, o_handled, p, nz, n_min, a_ms, a_v, active, fresh):
+    """The sensor pairs as a detector, voted by analytical redundancy; returns ``(pair,
+    primary, new)``: the pair whose vote is decided this sample (-1: none) and whether it
+    blames the primary (1.0) or the redundant sensor (0.0), and the pair whose disagreement
+    began this sample (-1: none), a detection.
+
+    Readings ``b[o_yp:]``, ``b[o_yr:]`` (primary, redundant) and those in use ``b[o_yu:]``
+    (p each), the observers' state ``b[o_z:]`` (nz, before this sample's update). A pair not
+    yet handled (``b[o_handled:]``, the signature's sensor faults first) whose smoothed
+    disagreement ``b[o_smism:]`` exceeds its threshold ``b[o_sthr:]`` while ``active``
+    (outside a settling time) disagrees. Which of the two failed: ``y_hat``, the output's
+    estimate without its own sensor (row i of ``b[o_est:]``, (p, p + nz) over ``[y; z]``,
+    :func:`ftfc.fdi.residuals.output_estimates`; where ``b[o_has + i]`` is 0 there is none,
+    and not on a sample where the observers restart, ``fresh``). Over the disagreement the
+    distances ``|y_p - y_hat|`` and ``|y_r - y_hat|`` are smoothed (``a_v``, from their
+    first values, ``b[o_vote_p:]`` and ``b[o_vote_r:]``, -1 before: an estimate that was off
+    a while ago does not weigh on the vote now), the samples counted in ``b[o_vote_n:]``.
+    While the pair agrees, the estimate's error against the reading in use is tracked as a
+    moving mean square ``b[o_est_ms:]`` (``a_ms``; the plain mean over the first samples).
+    The vote is decided once it has lasted ``n_min`` samples and one reading's smoothed
+    distance lies inside the estimate's error band (:data:`PAIR_MARGIN` times its RMS error)
+    and the other's outside: that one failed. Otherwise (both inside: a fault smaller than the
+    estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
+    detected but not isolated, and waits. Without an estimate: at once, against the primary
+    (the one in use, as the air-data monitor). A pair that agrees again starts afresh."""
+    if a_ms < 1.0 / (k + 1.0):
+        a_ms = 1.0 / (k + 1.0)
+    w = p + nz
+    pair, primary, new = -1, 1.0, -1
+    for i in range(p):
+        yh = 0.0
+        valid = b[o_has + i] != 0.0 and not fresh
+        if valid:
+            row = o_est + i * w
+            for j in range(p):
+                yh += b[row + j] * b[o_yu + j]
+            for j in range(nz):
+                yh += b[row + p + j] * b[o_z + j]
+        if b[o_handled + i] != 0.0 or b[o_smism + i] <= b[o_sthr + i] or not active:
+            b[o_vote_p + i] = -1.0  # no smoothed distance yet
+            b[o_vote_r + i] = -1.0
+            b[o_vote_n + i] = 0.0
+            if valid:
+                e = yh - b[o_yu + i]
+                b[o_est_ms + i] += a_ms * (e * e - b[o_est_ms + i])
+            continue
+        if b[o_vote_n + i] == 0.0 and new < 0:
+            new = i
+        b[o_vote_n + i] += 1.0
+        if valid:
+            dp, dr = abs(b[o_yp + i] - yh), abs(b[o_yr + i] - yh)
+            if b[o_vote_p + i] < 0.0:
+                b[o_vote_p + i], b[o_vote_r + i] = dp, dr
+            else:
+                b[o_vote_p + i] += a_v * (dp - b[o_vote_p + i])
+                b[o_vote_r + i] += a_v * (dr - b[o_vote_r + i])
+        if pair >= 0:
+            continue
+        if b[o_has + i] == 0.0:
+            pair, primary = i, 1.0
+        elif b[o_vote_n + i] >= n_min and b[o_vote_p + i] >= 0.0:
+            band = PAIR_MARGIN * np.sqrt(b[o_est_ms + i])
+            p_in, r_in = b[o_vote_p + i] <= band, b[o_vote_r + i] <= band
+            if p_in != r_in:
+                pair = i
+                primary = 0.0 if p_in else 1.0
+    return pair, primary, new

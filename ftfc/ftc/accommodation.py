@@ -21,7 +21,7 @@ After a reconfiguration the residuals are ignored for a settling time (the obser
 transient after the switch) and monitoring goes on against the reconfigured system. A fault is
 handled at most once: it is never a candidate again, so the configuration cannot chatter and a
 second fault can still be isolated. By option a sensor pair that disagrees detects by itself
-and, once its analytical vote is decided (:func:`ftfc.loop.step.pair_vote`), isolates its
+and, once its analytical vote is decided (:func:`ftfc.fdi.isolation.pair_vote`), isolates its
 sensor (:func:`pair_detected`, :func:`pair_isolate`); and an actuator its position monitor
 flags can be switched off at once (:func:`monitor_isolate`). The settings are
 :class:`ftfc.core.settings.AccommodationSettings`.
@@ -35,7 +35,7 @@ from ftfc.core.jit import jit
 from ftfc.fdi.isolation import decide_direction, match_pattern
 
 __all__ = ["redistribute", "supervise", "supervisor_rest", "pair_detected", "pair_isolate",
-           "reconfigured", "monitor_isolate", "SV_FIELDS", "N_SV",
+           "reconfigured", "monitor_flagged", "monitor_isolate", "SV_FIELDS", "N_SV",
            "SV_DETECTED", "SV_LABEL", "SV_CANDIDATE", "SV_CAND_COUNT", "SV_BLANK_UNTIL",
            "SV_WINDOW_END", "SV_FIRST_DETECTION", "SV_ISOLATION_STEP", "SV_ISOLATED_FAULT",
            "SV_ACCOMMODATION_STEP", "SV_FAILED_SEGMENT", "SV_N_RECONF", "SV_PENDING",
@@ -188,9 +188,8 @@ def supervise(k, fired, fired_code, norms, threshold, sensitive, own, step_peak,
         if seg < 0:
             sv[SV_UNACCOMMODATED] = idx  # no actuator flagged by its position monitor
             return idx
-        redistribute(gains, ch_of, seg)
-        if sv[SV_FAILED_SEGMENT] < 0.0:
-            sv[SV_FAILED_SEGMENT] = seg
+        switch_off(k, seg, ch_of, settle_steps, sv, gains, count)
+        return idx
     reconfigured(k, sv, settle_steps, count)
     return idx
 
@@ -210,6 +209,29 @@ def reconfigured(k, sv, settle_steps, count):
         count[r] = 0.0
 
 
+@jit(inline="always")
+def monitor_flagged(b, o_gains, o_handled_ch, o_mism, ip, o_ch, S, threshold):
+    """The first actuator still in use (``b[o_gains:]``), of a channel not yet handled
+    (``b[o_handled_ch + channel]``), whose smoothed position mismatch ``b[o_mism:]`` exceeds
+    ``threshold``: its index, or -1 (``ip[o_ch + s]``: the channel of actuator ``s``)."""
+    for s in range(S):
+        if (b[o_gains + s] > 0.0 and b[o_handled_ch + ip[o_ch + s]] == 0.0
+                and b[o_mism + s] > threshold):
+            return s
+    return -1
+
+
+@jit
+def switch_off(k, seg, ch_of, settle_steps, sv, gains, count):
+    """Actuator ``seg`` failed: its gain to 0 and its channel's others' to ``1/(n-1)``
+    (:func:`redistribute`), the first failed segment on record, the reconfiguration from the
+    next sample (:func:`reconfigured`)."""
+    redistribute(gains, ch_of, seg)
+    if sv[SV_FAILED_SEGMENT] < 0.0:
+        sv[SV_FAILED_SEGMENT] = seg
+    reconfigured(k, sv, settle_steps, count)
+
+
 @jit
 def monitor_isolate(k, seg, ch_of, n_sensors, settle_steps, enabled, sv, handled, gains, count):
     """Actuator ``seg``'s position monitor flags it at sample ``k`` (``[accommodation]
@@ -226,10 +248,7 @@ def monitor_isolate(k, seg, ch_of, n_sensors, settle_steps, enabled, sv, handled
             n_healthy += 1
     if n_healthy <= 1:
         return idx  # no healthy actuator left to take over
-    redistribute(gains, ch_of, seg)
-    if sv[SV_FAILED_SEGMENT] < 0.0:
-        sv[SV_FAILED_SEGMENT] = seg
-    reconfigured(k, sv, settle_steps, count)
+    switch_off(k, seg, ch_of, settle_steps, sv, gains, count)
     return idx
 
 

@@ -45,11 +45,11 @@ import numpy as np
 
 from ftfc.core.jit import jit
 from ftfc.fdi.evaluation import accumulate, evaluate
-from ftfc.fdi.isolation import RULE_CODES
+from ftfc.fdi.isolation import RULE_CODES, pair_vote as vote_pairs
 from ftfc.fdi.residuals import (bank_step, output_estimates, output_inverse, pack_blocks,
                                 restart_matrix, work_size)
 from ftfc.ftc.accommodation import (SV_BLANK_UNTIL, SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING,
-                                    SV_QUIET_UNTIL, initial_state, monitor_isolate, pair_detected,
+                                    SV_QUIET_UNTIL, initial_state, monitor_flagged, monitor_isolate, pair_detected,
                                     pair_isolate, supervise, supervisor_rest)
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.ftc.schedule import blend
@@ -444,83 +444,20 @@ def finish(k, b, ip, rec, rprev, p, m, S):
     return CODE_OK
 
 
-#: The estimate's error band: this many times the RMS of its own fault-free error. A reading
-#: inside it agrees with the estimate, one outside does not.
-PAIR_MARGIN = 3.0
-
-
 @jit(inline="always")
 def pair_vote(k, b, ip, fresh, p):
-    """The sensor-pair comparison as a detector (``[accommodation] sensor_pair_detection``).
-
-    A pair not yet handled whose smoothed disagreement exceeds its threshold (outside a
-    settling time) is a detection at its first such sample (``misc[M_PAIR_NEW]``). Which of
-    the two failed is then voted by analytical redundancy: ``y_hat``, the output's estimate
-    without its own sensor (``est``: the sensor bank's observer that excludes it, from the
-    observers' state before this sample's update, so not on a sample where they restart);
-    over the disagreement the distances ``|y_p - y_hat|`` and ``|y_r - y_hat|`` are smoothed
-    (time constant ``pair_vote_s``, from their first values: an estimate that was off a
-    while ago does not weigh on the vote now). While the pair agrees, the estimate's error against the reading in use is tracked
-    as a moving mean square (``est_ms``, the adaptive thresholds' time constant; the plain
-    mean over the first samples). The vote is decided (``misc[M_PAIR]``, the primary blamed:
-    ``misc[M_PAIR_PRIMARY]``) once it has lasted ``pair_vote_s`` and one reading's smoothed
-    distance lies inside the estimate's error band (:data:`PAIR_MARGIN` times its RMS error)
-    and the other's outside: that one failed. Otherwise (both inside: a fault smaller than the
-    estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
-    detected but not isolated, and waits (the residuals may still isolate). Without an
-    estimate at once, against the primary (the one in use, as the air-data monitor). A pair
-    that agrees again starts its vote afresh."""
+    """The sensor-pair comparison as a detector (``[accommodation] sensor_pair_detection``):
+    :func:`ftfc.fdi.isolation.pair_vote` on this run's fields, its decision in ``misc``
+    (``M_PAIR``, ``M_PAIR_PRIMARY``, ``M_PAIR_NEW``). ``fresh``: the observers restart at
+    this sample (their state is no estimate yet)."""
     o = O_F
-    misc, sv = ip[o + F_MISC], ip[o + F_SV]
-    y_p, y_r, y_u, z = ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U], ip[o + F_Z]
-    smism, s_thr = ip[o + F_SMISM], ip[o + F_S_THR]
-    vote_p, vote_r = ip[o + F_VOTE_P], ip[o + F_VOTE_R]
-    vote_n, est_ms = ip[o + F_VOTE_N], ip[o + F_EST_MS]
-    est, has, handled = ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED]
-    nz, n_min = ip[I_NZ], ip[I_PAIR_N]
-    a_ms, a_v = b[ip[o + F_SCAL] + S_AD_ALPHA], b[ip[o + F_SCAL] + S_V_ALPHA]
-    if a_ms < 1.0 / (k + 1.0):
-        a_ms = 1.0 / (k + 1.0)
-    w = p + nz
-    pair, primary, new = -1, 1.0, -1
-    for i in range(p):
-        yh = 0.0
-        valid = b[has + i] != 0.0 and not fresh
-        if valid:
-            row = est + i * w
-            for j in range(p):
-                yh += b[row + j] * b[y_u + j]
-            for j in range(nz):
-                yh += b[row + p + j] * b[z + j]
-        if (b[handled + i] != 0.0 or b[smism + i] <= b[s_thr + i]
-                or k < b[sv + SV_BLANK_UNTIL]):
-            b[vote_p + i] = -1.0  # no smoothed distance yet
-            b[vote_r + i] = -1.0
-            b[vote_n + i] = 0.0
-            if valid:
-                e = yh - b[y_u + i]
-                b[est_ms + i] += a_ms * (e * e - b[est_ms + i])
-            continue
-        if b[vote_n + i] == 0.0 and new < 0:
-            new = i
-        b[vote_n + i] += 1.0
-        if valid:
-            dp, dr = abs(b[y_p + i] - yh), abs(b[y_r + i] - yh)
-            if b[vote_p + i] < 0.0:
-                b[vote_p + i], b[vote_r + i] = dp, dr
-            else:
-                b[vote_p + i] += a_v * (dp - b[vote_p + i])
-                b[vote_r + i] += a_v * (dr - b[vote_r + i])
-        if pair >= 0:
-            continue
-        if b[has + i] == 0.0:
-            pair, primary = i, 1.0
-        elif b[vote_n + i] >= n_min and b[vote_p + i] >= 0.0:
-            band = PAIR_MARGIN * np.sqrt(b[est_ms + i])
-            p_in, r_in = b[vote_p + i] <= band, b[vote_r + i] <= band
-            if p_in != r_in:
-                pair = i
-                primary = 0.0 if p_in else 1.0
+    misc, scal = ip[o + F_MISC], ip[o + F_SCAL]
+    pair, primary, new = vote_pairs(
+        k, b, ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U], ip[o + F_Z], ip[o + F_SMISM],
+        ip[o + F_S_THR], ip[o + F_VOTE_P], ip[o + F_VOTE_R], ip[o + F_VOTE_N],
+        ip[o + F_EST_MS], ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED], p, ip[I_NZ],
+        ip[I_PAIR_N], b[scal + S_AD_ALPHA], b[scal + S_V_ALPHA],
+        k >= b[ip[o + F_SV] + SV_BLANK_UNTIL], fresh)
     b[misc + M_PAIR] = pair
     b[misc + M_PAIR_PRIMARY] = primary
     b[misc + M_PAIR_NEW] = new
@@ -529,22 +466,14 @@ def pair_vote(k, b, ip, fresh, p):
 @jit(inline="always")
 def monitor_flag(k, b, ip, S):
     """The actuator position monitor as a detector (``[accommodation]
-    actuator_monitor_detection``): the first actuator still in use, of a channel not yet
-    handled, whose smoothed mismatch exceeds the monitor threshold outside a settling time:
-    ``misc[M_ACT_FLAG]`` (else -1)."""
+    actuator_monitor_detection``): :func:`ftfc.ftc.accommodation.monitor_flagged` outside a
+    settling time, in ``misc[M_ACT_FLAG]`` (-1: none)."""
     o = O_F
-    misc, sv, mism = ip[o + F_MISC], ip[o + F_SV], ip[o + F_MISM]
-    gains, handled, ch_of = ip[o + F_GAINS], ip[o + F_HANDLED], ip[O_INT]
-    thr = b[ip[o + F_SCAL] + S_MON_THR]
-    n_sens = ip[I_NSENS]
     flag = -1
-    if k >= b[sv + SV_BLANK_UNTIL]:
-        for s in range(S):
-            if (b[gains + s] > 0.0 and b[handled + n_sens + ip[ch_of + s]] == 0.0
-                    and b[mism + s] > thr):
-                flag = s
-                break
-    b[misc + M_ACT_FLAG] = flag
+    if k >= b[ip[o + F_SV] + SV_BLANK_UNTIL]:
+        flag = monitor_flagged(b, ip[o + F_GAINS], ip[o + F_HANDLED] + ip[I_NSENS],
+                               ip[o + F_MISM], ip, ip[O_INT], S, b[ip[o + F_SCAL] + S_MON_THR])
+    b[ip[o + F_MISC] + M_ACT_FLAG] = flag
 
 
 @jit(inline="always")
