@@ -1,16 +1,19 @@
-"""The sensor-pair comparison as a detector, voted by analytical redundancy (issue 13).
+"""The sensor-pair comparison as a detector, voted by a step test and analytical redundancy
+(issue 13).
 
 ``[accommodation] sensor_pair_detection``: a primary/redundant pair whose smoothed disagreement
-exceeds its threshold is a detection; which of the two failed is voted by the output's estimate
-from the sensor bank's observer that does not use that output
-(:func:`ftfc.fdi.residuals.output_estimates`). Defining properties: the estimate is the output
-itself when the observer's state estimate is exact, and no reading of its own sensor enters it;
-the vote blames the reading outside the estimate's error band while the other is inside, and
-waits otherwise; its two outcomes reconfigure as they say. On the real JSBSim B747 in light
-turbulence: a 0.3 deg/s roll-rate bias, which the residuals miss, is detected within 1 s and
-never blamed on the healthy gyro; a 2 deg side-slip bias of the primary or of the redundant
-vane is detected and the vote names the faulty vane within 1 s (the primary switched out, or
-kept); the fault-free run raises nothing.
+exceeds its threshold is a detection; which of the two failed is voted first by a step test of
+each reading against its own trend, then by the output's estimate from the sensor bank's
+observer that does not use that output (:func:`ftfc.fdi.residuals.output_estimates`). Defining
+properties: the estimate is the output itself when the observer's state estimate is exact, and
+no reading of its own sensor enters it; the step test names the reading that stepped at the
+disagreement's first sample and leaves a drift alone; the vote blames the reading outside the
+estimate's error band while the other is inside, and waits otherwise; its two outcomes
+reconfigure as they say. On the real JSBSim B747 in light turbulence: a 0.3 deg/s roll-rate
+bias, which the residuals miss, is detected and isolated within 1 s, and the same bias of the
+redundant yaw-rate gyro is named as the redundant's; a 2 deg side-slip bias of the primary or
+of the redundant vane is detected and the vote names the faulty vane within 1 s (the primary
+switched out, or kept); the fault-free run raises nothing.
 """
 
 from pathlib import Path
@@ -102,6 +105,32 @@ def test_the_vote_blames_the_reading_outside_the_estimates_band_and_waits_otherw
     assert sample(2 * n - 2, 1.0, 0.0)[0] == 0
 
 
+def test_the_step_test_names_the_reading_that_stepped_and_leaves_a_drift_to_the_estimate():
+    """Both readings follow the same smooth motion with their own noise (sd 1e-3); one of them
+    then steps by 0.02 (20 sd, as a 0.3 deg/s bias on a 0.015 deg/s gyro), the disagreement
+    found 6 samples later: the step test names that reading at the disagreement's first sample,
+    primary or redundant alike. A drift of the same reading (2e-4 a sample: no step) is never
+    named by it; the estimates here are both inside the band, so the vote waits."""
+    rng = np.random.default_rng(11)
+
+    def fly(which, kind):
+        _, sample, n = _voting_run()
+        k0, delay = 240, 6
+        out = []
+        for k in range(k0 + 3 * n):
+            truth = 0.05 * np.sin(2 * np.pi * 0.3 * k / 120.0)
+            yp, yr = truth + 1e-3 * rng.standard_normal(), truth + 1e-3 * rng.standard_normal()
+            f = 0.0 if k < k0 else (0.02 if kind == "step" else 2e-4 * (k - k0))
+            yp, yr = (yp + f, yr) if which == "primary" else (yp, yr + f)
+            out.append(sample(k, yp, yr, agree=k < k0 + delay))
+        return out[k0 + delay:]
+
+    for which, blamed in (("primary", 1.0), ("redundant", 0.0)):
+        votes = fly(which, "step")
+        assert votes[0] == (0, blamed, 0)  # a detection, and the step test's verdict at once
+        assert all(v[0] == -1 for v in fly(which, "drift"))
+
+
 def test_the_vote_switches_a_failed_primary_out_and_keeps_it_when_the_redundant_failed():
     for primary_failed in (True, False):
         sv, handled, switched, count = initial_state(), np.zeros(6), np.zeros(4), np.ones(6)
@@ -132,10 +161,10 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     # 20,000 ft / 300 KCAS, light turbulence, sensor noise, the doublet, faults at 12 s on the
     # primary sensor. A 0.3 deg/s roll-rate gyro bias (noise 0.03 deg/s): the residuals miss it
     # (measured in scenarios/campaigns/slow_faults.toml: none of 5 runs), the pair detects it
-    # within 1 s; the roll-rate estimate without the gyro errs by about a third of it, so the
-    # vote may wait, and never blames the healthy redundant gyro. A side-slip vane bias:
-    # detected, voted against the primary, switched out, within 1 s (at 2 deg; 1 deg, within
-    # 3 x the estimate's own error here, waits: slow_faults.toml isolates it in 0.46-0.82 s).
+    # and the step test names the primary within 1 s (the roll-rate estimate without the gyro
+    # errs by about a third of it: the estimate alone could not tell); the same on the
+    # redundant yaw-rate gyro names the redundant one. A side-slip vane bias: detected, voted
+    # against the primary, switched out, within 1 s.
     def fly(component, magnitude_deg, pair, segment=1):
         sc = load_scenario(SC / "b747_turbulence.toml").with_overrides(
             {"simulation.duration_s": 20.0, "accommodation.sensor_pair_detection": pair,
@@ -148,9 +177,12 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     assert off["first_detection_step"] is None and not off["false_alarm"]
     sc, s = fly("p", 0.3, True)
     assert not s["diverged"] and not s["false_alarm"]
-    assert 0.0 <= s["detected_time_s"] - 12.0 < 1.0
-    if s["isolated"] is not None:  # the vote decided: it must have named the primary
-        assert s["isolation_correct"] and s["sensor_pair_vote"] == "primary"
+    assert 0.0 <= s["detected_time_s"] - 12.0 <= s["isolated_time_s"] - 12.0 < 1.0
+    assert s["isolated"] == "p" and s["isolation_correct"] and s["sensor_pair_vote"] == "primary"
+    _, s = fly("r", 0.3, True, segment=2)
+    assert not s["diverged"] and not s["false_alarm"]
+    assert s["isolated"] == "r (redundant)" and s["isolation_correct"]
+    assert s["sensor_pair_vote"] == "redundant" and 0.0 <= s["isolated_time_s"] - 12.0 < 1.0
     _, s = fly("beta", 2.0, True)
     assert not s["diverged"] and not s["false_alarm"]
     assert s["isolated_fault"] == "sensor:beta" and s["isolation_correct"]

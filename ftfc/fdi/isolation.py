@@ -16,7 +16,9 @@ Two families of rule, both against the signature table of the banks
   redundant readings disagree).
 
 Beside them, by option, the sensor pairs themselves (:func:`pair_vote`): a pair that disagrees
-is a detection, and which of its two sensors failed is voted by analytical redundancy.
+is a detection, and which of its two sensors failed is voted by a step test of each reading
+against its own trend (a step that is the sensor's, not the aircraft's), else by analytical
+redundancy.
 
 Faults already handled (isolated and accommodated) are never candidates again.
 """
@@ -28,7 +30,8 @@ import numpy as np
 from ftfc.core.jit import jit
 
 __all__ = ["RULE_CODES", "match_pattern", "direction_cosines", "decide_direction",
-           "MIN_COSINE", "MARGIN", "SINGLE_CANDIDATE_MIN_COSINE", "pair_vote", "PAIR_MARGIN"]
+           "MIN_COSINE", "MARGIN", "SINGLE_CANDIDATE_MIN_COSINE", "pair_vote", "PAIR_MARGIN",
+           "STEP_LEVEL_GAIN", "STEP_TREND_GAIN", "STEP_MARGIN", "step_innovation"]
 
 #: Isolation rules as compiled codes.
 RULE_CODES = {"bankwise": 0, "strict": 1, "directional": 2}
@@ -158,27 +161,71 @@ def decide_direction(wmax, step_peak, threshold, sensitive, n_sensors, ch_of, mi
 #: The estimate's error band: this many times the RMS of its own fault-free error. A reading
 #: inside it agrees with the estimate, one outside does not.
 PAIR_MARGIN = 3.0
+#: The step test's predictor of each reading (Holt's linear trend, per sample): level and
+#: trend gains. A reading that steps leaves its own prediction by the step; a healthy one
+#: keeps to its trend (an aircraft's rates and angles cannot step within one sample).
+STEP_LEVEL_GAIN = 0.3
+STEP_TREND_GAIN = 0.1
+#: The step test's margin: the difference of the two readings' smoothed squared innovations,
+#: each in units of its own fault-free innovation variance, that names the reading that
+#: stepped (twice the smoothed log-likelihood ratio of the two hypotheses, per sample).
+STEP_MARGIN = 2.0
+
+
+@jit(inline="always")
+def step_innovation(k, b, y, o_st, r, n, a_ms, a_q, agree):
+    """One sample of the step test for reading ``r`` of ``n`` (value ``y``): its innovation
+    against its linear-trend prediction (:data:`STEP_LEVEL_GAIN`, :data:`STEP_TREND_GAIN`),
+    its mean square tracked while its pair agrees (``agree``; ``a_ms``, the plain mean over
+    the first samples) and the smoothed squared innovation in units of it (``a_q``; about 1 in
+    fault-free flight, above 1 where the reading leaves its own trend). The state
+    ``b[o_st:]`` holds, n each: levels, trends, mean squares, smoothed squared innovations."""
+    lvl, trend, o_ms, o_q = o_st + r, o_st + n + r, o_st + 2 * n + r, o_st + 3 * n + r
+    if k == 0:
+        b[lvl], b[trend], b[o_ms], b[o_q] = y, 0.0, 0.0, 1.0
+        return
+    pred = b[lvl] + b[trend]
+    e = y - pred
+    ms = b[o_ms]
+    z2 = e * e / ms if ms > 0.0 else 1.0
+    b[o_q] += a_q * (z2 - b[o_q])
+    if agree:
+        a = a_ms if a_ms > 1.0 / k else 1.0 / k
+        b[o_ms] += a * (e * e - ms)
+    b[lvl] = pred + STEP_LEVEL_GAIN * e
+    b[trend] += STEP_LEVEL_GAIN * STEP_TREND_GAIN * e
 
 
 @jit(inline="always")
 def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, o_vote_n,
-              o_est_ms, o_est, o_has, o_handled, p, nz, n_min, a_ms, a_v, active, fresh):
-    """The sensor pairs as a detector, voted by analytical redundancy; returns ``(pair,
-    primary, new)``: the pair whose vote is decided this sample (-1: none) and whether it
-    blames the primary (1.0) or the redundant sensor (0.0), and the pair whose disagreement
-    began this sample (-1: none), a detection.
+              o_est_ms, o_est, o_has, o_handled, o_st, p, nz, n_min, a_ms, a_v, active, fresh):
+    """The sensor pairs as a detector, voted by a step test and by analytical redundancy;
+    returns ``(pair, primary, new)``: the pair whose vote is decided this sample (-1: none)
+    and whether it blames the primary (1.0) or the redundant sensor (0.0), and the pair whose
+    disagreement began this sample (-1: none), a detection.
 
     Readings ``b[o_yp:]``, ``b[o_yr:]`` (primary, redundant) and those in use ``b[o_yu:]``
     (p each), the observers' state ``b[o_z:]`` (nz, before this sample's update). A pair not
     yet handled (``b[o_handled:]``, the signature's sensor faults first) whose smoothed
     disagreement ``b[o_smism:]`` exceeds its threshold ``b[o_sthr:]`` while ``active``
-    (outside a settling time) disagrees. Which of the two failed: ``y_hat``, the output's
-    estimate without its own sensor (row i of ``b[o_est:]``, (p, p + nz) over ``[y; z]``,
-    :func:`ftfc.fdi.residuals.output_estimates`; where ``b[o_has + i]`` is 0 there is none,
-    and not on a sample where the observers restart, ``fresh``). Over the disagreement the
-    distances ``|y_p - y_hat|`` and ``|y_r - y_hat|`` are smoothed (``a_v``, from their
-    first values, ``b[o_vote_p:]`` and ``b[o_vote_r:]``, -1 before: an estimate that was off
-    a while ago does not weigh on the vote now), the samples counted in ``b[o_vote_n:]``.
+    (outside a settling time) disagrees.
+
+    Which of the two failed, first by the step test: each reading's innovation against its
+    own linear-trend prediction (:func:`step_innovation`, state ``b[o_st:]``, 8p: the
+    primaries' readings first) is smoothed (``a_v``) in units of its fault-free variance; a
+    fault that began as a step (a bias, a jump) leaves its reading's prediction while the
+    healthy reading keeps to its trend, and a common motion of the aircraft moves both alike.
+    Within the vote's first ``n_min`` samples (where the step is), a difference of the two
+    smoothed squared innovations of at least :data:`STEP_MARGIN` names the one that stepped.
+
+    Otherwise (a drift, a reading that freezes: no step) by analytical redundancy: ``y_hat``,
+    the output's estimate without its own sensor (row i of ``b[o_est:]``, (p, p + nz) over
+    ``[y; z]``, :func:`ftfc.fdi.residuals.output_estimates`; where ``b[o_has + i]`` is 0
+    there is none, and not on a sample where the observers restart, ``fresh``). Over the
+    disagreement the distances ``|y_p - y_hat|`` and ``|y_r - y_hat|`` are smoothed
+    (``a_v``, from their first values, ``b[o_vote_p:]`` and ``b[o_vote_r:]``, -1 before: an
+    estimate that was off a while ago does not weigh on the vote now), the samples counted in
+    ``b[o_vote_n:]``.
     While the pair agrees, the estimate's error against the reading in use is tracked as a
     moving mean square ``b[o_est_ms:]`` (``a_ms``; the plain mean over the first samples).
     The vote is decided once it has lasted ``n_min`` samples and one reading's smoothed
@@ -187,10 +234,15 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
     detected but not isolated, and waits. Without an estimate: at once, against the primary
     (the one in use, as the air-data monitor). A pair that agrees again starts afresh."""
+    for i in range(p):
+        agree = b[o_smism + i] <= b[o_sthr + i]
+        step_innovation(k, b, b[o_yp + i], o_st, i, 2 * p, a_ms, a_v, agree)
+        step_innovation(k, b, b[o_yr + i], o_st, p + i, 2 * p, a_ms, a_v, agree)
     if a_ms < 1.0 / (k + 1.0):
         a_ms = 1.0 / (k + 1.0)
     w = p + nz
     pair, primary, new = -1, 1.0, -1
+    o_q = o_st + 6 * p
     for i in range(p):
         yh = 0.0
         valid = b[o_has + i] != 0.0 and not fresh
@@ -220,7 +272,10 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
                 b[o_vote_r + i] += a_v * (dr - b[o_vote_r + i])
         if pair >= 0:
             continue
-        if b[o_has + i] == 0.0:
+        step = b[o_q + i] - b[o_q + p + i]
+        if b[o_vote_n + i] <= n_min and abs(step) >= STEP_MARGIN:
+            pair, primary = i, 1.0 if step > 0.0 else 0.0
+        elif b[o_has + i] == 0.0:
             pair, primary = i, 1.0
         elif b[o_vote_n + i] >= n_min and b[o_vote_p + i] >= 0.0:
             band = PAIR_MARGIN * np.sqrt(b[o_est_ms + i])

@@ -95,7 +95,7 @@ FIELDS = (
     "air_mism", "air_switched", "misc", "thr_eff", "ms", "cg", "cg_peak",
     "W", "K", "G", "R0", "u0", "thr", "est", "step_peak",
     "y_trim", "ueff_trim", "d_trim", "act_coef", "sens", "own", "s_thr", "air_thr", "scal", "cusum_h",
-    "cp", "has_est",
+    "cp", "has_est", "pair_step",
 )
 (F_INP, F_CMD, F_Z, F_WORK, F_FZ, F_ACT, F_MISM, F_SMISM, F_VOTE_P, F_VOTE_R, F_VOTE_N, F_EST_MS,
  F_COUNT,
@@ -103,7 +103,7 @@ FIELDS = (
  F_COS, F_SV, F_UNION, F_WMAX, F_HANDLED, F_GAINS, F_SWITCHED, F_AIR_TRUE, F_AIR_P, F_AIR_R,
  F_AIR_U, F_AIR_MISM, F_AIR_SWITCHED, F_MISC, F_THR_EFF, F_MS, F_CG, F_CG_PEAK, F_W, F_K, F_G, F_R0, F_U0, F_THR, F_EST, F_STEP_PEAK,
  F_Y_TRIM, F_UEFF_TRIM, F_D_TRIM, F_ACT_COEF, F_SENS, F_OWN, F_S_THR, F_AIR_THR, F_SCAL,
- F_CUSUM_H, F_CP, F_HAS_EST) = range(len(FIELDS))
+ F_CUSUM_H, F_CP, F_HAS_EST, F_PAIR_STEP) = range(len(FIELDS))
 #: The schedulable block: these fields, contiguous in a run's float array.
 SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "est", "step_peak")
 #: The air-data sensors, in the order of the ``inp`` field and of the air-data fields.
@@ -299,7 +299,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
         # C^+ (n x p): the observers' first state is (R0 - C^+) y0, x_hat = the trim
         "cp": output_inverse(design.model.C) if R0 is not None else 0,
-        "has_est": _estimates(design)[1],
+        "has_est": _estimates(design)[1], "pair_step": 8 * p,
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]
@@ -455,7 +455,8 @@ def pair_vote(k, b, ip, fresh, p):
     pair, primary, new = vote_pairs(
         k, b, ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U], ip[o + F_Z], ip[o + F_SMISM],
         ip[o + F_S_THR], ip[o + F_VOTE_P], ip[o + F_VOTE_R], ip[o + F_VOTE_N],
-        ip[o + F_EST_MS], ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED], p, ip[I_NZ],
+        ip[o + F_EST_MS], ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED], ip[o + F_PAIR_STEP],
+        p, ip[I_NZ],
         ip[I_PAIR_N], b[scal + S_AD_ALPHA], b[scal + S_V_ALPHA],
         k >= b[ip[o + F_SV] + SV_BLANK_UNTIL], fresh)
     b[misc + M_PAIR] = pair
