@@ -1,19 +1,20 @@
-"""The sensor-pair comparison as a detector, voted by a step test and analytical redundancy
+"""The sensor-pair comparison as a detector, voted by in-line tests and analytical redundancy
 (issue 13).
 
 ``[accommodation] sensor_pair_detection``: a primary/redundant pair whose smoothed disagreement
-exceeds its threshold is a detection; which of the two failed is voted first by a step test of
-each reading against its own trend, then by the output's estimate from the sensor bank's
-observer that does not use that output (:func:`ftfc.fdi.residuals.output_estimates`). Defining
-properties: the estimate is the output itself when the observer's state estimate is exact, and
-no reading of its own sensor enters it; the step test names the reading that stepped at the
-disagreement's first sample and leaves a drift alone; the vote blames the reading outside the
-estimate's error band while the other is inside, and waits otherwise; its two outcomes
-reconfigure as they say. On the real JSBSim B747 in light turbulence: a 0.3 deg/s roll-rate
-bias, which the residuals miss, is detected and isolated within 1 s, and the same bias of the
-redundant yaw-rate gyro is named as the redundant's; a 2 deg side-slip bias of the primary or
-of the redundant vane is detected and the vote names the faulty vane within 1 s (the primary
-switched out, or kept); the fault-free run raises nothing.
+exceeds its threshold is a detection; which of the two failed is voted first by in-line tests
+of each reading against its own past (a freeze, a step off its trend), then by the output's
+estimate from the sensor bank's observer that does not use that output
+(:func:`ftfc.fdi.residuals.output_estimates`). Defining properties: the estimate is the output
+itself when the observer's state estimate is exact, and no reading of its own sensor enters
+it; the in-line tests name the reading that stepped or froze once the vote has lasted
+``pair_vote_s`` and leave a drift alone; the vote blames the reading outside the estimate's
+error band while the other is inside, and waits otherwise; its two outcomes reconfigure as
+they say. On the real JSBSim B747 in light turbulence: a 0.3 deg/s roll-rate bias, which the
+residuals miss, is detected and isolated within 1 s, and the same bias of the redundant
+yaw-rate gyro is named as the redundant's; a 2 deg side-slip bias of the primary or of the
+redundant vane is detected and the vote names the faulty vane within 1 s (the primary switched
+out, or kept); the fault-free run raises nothing.
 """
 
 from pathlib import Path
@@ -25,6 +26,7 @@ from ftfc.core.errors import ScenarioError
 from ftfc.experiment.build import build_design
 from ftfc.experiment.runner import run_scenario
 from ftfc.experiment.scenarios import load_scenario
+from ftfc.fdi.isolation import STEP_MARGIN
 from ftfc.fdi.residuals import output_estimates
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_BLANK_UNTIL, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_PENDING, initial_state, pair_isolate)
@@ -105,30 +107,42 @@ def test_the_vote_blames_the_reading_outside_the_estimates_band_and_waits_otherw
     assert sample(2 * n - 2, 1.0, 0.0)[0] == 0
 
 
-def test_the_step_test_names_the_reading_that_stepped_and_leaves_a_drift_to_the_estimate():
-    """Both readings follow the same smooth motion with their own noise (sd 1e-3); one of them
-    then steps by 0.02 (20 sd, as a 0.3 deg/s bias on a 0.015 deg/s gyro), the disagreement
-    found 6 samples later: the step test names that reading at the disagreement's first sample,
-    primary or redundant alike. A drift of the same reading (2e-4 a sample: no step) is never
-    named by it; the estimates here are both inside the band, so the vote waits."""
+def test_the_in_line_tests_name_a_reading_that_stepped_or_froze_and_leave_a_drift_alone():
+    """Both readings follow the same smooth motion with their own noise (sd 1e-3), and the
+    disagreement is found 6 samples after the fault. A step of one reading by 0.02 (20 sd, as a
+    0.3 deg/s bias on a 0.015 deg/s gyro): named once the vote has lasted ``pair_vote_s``,
+    primary or redundant alike. A reading that freezes (holds its value exactly) while the
+    aircraft starts to move (a slope of 4 sd a sample from the onset: the healthy reading leaves
+    its trend, so the step test alone would blame it): the frozen one is named, never the
+    moving one. A drift (2e-4 a sample: neither a
+    step nor a freeze) is named by neither test; the estimates here are both inside the band,
+    so the vote waits."""
     rng = np.random.default_rng(11)
 
     def fly(which, kind):
         _, sample, n = _voting_run()
-        k0, delay = 240, 6
-        out = []
+        k0, delay = 480, 6  # the in-line tests' variances learnt by 2 s
+        out, held = [], 0.0
         for k in range(k0 + 3 * n):
             truth = 0.05 * np.sin(2 * np.pi * 0.3 * k / 120.0)
+            if kind == "freeze" and k >= k0:
+                truth += 4e-3 * (k - k0)
             yp, yr = truth + 1e-3 * rng.standard_normal(), truth + 1e-3 * rng.standard_normal()
             f = 0.0 if k < k0 else (0.02 if kind == "step" else 2e-4 * (k - k0))
             yp, yr = (yp + f, yr) if which == "primary" else (yp, yr + f)
+            if kind == "freeze":
+                held = (yp if which == "primary" else yr) if k <= k0 else held
+                yp, yr = (held, yr) if which == "primary" else (yp, held)
             out.append(sample(k, yp, yr, agree=k < k0 + delay))
-        return out[k0 + delay:]
+        return out[k0 + delay:], n
 
     for which, blamed in (("primary", 1.0), ("redundant", 0.0)):
-        votes = fly(which, "step")
-        assert votes[0] == (0, blamed, 0)  # a detection, and the step test's verdict at once
-        assert all(v[0] == -1 for v in fly(which, "drift"))
+        for kind in ("step", "freeze"):
+            votes, n = fly(which, kind)
+            assert votes[0] == (-1, 1.0, 0)  # the disagreement's first sample: a detection
+            assert all(v[0] == -1 for v in votes[1:n - 1])
+            assert votes[n - 1] == (0, blamed, -1)  # named once the vote has lasted pair_vote_s
+        assert all(v[0] == -1 for v in fly(which, "drift")[0])
 
 
 def test_the_vote_switches_a_failed_primary_out_and_keeps_it_when_the_redundant_failed():
@@ -179,6 +193,9 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     assert not s["diverged"] and not s["false_alarm"]
     assert 0.0 <= s["detected_time_s"] - 12.0 <= s["isolated_time_s"] - 12.0 < 1.0
     assert s["isolated"] == "p" and s["isolation_correct"] and s["sensor_pair_vote"] == "primary"
+    step = s["sensor_pair_step"]  # the step test's statistic: it named the gyro that stepped
+    assert step["at_first_disagreement"]["p"] >= STEP_MARGIN == step["margin"]
+    assert max(step["peak_before_onset"].values()) < STEP_MARGIN
     _, s = fly("r", 0.3, True, segment=2)
     assert not s["diverged"] and not s["false_alarm"]
     assert s["isolated"] == "r (redundant)" and s["isolation_correct"]
@@ -198,6 +215,8 @@ def test_the_pair_detects_what_the_residuals_miss_and_isolates_only_what_its_vot
     assert 0.0 <= s["isolated_time_s"] - 12.0 < 1.0 and s["accommodated_step"] is None
     free = run_scenario(sc.without_faults(), twin=False).summary
     assert free["first_detection_step"] is None and not free["false_alarm"]
+    assert set(free["sensor_pair_step"]["at_first_disagreement"].values()) == {None}
+    assert 0.0 < max(free["sensor_pair_step"]["peak_before_onset"].values()) < STEP_MARGIN
 
 
 def test_a_sensor_faults_segment_names_one_sensor_of_the_pair():

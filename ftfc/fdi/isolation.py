@@ -31,7 +31,8 @@ from ftfc.core.jit import jit
 
 __all__ = ["RULE_CODES", "match_pattern", "direction_cosines", "decide_direction",
            "MIN_COSINE", "MARGIN", "SINGLE_CANDIDATE_MIN_COSINE", "pair_vote", "PAIR_MARGIN",
-           "STEP_LEVEL_GAIN", "STEP_TREND_GAIN", "STEP_MARGIN", "step_innovation"]
+           "STEP_LEVEL_GAIN", "STEP_TREND_GAIN", "STEP_MARGIN", "STEP_LEARN",
+           "step_innovation"]
 
 #: Isolation rules as compiled codes.
 RULE_CODES = {"bankwise": 0, "strict": 1, "directional": 2}
@@ -170,35 +171,45 @@ STEP_TREND_GAIN = 0.1
 #: each in units of its own fault-free innovation variance, that names the reading that
 #: stepped (twice the smoothed log-likelihood ratio of the two hypotheses, per sample).
 STEP_MARGIN = 2.0
+#: The step test starts after this many of its smoothing time constants (``pair_vote_s``):
+#: before, its readings' innovation variance is a mean of too few samples.
+STEP_LEARN = 10.0
 
 
 @jit(inline="always")
 def step_innovation(k, b, y, o_st, r, n, a_ms, a_q, agree):
-    """One sample of the step test for reading ``r`` of ``n`` (value ``y``): its innovation
-    against its linear-trend prediction (:data:`STEP_LEVEL_GAIN`, :data:`STEP_TREND_GAIN`),
-    its mean square tracked while its pair agrees (``agree``; ``a_ms``, the plain mean over
-    the first samples) and the smoothed squared innovation in units of it (``a_q``; about 1 in
-    fault-free flight, above 1 where the reading leaves its own trend). The state
-    ``b[o_st:]`` holds, n each: levels, trends, mean squares, smoothed squared innovations."""
+    """One sample of the in-line tests for reading ``r`` of ``n`` (value ``y``). The step
+    test: its innovation against its linear-trend prediction (:data:`STEP_LEVEL_GAIN`,
+    :data:`STEP_TREND_GAIN`), whose mean square is tracked while its pair agrees (``agree``;
+    ``a_ms``, the plain mean over the first samples) and whose square is smoothed in units of
+    it (``a_q``; about 1 in fault-free flight, above 1 where the reading leaves its own trend;
+    held at 1 over the first :data:`STEP_LEARN` time constants, while the variance is learnt).
+    The freeze test: the number of samples the reading has not changed at all. The state
+    ``b[o_st:]`` holds, n each: levels, trends, mean squares, smoothed squares, the last
+    readings and their unchanged counts."""
     lvl, trend, o_ms, o_q = o_st + r, o_st + n + r, o_st + 2 * n + r, o_st + 3 * n + r
+    last, same = o_st + 4 * n + r, o_st + 5 * n + r
     if k == 0:
-        b[lvl], b[trend], b[o_ms], b[o_q] = y, 0.0, 0.0, 1.0
+        b[lvl], b[trend], b[o_ms], b[o_q], b[last], b[same] = y, 0.0, 0.0, 1.0, y, 0.0
         return
     pred = b[lvl] + b[trend]
     e = y - pred
     ms = b[o_ms]
-    z2 = e * e / ms if ms > 0.0 else 1.0
-    b[o_q] += a_q * (z2 - b[o_q])
+    if k * a_q > STEP_LEARN and ms > 0.0:  # the innovations' variance learnt: a statistic
+        b[o_q] += a_q * (e * e / ms - b[o_q])
     if agree:
         a = a_ms if a_ms > 1.0 / k else 1.0 / k
         b[o_ms] += a * (e * e - ms)
     b[lvl] = pred + STEP_LEVEL_GAIN * e
     b[trend] += STEP_LEVEL_GAIN * STEP_TREND_GAIN * e
+    b[same] = b[same] + 1.0 if y == b[last] else 0.0
+    b[last] = y
 
 
 @jit(inline="always")
 def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, o_vote_n,
-              o_est_ms, o_est, o_has, o_handled, o_st, p, nz, n_min, a_ms, a_v, active, fresh):
+              o_est_ms, o_est, o_has, o_handled, o_st, p, nz, n_min, a_ms, a_v, active, fresh,
+              before):
     """The sensor pairs as a detector, voted by a step test and by analytical redundancy;
     returns ``(pair, primary, new)``: the pair whose vote is decided this sample (-1: none)
     and whether it blames the primary (1.0) or the redundant sensor (0.0), and the pair whose
@@ -210,15 +221,24 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     disagreement ``b[o_smism:]`` exceeds its threshold ``b[o_sthr:]`` while ``active``
     (outside a settling time) disagrees.
 
-    Which of the two failed, first by the step test: each reading's innovation against its
-    own linear-trend prediction (:func:`step_innovation`, state ``b[o_st:]``, 8p: the
-    primaries' readings first) is smoothed (``a_v``) in units of its fault-free variance; a
-    fault that began as a step (a bias, a jump) leaves its reading's prediction while the
-    healthy reading keeps to its trend, and a common motion of the aircraft moves both alike.
-    Within the vote's first ``n_min`` samples (where the step is), a difference of the two
-    smoothed squared innovations of at least :data:`STEP_MARGIN` names the one that stepped.
+    Which of the two failed, first by the in-line tests of each reading against its own past:
+    its innovation against its own linear-trend prediction, squared and smoothed (``a_v``)
+    in units of its fault-free variance, and the samples it has not changed at all
+    (:func:`step_innovation`, state ``b[o_st:]``, 15p: the primaries' readings first). Once
+    the disagreement has lasted ``n_min`` samples: a reading unchanged over the last
+    ``n_min`` samples while the other's is not has frozen (no motion, no noise: a stuck
+    sensor, stale data) and is blamed; else, neither frozen, a difference of the two
+    smoothed squared innovations of at least :data:`STEP_MARGIN` where the pair parted names
+    the one that stepped (a
+    fault that began as a step, a bias or a jump, leaves its reading's prediction while the
+    healthy reading keeps to its trend; a motion of the aircraft moves both alike; a frozen
+    reading beside a moving one also parts them so, and the freeze is seen first). For the
+    record (the margin's measure), ``b[o_st + 12p:]`` holds each pair's largest absolute
+    difference while it agrees outside a settling time ``before`` the fault's onset (a
+    flag), ``b[o_st + 13p:]`` the absolute difference at the first sample of its first
+    disagreement (-1: none yet) and ``b[o_st + 14p:]`` the signed one where it last parted.
 
-    Otherwise (a drift, a reading that freezes: no step) by analytical redundancy: ``y_hat``,
+    Otherwise (a drift: no step, no freeze) by analytical redundancy: ``y_hat``,
     the output's estimate without its own sensor (row i of ``b[o_est:]``, (p, p + nz) over
     ``[y; z]``, :func:`ftfc.fdi.residuals.output_estimates`; where ``b[o_has + i]`` is 0
     there is none, and not on a sample where the observers restart, ``fresh``). Over the
@@ -242,7 +262,7 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
         a_ms = 1.0 / (k + 1.0)
     w = p + nz
     pair, primary, new = -1, 1.0, -1
-    o_q = o_st + 6 * p
+    o_q, o_same, o_peak = o_st + 6 * p, o_st + 10 * p, o_st + 12 * p
     for i in range(p):
         yh = 0.0
         valid = b[o_has + i] != 0.0 and not fresh
@@ -252,6 +272,7 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
                 yh += b[row + j] * b[o_yu + j]
             for j in range(nz):
                 yh += b[row + p + j] * b[o_z + j]
+        step = b[o_q + i] - b[o_q + p + i]
         if b[o_handled + i] != 0.0 or b[o_smism + i] <= b[o_sthr + i] or not active:
             b[o_vote_p + i] = -1.0  # no smoothed distance yet
             b[o_vote_r + i] = -1.0
@@ -259,9 +280,15 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
             if valid:
                 e = yh - b[o_yu + i]
                 b[o_est_ms + i] += a_ms * (e * e - b[o_est_ms + i])
+            if active and before and b[o_handled + i] == 0.0 and abs(step) > b[o_peak + i]:
+                b[o_peak + i] = abs(step)
             continue
-        if b[o_vote_n + i] == 0.0 and new < 0:
-            new = i
+        if b[o_vote_n + i] == 0.0:
+            if new < 0:
+                new = i
+            if b[o_peak + p + i] < 0.0:
+                b[o_peak + p + i] = abs(step)
+            b[o_peak + 2 * p + i] = step  # the step test's statistic where the pair parted
         b[o_vote_n + i] += 1.0
         if valid:
             dp, dr = abs(b[o_yp + i] - yh), abs(b[o_yr + i] - yh)
@@ -272,9 +299,13 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
                 b[o_vote_r + i] += a_v * (dr - b[o_vote_r + i])
         if pair >= 0:
             continue
-        step = b[o_q + i] - b[o_q + p + i]
-        if b[o_vote_n + i] <= n_min and abs(step) >= STEP_MARGIN:
-            pair, primary = i, 1.0 if step > 0.0 else 0.0
+        p_frozen, r_frozen = b[o_same + i] >= n_min, b[o_same + p + i] >= n_min
+        parted = b[o_peak + 2 * p + i]
+        if b[o_vote_n + i] == n_min and p_frozen != r_frozen:
+            pair, primary = i, 1.0 if p_frozen else 0.0  # the frozen reading
+        elif (b[o_vote_n + i] == n_min and not p_frozen and not r_frozen
+              and abs(parted) >= STEP_MARGIN):
+            pair, primary = i, 1.0 if parted > 0.0 else 0.0  # the reading that stepped
         elif b[o_has + i] == 0.0:
             pair, primary = i, 1.0
         elif b[o_vote_n + i] >= n_min and b[o_vote_p + i] >= 0.0:

@@ -95,6 +95,9 @@ class BatchResult:
     #: redundant, -1: none) and its sensor (output index, -1: none)
     pair_vote: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     pair_vote_sensor: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: per run (R, 2p): the pair step test's largest statistic while each pair agreed before
+    #: the onset, then its statistic at each pair's first disagreement (-1: none)
+    pair_step: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     #: per sample, when the whole record was not kept: ``y_true`` (N, R, p) the true output
     #: deviations and ``u_cmd`` (N, R, m) the channel commands
     light: dict[str, np.ndarray] = field(default_factory=dict)
@@ -179,8 +182,18 @@ def collect(bufs: Sequence[np.ndarray], ip: np.ndarray, dt: float, n_steps: int,
         air_switched=ints(misc[:, M_AIR_SWITCHED]),
         pair_vote=ints(misc[:, M_PAIR_VOTE]),
         pair_vote_sensor=ints(misc[:, M_PAIR_VOTE_SENSOR]),
+        pair_step=np.array([_pair_step_record(b, ip) for b in bufs]),
         cusum_peak_before=np.array([step_field(b, ip, "cg_peak") for b in bufs]),
     )
+
+
+def _pair_step_record(buf: np.ndarray, ip: np.ndarray) -> np.ndarray:
+    """The pair step test's record (2p): each pair's largest statistic while it agreed before
+    the onset, then its statistic at its first disagreement (-1: none)
+    (:func:`ftfc.fdi.isolation.pair_vote`)."""
+    st = step_field(buf, ip, "pair_step")
+    p = st.size // 15
+    return st[12 * p:14 * p]
 
 
 def final_runsum(buf: np.ndarray, ip: np.ndarray) -> float:
@@ -232,7 +245,7 @@ def concat(a: BatchResult, b: BatchResult) -> BatchResult:
                  "diverged_step", "diverged_code", "onset_step", "detected_after_onset_step",
                  "isolated_after_onset_step", "isolated_after_onset_fault", "peak_before",
                  "peak_after", "air_switch_step", "air_switched", "pair_vote",
-                 "pair_vote_sensor", "cusum_peak_before"):
+                 "pair_vote_sensor", "pair_step", "cusum_peak_before"):
         out[name] = np.concatenate([getattr(a, name), getattr(b, name)])
     out["track_sq_cumsum"] = np.concatenate([a.track_sq_cumsum, b.track_sq_cumsum], axis=1)
     out["series"] = {k: np.concatenate([a.series[k], b.series[k]], axis=1) for k in a.series

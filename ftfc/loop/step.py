@@ -299,7 +299,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
         # C^+ (n x p): the observers' first state is (R0 - C^+) y0, x_hat = the trim
         "cp": output_inverse(design.model.C) if R0 is not None else 0,
-        "has_est": _estimates(design)[1], "pair_step": 8 * p,
+        "has_est": _estimates(design)[1], "pair_step": np.concatenate([np.zeros(13 * p), np.full(p, -1.0), np.zeros(p)]),
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]
@@ -458,7 +458,7 @@ def pair_vote(k, b, ip, fresh, p):
         ip[o + F_EST_MS], ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED], ip[o + F_PAIR_STEP],
         p, ip[I_NZ],
         ip[I_PAIR_N], b[scal + S_AD_ALPHA], b[scal + S_V_ALPHA],
-        k >= b[ip[o + F_SV] + SV_BLANK_UNTIL], fresh)
+        k >= b[ip[o + F_SV] + SV_BLANK_UNTIL], fresh, k < b[misc + M_ONSET])
     b[misc + M_PAIR] = pair
     b[misc + M_PAIR_PRIMARY] = primary
     b[misc + M_PAIR_NEW] = new

@@ -17,6 +17,7 @@ import pandas as pd
 
 from ftfc.analysis.run_metrics import NO_COMPONENT, run_metrics
 from ftfc.core.faults import FaultSpec
+from ftfc.fdi.isolation import STEP_MARGIN
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import BatchResult
 from ftfc.loop.step import AIR_DATA, AIR_UNITS, DIVERGED_REASONS
@@ -96,6 +97,19 @@ def accommodation_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
         sideslip_rad=col("beta", r), twin_sideslip_rad=col("beta", twin_r),
         surfaces_rad={nm: s["segments"][:, r, i] for i, nm in enumerate(seg)} if s else None,
         surface_limits_rad=dict(zip(seg, design.layout.segment_limits().tolist())))
+
+
+def _pair_step(design: ClosedLoopDesign, rec: np.ndarray) -> dict[str, dict[str, float | None]]:
+    """The pair step test's statistic per sensor (in units of the readings' innovation
+    variance; :func:`ftfc.fdi.isolation.pair_vote`): its largest value while the pair agreed
+    before the onset (the margin a false verdict would need) and its value at the pair's first
+    disagreement (None: the pair never disagreed), against ``STEP_MARGIN``."""
+    names = design.model.output_names
+    p = len(names)
+    return {"peak_before_onset": {n: float(rec[i]) for i, n in enumerate(names)},
+            "at_first_disagreement": {n: (float(rec[p + i]) if rec[p + i] >= 0.0 else None)
+                                      for i, n in enumerate(names)},
+            "margin": STEP_MARGIN}
 
 
 def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
@@ -192,6 +206,8 @@ def outcome_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
         **({"cusum_peak_before_fault": {n: float(v) for n, v in
                                         zip(names, batch.cusum_peak_before[r])}}
            if design.evaluation.cusum and batch.cusum_peak_before.size else {}),
+        **({"sensor_pair_step": _pair_step(design, batch.pair_step[r])}
+           if design.accommodation.sensor_pair_detection and batch.pair_step.size else {}),
         "air_data_switch": (None if air_k < 0 else
                             {"sensor": air_name, "step": air_k, "time_s": air_k * dt,
                              "why": "its primary and redundant readings disagreed"}),
