@@ -73,7 +73,9 @@ def _voting_run(vote_s=0.2):
     f("s_thr")[:] = 0.01
     f("est_ms")[:] = 0.1 ** 2  # the estimate's fault-free RMS error: 0.1, its band 0.3
 
-    def sample(k, yp, yr, agree=False):
+    def sample(k, yp, yr, agree=False, live=True):
+        if live:  # live sensors never read exactly the same twice (else: frozen, to the vote)
+            yp, yr = yp + 1e-9 * (k % 3 - 1), yr + 1e-9 * (k % 2 - 0.5)
         f("y_p")[0], f("y_r")[0] = yp, yr
         f("smism")[0] = 0.0 if agree else abs(yp - yr)
         step.pair_vote(k, b, ip, False, p)
@@ -108,15 +110,15 @@ def test_the_vote_blames_the_reading_outside_the_estimates_band_and_waits_otherw
 
 
 def test_the_in_line_tests_name_a_reading_that_stepped_or_froze_and_leave_a_drift_alone():
-    """Both readings follow the same smooth motion with their own noise (sd 1e-3), and the
-    disagreement is found 6 samples after the fault. A step of one reading by 0.02 (20 sd, as a
-    0.3 deg/s bias on a 0.015 deg/s gyro): named once the vote has lasted ``pair_vote_s``,
-    primary or redundant alike. A reading that freezes (holds its value exactly) while the
-    aircraft starts to move (a slope of 4 sd a sample from the onset: the healthy reading leaves
-    its trend, so the step test alone would blame it): the frozen one is named, never the
-    moving one. A drift (2e-4 a sample: neither a
-    step nor a freeze) is named by neither test; the estimates here are both inside the band,
-    so the vote waits."""
+    """Both readings follow the same smooth motion with their own noise (sd 1e-3). A step of one
+    reading by 0.02 (20 sd, as a 0.3 deg/s bias on a 0.015 deg/s gyro), the disagreement found 6
+    samples later: named once the vote has lasted ``pair_vote_s``, primary or redundant alike.
+    A reading that freezes (holds its value exactly) while the aircraft starts to move (a slope
+    of 4 sd a sample from the onset: the healthy reading leaves its trend, so the step test
+    alone would blame it), the smoothed comparison still below its threshold: the freeze is a
+    detection by itself once it has lasted ``pair_vote_s``, and names the frozen one at once.
+    A drift (2e-4 a sample: neither a step nor a freeze) is named by neither test; the
+    estimates here are both inside the band, so the vote waits."""
     rng = np.random.default_rng(11)
 
     def fly(which, kind):
@@ -130,19 +132,25 @@ def test_the_in_line_tests_name_a_reading_that_stepped_or_froze_and_leave_a_drif
             yp, yr = truth + 1e-3 * rng.standard_normal(), truth + 1e-3 * rng.standard_normal()
             f = 0.0 if k < k0 else (0.02 if kind == "step" else 2e-4 * (k - k0))
             yp, yr = (yp + f, yr) if which == "primary" else (yp, yr + f)
+            agree = k < k0 + delay
             if kind == "freeze":
                 held = (yp if which == "primary" else yr) if k <= k0 else held
                 yp, yr = (held, yr) if which == "primary" else (yp, held)
-            out.append(sample(k, yp, yr, agree=k < k0 + delay))
-        return out[k0 + delay:], n
+                agree = True
+            out.append(sample(k, yp, yr, agree=agree, live=False))
+        return out, k0, delay, n
 
     for which, blamed in (("primary", 1.0), ("redundant", 0.0)):
-        for kind in ("step", "freeze"):
-            votes, n = fly(which, kind)
-            assert votes[0] == (-1, 1.0, 0)  # the disagreement's first sample: a detection
-            assert all(v[0] == -1 for v in votes[1:n - 1])
-            assert votes[n - 1] == (0, blamed, -1)  # named once the vote has lasted pair_vote_s
-        assert all(v[0] == -1 for v in fly(which, "drift")[0])
+        votes, k0, delay, n = fly(which, "step")
+        assert all(v == (-1, 1.0, -1) for v in votes[:k0 + delay])
+        assert votes[k0 + delay] == (-1, 1.0, 0)  # the disagreement's first sample: a detection
+        assert all(v[0] == -1 for v in votes[k0 + delay + 1:k0 + delay + n - 1])
+        assert votes[k0 + delay + n - 1] == (0, blamed, -1)  # named after pair_vote_s
+        votes, k0, _, n = fly(which, "freeze")
+        assert all(v == (-1, 1.0, -1) for v in votes[:k0 + n])
+        assert votes[k0 + n] == (0, blamed, 0)  # unchanged over pair_vote_s: detected, named
+        votes, _, _, _ = fly(which, "drift")
+        assert all(v[0] == -1 for v in votes) and any(v[2] == 0 for v in votes)  # detected only
 
 
 def test_the_vote_switches_a_failed_primary_out_and_keeps_it_when_the_redundant_failed():

@@ -219,17 +219,18 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     (p each), the observers' state ``b[o_z:]`` (nz, before this sample's update). A pair not
     yet handled (``b[o_handled:]``, the signature's sensor faults first) whose smoothed
     disagreement ``b[o_smism:]`` exceeds its threshold ``b[o_sthr:]`` while ``active``
-    (outside a settling time) disagrees.
+    (outside a settling time), or of which one reading is frozen (unchanged over ``n_min``
+    samples, see below) while the other is not, disagrees.
 
     Which of the two failed, first by the in-line tests of each reading against its own past:
     its innovation against its own linear-trend prediction, squared and smoothed (``a_v``)
     in units of its fault-free variance, and the samples it has not changed at all
-    (:func:`step_innovation`, state ``b[o_st:]``, 15p: the primaries' readings first). Once
-    the disagreement has lasted ``n_min`` samples: a reading unchanged over the last
-    ``n_min`` samples while the other's is not has frozen (no motion, no noise: a stuck
-    sensor, stale data) and is blamed; else, neither frozen, a difference of the two
-    smoothed squared innovations of at least :data:`STEP_MARGIN` where the pair parted names
-    the one that stepped (a
+    (:func:`step_innovation`, state ``b[o_st:]``, 15p: the primaries' readings first). A
+    reading unchanged over the last ``n_min`` samples while the other's is not has frozen (no
+    motion, no noise: a stuck sensor, stale data) and is blamed at once; else, neither
+    frozen, once the disagreement has lasted ``n_min`` samples (a freeze before it is then
+    seen), a difference of the two smoothed squared innovations of at least
+    :data:`STEP_MARGIN` where the pair parted names the one that stepped (a
     fault that began as a step, a bias or a jump, leaves its reading's prediction while the
     healthy reading keeps to its trend; a motion of the aircraft moves both alike; a frozen
     reading beside a moving one also parts them so, and the freeze is seen first). For the
@@ -254,15 +255,16 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
     detected but not isolated, and waits. Without an estimate: at once, against the primary
     (the one in use, as the air-data monitor). A pair that agrees again starts afresh."""
+    o_q, o_same, o_peak = o_st + 6 * p, o_st + 10 * p, o_st + 12 * p
     for i in range(p):
-        agree = b[o_smism + i] <= b[o_sthr + i]
+        agree = (b[o_smism + i] <= b[o_sthr + i]
+                 and (b[o_same + i] >= n_min) == (b[o_same + p + i] >= n_min))
         step_innovation(k, b, b[o_yp + i], o_st, i, 2 * p, a_ms, a_v, agree)
         step_innovation(k, b, b[o_yr + i], o_st, p + i, 2 * p, a_ms, a_v, agree)
     if a_ms < 1.0 / (k + 1.0):
         a_ms = 1.0 / (k + 1.0)
     w = p + nz
     pair, primary, new = -1, 1.0, -1
-    o_q, o_same, o_peak = o_st + 6 * p, o_st + 10 * p, o_st + 12 * p
     for i in range(p):
         yh = 0.0
         valid = b[o_has + i] != 0.0 and not fresh
@@ -273,7 +275,9 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
             for j in range(nz):
                 yh += b[row + p + j] * b[o_z + j]
         step = b[o_q + i] - b[o_q + p + i]
-        if b[o_handled + i] != 0.0 or b[o_smism + i] <= b[o_sthr + i] or not active:
+        p_frozen, r_frozen = b[o_same + i] >= n_min, b[o_same + p + i] >= n_min
+        parts = b[o_smism + i] > b[o_sthr + i] or p_frozen != r_frozen
+        if b[o_handled + i] != 0.0 or not parts or not active:
             b[o_vote_p + i] = -1.0  # no smoothed distance yet
             b[o_vote_r + i] = -1.0
             b[o_vote_n + i] = 0.0
@@ -299,9 +303,8 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
                 b[o_vote_r + i] += a_v * (dr - b[o_vote_r + i])
         if pair >= 0:
             continue
-        p_frozen, r_frozen = b[o_same + i] >= n_min, b[o_same + p + i] >= n_min
         parted = b[o_peak + 2 * p + i]
-        if b[o_vote_n + i] == n_min and p_frozen != r_frozen:
+        if p_frozen != r_frozen:
             pair, primary = i, 1.0 if p_frozen else 0.0  # the frozen reading
         elif (b[o_vote_n + i] == n_min and not p_frozen and not r_frozen
               and abs(parted) >= STEP_MARGIN):
