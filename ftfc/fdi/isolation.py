@@ -168,9 +168,11 @@ PAIR_MARGIN = 3.0
 STEP_LEVEL_GAIN = 0.3
 STEP_TREND_GAIN = 0.1
 #: The step test's margin: the difference of the two readings' smoothed squared innovations,
-#: each in units of its own fault-free innovation variance, that names the reading that
-#: stepped (twice the smoothed log-likelihood ratio of the two hypotheses, per sample).
-STEP_MARGIN = 2.0
+#: each in units of its own fault-free innovation variance, over the smaller of the two (at
+#: least 1), that names the reading that stepped: twice the smoothed log-likelihood ratio of
+#: the two hypotheses per sample, in units of the innovations' present variance, so that a
+#: motion of the aircraft that both readings see (a manoeuvre's onset) does not count.
+STEP_MARGIN = 1.5
 #: The step test starts after this many of its smoothing time constants (``pair_vote_s``):
 #: before, its readings' innovation variance is a mean of too few samples.
 STEP_LEARN = 10.0
@@ -229,8 +231,8 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     reading unchanged over the last ``n_min`` samples while the other's is not has frozen (no
     motion, no noise: a stuck sensor, stale data) and is blamed at once; else, neither
     frozen, once the disagreement has lasted ``n_min`` samples (a freeze before it is then
-    seen), a difference of the two smoothed squared innovations of at least
-    :data:`STEP_MARGIN` where the pair parted names the one that stepped (a
+    seen), a difference of the two smoothed squared innovations, over the smaller (at least
+    1), of at least :data:`STEP_MARGIN` where the pair parted names the one that stepped (a
     fault that began as a step, a bias or a jump, leaves its reading's prediction while the
     healthy reading keeps to its trend; a motion of the aircraft moves both alike; a frozen
     reading beside a moving one also parts them so, and the freeze is seen first). For the
@@ -274,7 +276,9 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
                 yh += b[row + j] * b[o_yu + j]
             for j in range(nz):
                 yh += b[row + p + j] * b[o_z + j]
-        step = b[o_q + i] - b[o_q + p + i]
+        qp, qr = b[o_q + i], b[o_q + p + i]
+        q_common = qr if qr < qp else qp
+        step = (qp - qr) / (q_common if q_common > 1.0 else 1.0)
         p_frozen, r_frozen = b[o_same + i] >= n_min, b[o_same + p + i] >= n_min
         parts = b[o_smism + i] > b[o_sthr + i] or p_frozen != r_frozen
         if b[o_handled + i] != 0.0 or not parts or not active:
