@@ -178,3 +178,16 @@ kind = "none"
     assert any(f["name"] == "robustness_map" for f in data["figures"])
     assert (Path(rep.folder) / "figures" / "robustness_map.png").stat().st_size > 1000
     assert data["robustness_map"]["designs"] == ["point 20,000 ft / 300 KCAS", "scheduled"]
+
+
+def test_every_shipped_campaign_file_plans():
+    """Each file under scenarios/campaigns/ (the commands the README names) validates and plans
+    runs; e.g. aileron_loe25.toml: 10 seeds of the 25 % aileron loss in each half of its sweep."""
+    from ftfc.experiment.campaign_file import load_campaign
+    from ftfc.experiment.plan import plan_campaign
+
+    files = sorted(CAMPAIGNS.glob("*.toml"))
+    assert len(files) >= 13
+    counts = {p.stem: len(plan_campaign(load_campaign(p)).runs) for p in files}
+    assert all(n > 0 for n in counts.values()), counts
+    assert counts["aileron_loe25"] == 20
