@@ -16,9 +16,9 @@ Two families of rule, both against the signature table of the banks
   redundant readings disagree).
 
 Beside them, by option, the sensor pairs themselves (:func:`pair_vote`): a pair that disagrees
-is a detection, and which of its two sensors failed is voted by a step test of each reading
-against its own trend (a step that is the sensor's, not the aircraft's), else by analytical
-redundancy.
+is a detection, and which of its two sensors failed is voted by in-line tests of each reading
+against its own past (a freeze; a step off its trend, which is the sensor's, not the
+aircraft's), else by analytical redundancy.
 
 Faults already handled (isolated and accommodated) are never candidates again.
 """
@@ -32,7 +32,7 @@ from ftfc.core.jit import jit
 __all__ = ["RULE_CODES", "match_pattern", "direction_cosines", "decide_direction",
            "MIN_COSINE", "MARGIN", "SINGLE_CANDIDATE_MIN_COSINE", "pair_vote", "PAIR_MARGIN",
            "STEP_LEVEL_GAIN", "STEP_TREND_GAIN", "STEP_MARGIN", "STEP_LEARN",
-           "step_innovation"]
+           "step_innovation", "PAIR_STEP_WIDTH", "PAIR_STEP_RECORD", "pair_step_state"]
 
 #: Isolation rules as compiled codes.
 RULE_CODES = {"bankwise": 0, "strict": 1, "directional": 2}
@@ -176,6 +176,18 @@ STEP_MARGIN = 1.5
 #: The step test starts after this many of its smoothing time constants (``pair_vote_s``):
 #: before, its readings' innovation variance is a mean of too few samples.
 STEP_LEARN = 10.0
+#: The in-line tests' state, per pair (:func:`step_innovation`, :func:`pair_vote`): 12 values
+#: of its two readings' predictors and counts, then the record from :data:`PAIR_STEP_RECORD`
+#: (largest statistic before the onset, at the first disagreement, where it last parted).
+PAIR_STEP_WIDTH = 15
+PAIR_STEP_RECORD = 12
+
+
+def pair_step_state(p: int) -> np.ndarray:
+    """The in-line tests' initial state for ``p`` pairs (no first disagreement yet: -1)."""
+    st = np.zeros(PAIR_STEP_WIDTH * p)
+    st[(PAIR_STEP_RECORD + 1) * p:(PAIR_STEP_RECORD + 2) * p] = -1.0
+    return st
 
 
 @jit(inline="always")
@@ -257,7 +269,7 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
     detected but not isolated, and waits. Without an estimate: at once, against the primary
     (the one in use, as the air-data monitor). A pair that agrees again starts afresh."""
-    o_q, o_same, o_peak = o_st + 6 * p, o_st + 10 * p, o_st + 12 * p
+    o_q, o_same, o_peak = o_st + 6 * p, o_st + 10 * p, o_st + PAIR_STEP_RECORD * p
     for i in range(p):
         agree = (b[o_smism + i] <= b[o_sthr + i]
                  and (b[o_same + i] >= n_min) == (b[o_same + p + i] >= n_min))

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ftfc.core.faults import FaultSpec
+from ftfc.fdi.isolation import PAIR_STEP_RECORD, PAIR_STEP_WIDTH
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
@@ -192,8 +193,8 @@ def _pair_step_record(buf: np.ndarray, ip: np.ndarray) -> np.ndarray:
     the onset, then its statistic at its first disagreement (-1: none)
     (:func:`ftfc.fdi.isolation.pair_vote`)."""
     st = step_field(buf, ip, "pair_step")
-    p = st.size // 15
-    return st[12 * p:14 * p]
+    p = st.size // PAIR_STEP_WIDTH
+    return st[PAIR_STEP_RECORD * p:(PAIR_STEP_RECORD + 2) * p]
 
 
 def final_runsum(buf: np.ndarray, ip: np.ndarray) -> float:

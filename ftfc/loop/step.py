@@ -45,7 +45,7 @@ import numpy as np
 
 from ftfc.core.jit import jit
 from ftfc.fdi.evaluation import accumulate, evaluate
-from ftfc.fdi.isolation import RULE_CODES, pair_vote as vote_pairs
+from ftfc.fdi.isolation import RULE_CODES, pair_step_state, pair_vote as vote_pairs
 from ftfc.fdi.residuals import (bank_step, output_estimates, output_inverse, pack_blocks,
                                 restart_matrix, work_size)
 from ftfc.ftc.accommodation import (SV_BLANK_UNTIL, SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING,
@@ -299,7 +299,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
         # C^+ (n x p): the observers' first state is (R0 - C^+) y0, x_hat = the trim
         "cp": output_inverse(design.model.C) if R0 is not None else 0,
-        "has_est": _estimates(design)[1], "pair_step": np.concatenate([np.zeros(13 * p), np.full(p, -1.0), np.zeros(p)]),
+        "has_est": _estimates(design)[1], "pair_step": pair_step_state(p),
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]

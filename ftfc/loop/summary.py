@@ -100,10 +100,11 @@ def accommodation_summary(design: ClosedLoopDesign, batch: BatchResult, r: int,
 
 
 def _pair_step(design: ClosedLoopDesign, rec: np.ndarray) -> dict[str, dict[str, float | None]]:
-    """The pair step test's statistic per sensor (in units of the readings' innovation
-    variance; :func:`ftfc.fdi.isolation.pair_vote`): its largest value while the pair agreed
-    before the onset (the margin a false verdict would need) and its value at the pair's first
-    disagreement (None: the pair never disagreed), against ``STEP_MARGIN``."""
+    """The pair step test's statistic per sensor (the difference of the readings' smoothed
+    squared innovations over the smaller; :func:`ftfc.fdi.isolation.pair_vote`): its largest
+    absolute value while the pair agreed before the onset (the margin a false verdict would
+    need) and its absolute value at the pair's first disagreement (None: the pair never
+    disagreed), against ``STEP_MARGIN``."""
     names = design.model.output_names
     p = len(names)
     return {"peak_before_onset": {n: float(rec[i]) for i, n in enumerate(names)},
