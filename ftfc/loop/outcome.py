@@ -208,11 +208,12 @@ def series_from_record(rec: np.ndarray, x_rec: np.ndarray | None, last: np.ndarr
 
     ``x_rec`` (R, N, n): the plant's states (None: the true outputs stand for the states, as
     in the lateral JSBSim loop where y = x). A run that stopped early (``last`` < N): its
-    later samples hold zeros, its tracking integral stays at its end.
+    later samples hold zeros, its tracking integral stays at its end. The series are views of
+    the records (written there for the stopped runs), not copies.
     """
     cols = split_record(rec, dims)
     N = rec.shape[1]
-    tr = lambda a: np.ascontiguousarray(np.swapaxes(a, 0, 1))  # noqa: E731
+    tr = lambda a: np.swapaxes(a, 0, 1)  # noqa: E731  (views of the record: no copy)
     bits = cols["fired_bits"][..., 0].astype(np.int64)
     series = {
         "x": tr(cols["y_true"] if x_rec is None else x_rec), "y_used": tr(cols["y_used"]),
