@@ -256,8 +256,8 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
     if d_trim.size != nd:
         raise ValueError(f"measured_trim needs one value per measured input ({nd})")
     act = ActuatorModel.from_layout(layout, design.dt)
-    _, blocks = pack_blocks(obs)
-    R0 = restart_matrix(design.model.C, design.sensor_bank.observers + design.actuator_bank.observers)
+    sched, blocks, has_est = _schedulable(design)
+    R0 = sched["R0"] if sched["R0"].size else None
     s_thr = acc.sensor_monitor_threshold
     dt = design.dt
     scal = np.zeros(N_SCAL)
@@ -289,7 +289,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "gains": layout.default_gains(), "switched": p, "air_true": 3, "air_p": 3, "air_r": 3,
         "air_u": 3, "air_mism": 3, "air_switched": 3, "misc": misc,
         "thr_eff": no, "ms": no, "cg": no, "cg_peak": no,
-        **schedulable_values(design),
+        **sched,
         "y_trim": spec.y_trim, "ueff_trim": spec.ueff_trim, "d_trim": d_trim,
         "act_coef": np.concatenate([act.ca, act.cb, act.has_lag, act.max_step, act.limit]),
         "sens": sig.sensitive.astype(float), "own": sig.own_bank.astype(float),
@@ -299,7 +299,7 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
         "scal": scal, "cusum_h": ev.cusum_vector(sig.residuals),
         # C^+ (n x p): the observers' first state is (R0 - C^+) y0, x_hat = the trim
         "cp": output_inverse(design.model.C) if R0 is not None else 0,
-        "has_est": _estimates(design)[1], "pair_step": pair_step_state(p),
+        "has_est": has_est, "pair_step": pair_step_state(p),
     }
     arrays = [np.zeros(v) if isinstance(v, int) else np.ravel(np.asarray(v, dtype=float))
               for v in (values[f] for f in FIELDS)]
@@ -346,25 +346,28 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
 
 def schedulable_values(design: ClosedLoopDesign) -> dict[str, np.ndarray]:
     """A design's schedulable constants (:data:`SCHEDULED`), as :func:`pack` stores them."""
+    return _schedulable(design)[0]
+
+
+def _schedulable(design: ClosedLoopDesign) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """The schedulable constants, the observers' block layout and which outputs have an
+    estimate without their own sensor (the sensor-pair vote,
+    :func:`ftfc.fdi.residuals.output_estimates` over the stacked observers), each made once."""
     c = design.controller
     q = len(c.reference_names)
     m = design.model.n_inputs
-    W, _ = pack_blocks(design.observers)
-    R0 = restart_matrix(design.model.C, design.sensor_bank.observers + design.actuator_bank.observers)
-    return {"W": W, "K": np.asarray(c.K, dtype=float),
-            "G": c.reference_gain if q else np.zeros(0),
-            "R0": R0 if R0 is not None else np.zeros(0),
-            "u0": np.broadcast_to(np.asarray(c.u0, dtype=float), (m,)),
-            "thr": design.evaluation.vector(design.signature.residuals),
-            "est": _estimates(design)[0],
-            "step_peak": design.signature.step_peak}
-
-
-def _estimates(design: ClosedLoopDesign) -> tuple[np.ndarray, np.ndarray]:
-    """The outputs' estimates without their own sensors (the sensor-pair vote):
-    :func:`ftfc.fdi.residuals.output_estimates` over the stacked observers."""
-    return output_estimates(design.model.C, design.sensor_bank.observers +
-                            design.actuator_bank.observers, design.model.output_names)
+    W, blocks = pack_blocks(design.observers)
+    stacked = design.sensor_bank.observers + design.actuator_bank.observers
+    R0 = restart_matrix(design.model.C, stacked)
+    est, has_est = output_estimates(design.model.C, stacked, design.model.output_names)
+    values = {"W": W, "K": np.asarray(c.K, dtype=float),
+              "G": c.reference_gain if q else np.zeros(0),
+              "R0": R0 if R0 is not None else np.zeros(0),
+              "u0": np.broadcast_to(np.asarray(c.u0, dtype=float), (m,)),
+              "thr": design.evaluation.vector(design.signature.residuals),
+              "est": est,
+              "step_peak": design.signature.step_peak}
+    return values, blocks, has_est
 
 
 def schedulable_block(design: ClosedLoopDesign) -> np.ndarray:
