@@ -416,7 +416,7 @@ def finish(k, b, ip, rec, rprev, p, m, S):
     row ``rec[rprev]`` gets the measured segment positions and effective deflections, the
     actuator position monitor compares them with the healthy replica, and the divergence
     limits are checked. Returns ``CODE_OK`` or why the run stops. ``p, m, S``: the numbers
-    of outputs, inputs and actuators (literal constants where a driver can give them)."""
+    of outputs, inputs and actuators (as ``ip`` holds them)."""
     o = O_F
     inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
     mism, expected = ip[o + F_MISM], ip[o + F_ACT] + 3 * S
@@ -703,8 +703,11 @@ def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev, grid, axe
     """One step of one run: :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row
     ``rprev``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rk``); returns a
     ``CODE_*``. After :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant
-    steps. ``p, m, no, S, q``: the dimensions (as ``ip`` holds them; the batch driver gives
-    them as literal constants, so the loops over them compile to straight-line code)."""
+    steps. ``p, m, no, S, q``: the dimensions (as ``ip`` holds them). Both drivers pass them
+    as run-time integers, so one compiled step serves every model shape: compiled with them
+    as literal constants (2026-12-22, 1,000 paper runs) the batch flew 1.4-1.5 x faster, at
+    about 70 s of compiling per shape and with the tracking integral one rounding apart in 4
+    of the 1,000 runs."""
     if k > 0:
         code = finish(k, b, ip, rec, rprev, p, m, S)
         if code != CODE_OK:
