@@ -21,6 +21,7 @@ import gc
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ftfc.core.faults import FaultSpec
@@ -122,11 +123,12 @@ def advance_held(k, big, ipx):
 
 
 def _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud, cmd, injections,
-         run, div, reads, write_hold, advance, decide=decide_packed, DECIDE=CODE_DECIDE,
-         OK=CODE_OK, N_RECONF=SV_N_RECONF):
+         run, div, reads, write_hold, advance, decide, DECIDE=CODE_DECIDE, OK=CODE_OK,
+         N_RECONF=SV_N_RECONF):
     """The per-sample loop of :func:`fly_jsbsim`, every name a local. ``run``: one JSBSim step
     (with the hold when ``write_hold`` is None, else bare, and ``write_hold`` writes the
-    hold's commands that ``advance`` computed). Returns the last code and the sample it stopped at."""
+    hold's commands that ``advance`` computed); ``advance`` and ``decide``: the compiled packed
+    entry points, called directly. Returns the last code and the sample it stopped at."""
     k = 0
     while True:
         code = advance(k, big, ipx)
@@ -274,6 +276,13 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
         write_hold, advance = None, advance_packed
         # the step's own checks (non-finite outputs, bank, altitude loss) replace the plant's
         step = plant.stepper(checked=False)
+    # The compiled functions called directly, without the dispatcher's resolution of the
+    # argument types at every call (measured 190 against 340 ns a call): their one signature,
+    # which the arrays of packed_run have (checked here, since a direct call checks nothing).
+    if not (big.dtype == np.float64 and ipx.dtype == np.int64 and big.flags.c_contiguous
+            and ipx.flags.c_contiguous and big.ndim == ipx.ndim == 1):
+        raise ValueError("the packed run must be 1-D contiguous float64 and int64 arrays")
+    advance, decide = advance.compile(_PACKED_SIG), decide_packed.compile(_PACKED_SIG)
     reads(1.0)
     # The loop makes no reference cycles: the cyclic garbage collector, which its allocations
     # would otherwise wake every few hundred samples, is paused for the flight (measured: 8 %
@@ -282,7 +291,8 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     gc.disable()
     try:
         code, last = _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud,
-                          cmd, injections, step, int(run.rate_divisor), reads, write_hold, advance)
+                          cmd, injections, step, int(run.rate_divisor), reads, write_hold, advance,
+                          decide)
     finally:
         if gc_was_on:
             gc.enable()
@@ -314,6 +324,10 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     return batch, extra, reason
 
 
+#: The one signature of the packed entry points: (sample, packed run, its integers).
+_PACKED_SIG = (numba.types.int64, numba.types.float64[::1], numba.types.int64[::1])
+
+
 def warm_up() -> None:
     """Load this driver's compiled code now (from the on-disk cache, or compile it on the
     first use after an install), for the types :func:`fly_jsbsim` gives it:
@@ -323,7 +337,6 @@ def warm_up() -> None:
 
     from ftfc.loop import step
 
-    f1, i1 = types.float64[::1], types.int64[::1]
     step.warm_up()
-    advance_held.compile((types.int64, f1, i1))
-    hold_update.compile((f1, types.int64, types.int64, types.int64))
+    advance_held.compile(_PACKED_SIG)
+    hold_update.compile((types.float64[::1], types.int64, types.int64, types.int64))
