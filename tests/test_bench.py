@@ -103,3 +103,24 @@ def test_cli_bench_prints_the_table(tmp_path, capsys):
     assert json.loads(out.read_text())["results"][0]["unit"] == "runs/s"
     assert main(["bench", "--help"]) == 0
     assert "nonlinear" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")
+def test_a_childs_peak_memory_is_its_own_not_its_parents():
+    """The memory benchmark reads a campaign child's peak as VmHWM: Linux's ``ru_maxrss``
+    carries into a new process the peak of the process that started it, so a bench that had
+    grown (compiling the kernels) made a small campaign look as large as itself (2026-12-22:
+    1,176 MiB reported for a campaign of 615)."""
+    import subprocess
+    import sys
+
+    big = np.ones(60_000_000)  # 458 MiB, every page touched
+    code = ("import json, resource; from ftfc.bench.benchmarks import own_peak_rss; "
+            "print(json.dumps([own_peak_rss(), "
+            "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    own, inherited = json.loads(out.strip().splitlines()[-1])
+    assert big.sum() == big.size
+    assert own < 300 * 2**20  # the child's own: python, numpy and ftfc's imports
+    assert inherited > 450 * 2**20  # the pitfall the VmHWM reading avoids

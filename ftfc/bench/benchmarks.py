@@ -47,7 +47,7 @@ import numpy as np
 from ftfc.core.errors import FtfcError
 
 __all__ = ["BenchError", "BenchLine", "run_benchmarks", "baseline_run", "random_fault_specs",
-           "format_table", "machine_info", "DEFAULT_SCENARIOS"]
+           "format_table", "machine_info", "own_peak_rss", "DEFAULT_SCENARIOS"]
 
 #: The shipped scenarios folder (next to the package in a source checkout).
 DEFAULT_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -458,15 +458,40 @@ runs = {per_case}
     return path
 
 
+def own_peak_rss() -> int:
+    """This process's peak resident memory [bytes]: ``VmHWM`` from ``/proc/self/status``
+    (Linux), else ``getrusage``'s ``ru_maxrss`` (which on Linux also holds the peak of the
+    process that started this one; see :func:`_campaign_child`)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path,
                     env_extra: dict[str, str] | None = None) -> dict[str, Any]:
-    """Fly a campaign in a child process; wall time and the child's peak RSS (Linux /proc)."""
+    """Fly a campaign in a child process; wall time and the child's peak RSS.
+
+    The child's own peak is its memory image's high-water mark (``VmHWM`` of Linux's
+    ``/proc/self/status``), not ``getrusage``'s ``ru_maxrss``: Linux carries into a new
+    process the high-water mark of the process that started it (measured: a child that used
+    11 MiB reported the 1,170 MiB of its parent), so the bench's own memory, large after it
+    compiled the kernels, was read as the campaign's. Where ``/proc`` is not there,
+    ``ru_maxrss`` stands in. The peak of the processes the campaign started is
+    ``RUSAGE_CHILDREN``'s (each at least what it shared with the campaign when it started)."""
     code = ("import json, resource, sys, time; from ftfc.experiment.campaign import run_campaign; "
+            "from ftfc.bench.benchmarks import own_peak_rss; "
             "t = time.perf_counter(); "
             f"r = run_campaign({str(campaign)!r}, {str(out)!r}, workers={int(workers)}, "
             "progress=False); "
             "print(json.dumps({'wall': time.perf_counter() - t, 'runs': len(r.table), "
-            "'rss': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, "
+            "'rss': own_peak_rss(), "
             "'rss_children': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024}))")
     import resource
 
