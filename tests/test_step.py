@@ -160,6 +160,24 @@ def _grid(design):
     return ScheduleData(np.array(rows), np.array([20000.0, 250.0, 300.0, 350.0]), 1, 3, 5)
 
 
+def _grid_2d(design):
+    """A two-altitude, three-KCAS schedule (20,000 and 25,000 ft x 250, 300, 350 kt) of the
+    paper's design with three nodes the aircraft "cannot fly" (rows of NaN: 20,000 ft / 300 kt,
+    25,000 ft / 250 and 350 kt), each node's controller and thresholds scaled as in
+    :func:`_grid`: the bilinear weights in both directions, the unflyable nodes of every corner
+    of a cell, and a condition whose every flyable node has no weight."""
+    from ftfc.loop.step import schedulable_values
+
+    v = schedulable_values(design)
+    rows = []
+    for i in range(6):
+        vi = dict(v, K=np.asarray(v["K"]) * 1.05 ** i, thr=np.asarray(v["thr"]) * 0.9 ** i)
+        row = np.concatenate([np.ravel(vi[f]) for f in SCHEDULED])
+        rows.append(np.full_like(row, np.nan) if i in (1, 3, 5) else row)
+    return ScheduleData(np.array(rows), np.array([20000.0, 25000.0, 250.0, 300.0, 350.0]), 2,
+                        3, 5)
+
+
 FAULTS = [
     None,
     FaultSpec("sensor", "beta", "bias", 3.0, 0.1),
@@ -196,6 +214,12 @@ def _cases():
         air_std=air_std, air_thr=6.0 * air_std, schedule=_grid(b747))
     out["scheduled/aileron-float"] = lambda: Case(
         paper, FAULTS[5], excitation=exc, air=ramp, schedule=_grid(paper))
+    # between the altitudes through both KCAS cells, then at the unflyable 20,000 ft / 300 kt
+    air_2d = np.column_stack([np.r_[np.full(300, 22500.0), np.full(300, 20000.0)],
+                              np.r_[np.linspace(250.0, 350.0, 300), np.full(300, 300.0)],
+                              np.full(600, 0.7)])
+    out["scheduled-2d/beta-bias"] = lambda: Case(
+        paper, FAULTS[1], excitation=exc, air=air_2d, schedule=_grid_2d(paper))
     out["bank-limit/none"] = lambda: Case(paper, None, limits=RunLimits(3, 0.5, np.inf, 1e3))
     out["state-limit/none"] = lambda: Case(paper, None, limits=RunLimits(state_limit=1.0))
     # thresholds far below the floor: decisions before the onset (false alarms); actuators
@@ -212,6 +236,28 @@ def _cases():
     both = _paper({**SETTINGS, "evaluation.cusum": True, "evaluation.cusum_h_s": 0.05,
                    "evaluation.adaptive_rms_factor": 3.0, "evaluation.adaptive_tau_s": 0.5})
     out["adaptive/beta-bias"] = lambda: Case(adaptive, FAULTS[1], std=std, excitation=exc)
+    # the sensor pair as a detector (its freeze and step tests, then the estimate's band rule)
+    # and the actuator position monitor as a detector, through their isolations
+    pair = _paper({**SETTINGS, "accommodation.sensor_pair_detection": True})
+    out["pair/beta-bias"] = lambda: Case(pair, FAULTS[1], std=std, excitation=exc)
+    out["pair/p-drift"] = lambda: Case(pair, FAULTS[2], std=std, excitation=exc)
+    out["pair/r-stuck"] = lambda: Case(pair, FAULTS[3], std=std, excitation=exc)
+    out["pair/phi-noise"] = lambda: Case(pair, FAULTS[4], std=std, excitation=exc)
+    out["pair/redundant-p-bias"] = lambda: Case(
+        pair, FaultSpec("sensor", "p", "bias", 3.0, 0.005, 1), std=std, excitation=exc)
+    # slow drifts: no step, no freeze; the estimate's band rule decides, past its plain-mean
+    # start (1,200 samples)
+    exc_long = np.zeros((1200, 2))
+    exc_long[100:150, 0] = 0.05
+    out["pair/p-slow-drift"] = lambda: Case(
+        pair, FaultSpec("sensor", "p", "drift", 3.0, 0.001), N=1200, std=std,
+        excitation=exc_long)
+    out["pair/redundant-r-slow-drift"] = lambda: Case(
+        pair, FaultSpec("sensor", "r", "drift", 3.0, 0.001, 1), N=1200, std=std,
+        excitation=exc_long)
+    monitor = _paper({**SETTINGS, "accommodation.actuator_monitor_detection": True})
+    out["monitor/aileron-float"] = lambda: Case(monitor, FAULTS[5], std=std, excitation=exc)
+    out["monitor/rudder-stuck"] = lambda: Case(monitor, FAULTS[6], std=std, excitation=exc)
     out["cusum/p-drift"] = lambda: Case(cusum, FAULTS[2], std=std, excitation=exc)
     out["cusum/aileron-loe"] = lambda: Case(cusum, FAULTS[7], std=std, excitation=exc)
     out["adaptive-cusum/beta-bias"] = lambda: Case(both, FAULTS[1], std=std, excitation=exc)
@@ -227,15 +273,21 @@ def test_both_drivers_give_the_same_record(name):
     the same decisions, the same stop, bit for bit.
 
     Coverage of the compiled step, checked with ``NUMBA_DISABLE_JIT=1 coverage run --branch -m
-    pytest tests/test_step.py -k same_record``: every line and branch of the per-sample
-    functions of ftfc/loop/step.py (finish, sample, conclude, decide, step, advance),
-    ftfc/plant/sensors.py, ftfc/plant/linear.py, ftfc/plant/actuators.py, ftfc/fdi/evaluation.py,
-    ftfc/fdi/residuals.py's bank_step and ftfc/ftc/schedule.py runs in these cases, except the
-    altitude-loss and failed-plant-step exits of ``finish`` (a JSBSim plant's:
-    tests/test_manoeuvres.py) and the packed entry the JSBSim driver calls
-    (tests/test_closed_loop_jsbsim.py). The supervisor's and the isolation rules' branches are
-    pinned on the compiled functions themselves by tests/test_evaluation.py. (The one branch
-    not taken in ``actuator_fault``, past its last ``elif``, has no fault code to take it.)
+    pytest -n 0 tests/test_step.py -k same_record`` (2026-12-22): every line and branch of the
+    per-sample functions of ftfc/loop/step.py (finish, sample, pair_vote, monitor_flag,
+    conclude, decide, step, advance), ftfc/plant/sensors.py, ftfc/plant/linear.py,
+    ftfc/plant/actuators.py, ftfc/fdi/evaluation.py, ftfc/fdi/residuals.py's bank_step,
+    ftfc/ftc/schedule.py and ftfc/fdi/isolation.py's step_innovation and pair_vote runs in these
+    cases, except: the altitude-loss and failed-plant-step exits of ``finish`` and the measured
+    inputs of ``sample`` (a JSBSim plant's: tests/test_manoeuvres.py,
+    tests/test_thrust_moment.py); the packed entry the JSBSim driver calls
+    (tests/test_closed_loop_jsbsim.py); a second pair vote in one run (``decide``'s record of
+    the first vote), and in ``pair_vote`` two pairs parting or decided on the same sample, a
+    pair that parts a second time, a disagreement on a sample where the observers restart and
+    an output without an estimate (none of these in a one-fault run of this design). The
+    supervisor's and the isolation rules' branches are pinned on the compiled functions
+    themselves by tests/test_evaluation.py. (The one branch not taken in ``actuator_fault``,
+    past its last ``elif``, has no fault code to take it.)
     """
     case = CASES[name]()
     batch = case.batch()
@@ -270,6 +322,16 @@ def test_both_drivers_give_the_same_record(name):
         assert 0 <= batch.first_detection_step[0] < 300
     if name == "paper/aileron-hardover":  # the paper's actuators have no stop
         assert code in (CODE_NON_FINITE, CODE_STATE_LIMIT)
+    if name.startswith("pair/"):  # the pair's vote names the failed sensor of the pair
+        f = case.spec.fault
+        assert batch.isolated_fault[0] == sensor_index(d.model, f.component)
+        if f.redundant:  # the primary stays in use: nothing switched
+            assert batch.pair_vote[0] == 0 and batch.accommodation_step[0] == -1
+        else:
+            assert batch.pair_vote[0] == 1 and batch.accommodation_step[0] > 0
+    if name.startswith("monitor/"):  # the monitor detects and names the actuator at once
+        assert batch.isolation_step[0] == batch.first_detection_step[0] >= 300
+        assert batch.failed_segment[0] >= 0
 
 
 def test_observers_start_at_the_trim_with_no_start_up_transient():

@@ -25,7 +25,7 @@ import numba
 import numpy as np
 
 from ftfc.core.faults import FaultSpec
-from ftfc.core.jit import jit
+from ftfc.core.jit import direct, jit
 from ftfc.ftc.accommodation import SV_N_RECONF
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
@@ -276,13 +276,12 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
         write_hold, advance = None, advance_packed
         # the step's own checks (non-finite outputs, bank, altitude loss) replace the plant's
         step = plant.stepper(checked=False)
-    # The compiled functions called directly, without the dispatcher's resolution of the
-    # argument types at every call (measured 190 against 340 ns a call): their one signature,
+    # The compiled functions called directly (ftfc.core.jit.direct), in their one signature,
     # which the arrays of packed_run have (checked here, since a direct call checks nothing).
     if not (big.dtype == np.float64 and ipx.dtype == np.int64 and big.flags.c_contiguous
             and ipx.flags.c_contiguous and big.ndim == ipx.ndim == 1):
         raise ValueError("the packed run must be 1-D contiguous float64 and int64 arrays")
-    advance, decide = advance.compile(_PACKED_SIG), decide_packed.compile(_PACKED_SIG)
+    advance, decide = direct(advance, _PACKED_SIG), direct(decide_packed, _PACKED_SIG)
     reads(1.0)
     # The loop makes no reference cycles: the cyclic garbage collector, which its allocations
     # would otherwise wake every few hundred samples, is paused for the flight (measured: 8 %
