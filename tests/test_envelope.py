@@ -187,7 +187,8 @@ def test_every_shipped_campaign_file_plans():
     from ftfc.experiment.plan import plan_campaign
 
     files = sorted(CAMPAIGNS.glob("*.toml"))
-    assert len(files) >= 13
+    assert len(files) >= 14
     counts = {p.stem: len(plan_campaign(load_campaign(p)).runs) for p in files}
     assert all(n > 0 for n in counts.values()), counts
     assert counts["aileron_loe25"] == 20
+    assert counts["cusum_light_hours"] == 24
