@@ -317,3 +317,19 @@ def test_calibrated_peaks_depend_on_the_flight_condition(tmp_path):
     for name in peaks[0]:
         assert peaks[0][name] != peaks[1][name], name
     assert peaks[0]["sensor:beta"] != 0.0020724817483829625
+
+
+def test_shipped_cusum_levels_come_from_hours_of_flight():
+    # The light-turbulence files' CUSUM levels were 1.5 x the largest statistic of 1.7 h of
+    # flight (20 runs of 300 s) until 2026-12-22, and false-alarmed 3 times in 2 held-out hours
+    # at 20,000 ft / 300 KCAS (scenarios/campaigns/cusum_light_hours.toml): the largest CUSUM
+    # statistic grows with the exposure. Every shipped file's levels now come from 40 fault-free
+    # runs of 600 s (6.7 h) with the turbulence_hours doublets, and none is below its floor.
+    for path in SHIPPED:
+        doc = json.loads(path.read_text())
+        cond = doc["conditions"]
+        assert cond["cusum_flight_hours"] >= 6.6, (path.name, cond["cusum_flight_hours"])
+        assert cond["cusum_n_runs"] == 40 and cond["cusum_run_duration_s"] == 600.0, path.name
+        for name, level in doc["cusum"]["levels"].items():
+            largest = doc["details"][name]["cusum_max_peak_s"]
+            assert level >= cond["cusum_margin"] * largest * (1 - 1e-12), (path.name, name)
