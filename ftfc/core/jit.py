@@ -110,4 +110,3 @@ def direct(f, signature):
     ``f`` itself."""
     compile_ = getattr(f, "compile", None)
     return f if compile_ is None else compile_(signature)
-
