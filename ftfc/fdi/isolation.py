@@ -32,7 +32,8 @@ from ftfc.core.jit import jit
 __all__ = ["RULE_CODES", "match_pattern", "direction_cosines", "decide_direction",
            "MIN_COSINE", "MARGIN", "SINGLE_CANDIDATE_MIN_COSINE", "pair_vote", "PAIR_MARGIN",
            "STEP_LEVEL_GAIN", "STEP_TREND_GAIN", "STEP_MARGIN", "STEP_LEARN",
-           "step_innovation", "PAIR_STEP_WIDTH", "PAIR_STEP_RECORD", "pair_step_state"]
+           "step_innovation", "STEP_SLOTS", "PAIR_STEP_WIDTH", "PAIR_STEP_RECORD",
+           "pair_step_state"]
 
 #: Isolation rules as compiled codes.
 RULE_CODES = {"bankwise": 0, "strict": 1, "directional": 2}
@@ -176,11 +177,16 @@ STEP_MARGIN = 1.5
 #: The step test starts after this many of its smoothing time constants (``pair_vote_s``):
 #: before, its readings' innovation variance is a mean of too few samples.
 STEP_LEARN = 10.0
-#: The in-line tests' state, per pair (:func:`step_innovation`, :func:`pair_vote`): 12 values
-#: of its two readings' predictors and counts, then the record from :data:`PAIR_STEP_RECORD`
-#: (largest statistic before the onset, at the first disagreement, where it last parted).
-PAIR_STEP_WIDTH = 15
-PAIR_STEP_RECORD = 12
+#: The in-line tests' state of one reading (:func:`step_innovation`), each slot a block of
+#: ``n`` (all the readings, the primaries first): level, trend, innovation mean square,
+#: smoothed normalised square, last reading, samples unchanged.
+STEP_SLOTS = ("level", "trend", "ms", "q", "last", "same")
+_LEVEL, _TREND, _MS, _Q, _LAST, _SAME = range(len(STEP_SLOTS))
+#: The in-line tests' state, per pair (:func:`step_innovation`, :func:`pair_vote`): the slots
+#: of its two readings, then the record from :data:`PAIR_STEP_RECORD` (largest statistic before
+#: the onset, at the first disagreement, where it last parted).
+PAIR_STEP_RECORD = 2 * len(STEP_SLOTS)
+PAIR_STEP_WIDTH = PAIR_STEP_RECORD + 3
 
 
 def pair_step_state(p: int) -> np.ndarray:
@@ -200,9 +206,9 @@ def step_innovation(k, b, y, o_st, r, n, a_ms, a_q, agree):
     held at 1 over the first :data:`STEP_LEARN` time constants, while the variance is learnt).
     The freeze test: the number of samples the reading has not changed at all. The state
     ``b[o_st:]`` holds, n each: levels, trends, mean squares, smoothed squares, the last
-    readings and their unchanged counts."""
-    lvl, trend, o_ms, o_q = o_st + r, o_st + n + r, o_st + 2 * n + r, o_st + 3 * n + r
-    last, same = o_st + 4 * n + r, o_st + 5 * n + r
+    readings and their unchanged counts (:data:`STEP_SLOTS`)."""
+    lvl, trend, o_ms = o_st + _LEVEL * n + r, o_st + _TREND * n + r, o_st + _MS * n + r
+    o_q, last, same = o_st + _Q * n + r, o_st + _LAST * n + r, o_st + _SAME * n + r
     if k == 0:
         b[lvl], b[trend], b[o_ms], b[o_q], b[last], b[same] = y, 0.0, 0.0, 1.0, y, 0.0
         return
@@ -269,12 +275,13 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
     detected but not isolated, and waits. Without an estimate: at once, against the primary
     (the one in use, as the air-data monitor). A pair that agrees again starts afresh."""
-    o_q, o_same, o_peak = o_st + 6 * p, o_st + 10 * p, o_st + PAIR_STEP_RECORD * p
+    n = 2 * p  # the readings: the primaries, then the redundant ones
+    o_q, o_same, o_peak = o_st + _Q * n, o_st + _SAME * n, o_st + PAIR_STEP_RECORD * p
     for i in range(p):
         agree = (b[o_smism + i] <= b[o_sthr + i]
                  and (b[o_same + i] >= n_min) == (b[o_same + p + i] >= n_min))
-        step_innovation(k, b, b[o_yp + i], o_st, i, 2 * p, a_ms, a_v, agree)
-        step_innovation(k, b, b[o_yr + i], o_st, p + i, 2 * p, a_ms, a_v, agree)
+        step_innovation(k, b, b[o_yp + i], o_st, i, n, a_ms, a_v, agree)
+        step_innovation(k, b, b[o_yr + i], o_st, p + i, n, a_ms, a_v, agree)
     if a_ms < 1.0 / (k + 1.0):
         a_ms = 1.0 / (k + 1.0)
     w = p + nz

@@ -21,7 +21,6 @@ import gc
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ftfc.core.faults import FaultSpec
@@ -32,8 +31,8 @@ from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, B
                                collect, draw_noise, sensor_index, series_from_record)
 from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
                             CODE_STEP_FAILED, F_INP, I_CR, I_N, I_P, NO_AXES, NO_GRID, O_F,
-                            RunLimits, ScheduleData, StepSpec, advance_packed, decide_packed,
-                            field, pack, packed_offset, packed_run, set_run)
+                            PACKED_SIGNATURE, RunLimits, ScheduleData, StepSpec, advance_packed,
+                            decide_packed, field, pack, packed_offset, packed_run, set_run)
 from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.hold import N_IN, hold_update
 
@@ -281,7 +280,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     if not (big.dtype == np.float64 and ipx.dtype == np.int64 and big.flags.c_contiguous
             and ipx.flags.c_contiguous and big.ndim == ipx.ndim == 1):
         raise ValueError("the packed run must be 1-D contiguous float64 and int64 arrays")
-    advance, decide = direct(advance, _PACKED_SIG), direct(decide_packed, _PACKED_SIG)
+    advance, decide = direct(advance, PACKED_SIGNATURE), direct(decide_packed, PACKED_SIGNATURE)
     reads(1.0)
     # The loop makes no reference cycles: the cyclic garbage collector, which its allocations
     # would otherwise wake every few hundred samples, is paused for the flight (measured: 8 %
@@ -323,10 +322,6 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     return batch, extra, reason
 
 
-#: The one signature of the packed entry points: (sample, packed run, its integers).
-_PACKED_SIG = (numba.types.int64, numba.types.float64[::1], numba.types.int64[::1])
-
-
 def warm_up() -> None:
     """Load this driver's compiled code now (from the on-disk cache, or compile it on the
     first use after an install), for the types :func:`fly_jsbsim` gives it:
@@ -337,5 +332,5 @@ def warm_up() -> None:
     from ftfc.loop import step
 
     step.warm_up()
-    advance_held.compile(_PACKED_SIG)
+    advance_held.compile(PACKED_SIGNATURE)
     hold_update.compile((types.float64[::1], types.int64, types.int64, types.int64))

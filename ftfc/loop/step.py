@@ -41,6 +41,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ftfc.core.jit import jit
@@ -49,8 +50,9 @@ from ftfc.fdi.isolation import RULE_CODES, pair_step_state, pair_vote as vote_pa
 from ftfc.fdi.residuals import (bank_step, output_estimates, output_inverse, pack_blocks,
                                 restart_matrix, work_size)
 from ftfc.ftc.accommodation import (SV_BLANK_UNTIL, SV_DETECTED, SV_IDLE, SV_LABEL, SV_PENDING,
-                                    SV_QUIET_UNTIL, initial_state, monitor_flagged, monitor_isolate, pair_detected,
-                                    pair_isolate, supervise, supervisor_rest)
+                                    SV_QUIET_UNTIL, initial_state, monitor_flagged,
+                                    monitor_isolate, pair_detected, pair_isolate, supervise,
+                                    supervisor_rest)
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.ftc.schedule import blend
 from ftfc.plant.actuators import ActuatorModel, actuator_step
@@ -769,6 +771,11 @@ def packed_run(buf: np.ndarray, ip: np.ndarray, inputs: np.ndarray, record_colum
     return big, np.concatenate([ip, tail]).astype(np.int64)
 
 
+#: The one signature of the packed entry points (:func:`advance_packed`, :func:`decide_packed`
+#: and a driver's own, e.g. the JSBSim driver's): sample, packed run, its integers.
+PACKED_SIGNATURE = (numba.types.int64, numba.types.float64[::1], numba.types.int64[::1])
+
+
 @jit
 def advance_packed(k, big, ipx):
     """:func:`advance` on a :func:`packed_run` array; returns a ``CODE_*``."""
@@ -804,7 +811,5 @@ def warm_up() -> None:
     """Load the compiled :func:`advance_packed` and :func:`decide_packed` now (from the on-disk cache,
     or compile them on the first use after an install), e.g. in a new worker process before
     its first run."""
-    from numba import types
-
-    advance_packed.compile((types.int64, types.float64[::1], types.int64[::1]))
-    decide_packed.compile((types.int64, types.float64[::1], types.int64[::1]))
+    advance_packed.compile(PACKED_SIGNATURE)
+    decide_packed.compile(PACKED_SIGNATURE)
