@@ -88,3 +88,26 @@ def test_no_import_cycle_between_modules():
         if m not in state:
             visit(m)
     assert cycles == [], "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+def _compiles(path: Path) -> bool:
+    """Whether the module defines a function decorated with ``jit`` (bare or called)."""
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.FunctionDef):
+            for d in node.decorator_list:
+                f = d.func if isinstance(d, ast.Call) else d
+                if isinstance(f, ast.Name) and f.id == "jit":
+                    return True
+    return False
+
+
+def test_every_module_with_compiled_functions_is_in_the_cache_fingerprint():
+    # ftfc.core.jit keys its on-disk cache of compiled code on the sources in JIT_SOURCES:
+    # numba's own cache of a function does not see a change in a callee inlined from another
+    # file, so a module left out (fdi/residuals.py, the banks' step inlined into the per-sample
+    # step, was until 2026-12-22) could leave stale compiled code after its source changed.
+    from ftfc.core.jit import JIT_SOURCES
+
+    compiling = {p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*.py") if _compiles(p)}
+    assert compiling <= set(JIT_SOURCES), sorted(compiling - set(JIT_SOURCES))
+    assert all((PACKAGE / rel).exists() for rel in JIT_SOURCES)

@@ -35,6 +35,7 @@ JIT_SOURCES = (
     "plant/sensors.py",
     "plant/linear.py",
     "fdi/evaluation.py",
+    "fdi/residuals.py",
     "fdi/isolation.py",
     "ftc/accommodation.py",
     "ftc/schedule.py",
