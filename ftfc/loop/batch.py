@@ -67,10 +67,18 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
 
 
 @jit
-def fly_run(b, ip, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light_cols, lr, grid, axes,
-            plant_grid, P, M, NO, S_, Q):
+def fly_run(b_batch, ip_batch, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light_cols, lr, grid,
+            axes, plant_grid, P, M, NO, S_, Q):
     """One run of :func:`run_batch` (its rows of the batch's arrays); returns why it stopped
-    and its last step."""
+    and its last step.
+
+    The run flies its own copies of its float array and of ``ip`` (its float array copied back
+    at the end): :func:`ftfc.loop.step.decide` takes views of both, and a view counts a
+    reference on its parent's allocation atomically, so views of rows of one batch array,
+    taken by both threads at every decision sample, made the threads wait on each other
+    (measured 2026-12-22, 1,000 paper runs: 1.29 x from one thread to two, 1.76 x fault-free,
+    where no decision runs)."""
+    b, ip = b_batch.copy(), ip_batch.copy()
     N, p, m, S = ip[I_N], P, M, S_
     n = Ad.shape[0]
     recording = rr.shape[0] == N + 1
@@ -131,6 +139,7 @@ def fly_run(b, ip, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light_cols, lr, g
         actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
         plant_update(Ak, Bk, pb, 0, n, pb, seg_out, ip, ch_of, S)
         k += 1
+    b_batch[:] = b
     return code, k
 
 
