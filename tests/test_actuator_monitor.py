@@ -17,8 +17,9 @@ import numpy as np
 from ftfc.experiment.build import build_design
 from ftfc.experiment.runner import run_scenario
 from ftfc.experiment.scenarios import load_scenario
-from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
-                                    SV_ISOLATED_FAULT, SV_PENDING, initial_state, monitor_isolate)
+from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_BLANK_UNTIL, SV_FAILED_SEGMENT,
+                                    SV_FIRST_DETECTION, SV_ISOLATED_FAULT, SV_PENDING,
+                                    initial_state, monitor_isolate)
 
 SC = Path(__file__).resolve().parents[1] / "scenarios"
 CH_OF = np.array([0, 0, 1, 1], dtype=np.int64)  # two channels of two actuators
@@ -43,23 +44,23 @@ def test_the_monitor_isolates_the_channel_and_redistributes_only_when_it_can():
 
 
 def test_the_flag_goes_to_the_first_actuator_in_use_of_a_channel_not_handled_above_threshold():
-    from ftfc.loop import step
+    from ftfc.loop import layout, step
 
     sc = load_scenario(SC / "b747_nominal.toml").without_faults().with_overrides(
         {"accommodation.actuator_monitor_detection": True})
     design, _ = build_design(sc)
-    spec = step.StepSpec(100, np.zeros(design.model.n_outputs),
-                         np.zeros(design.model.n_inputs), step.RunLimits())
-    b, ip = step.pack(design, spec)
-    f = lambda name: step.field(b, ip, name)  # noqa: E731
+    spec = layout.StepSpec(100, np.zeros(design.model.n_outputs),
+                         np.zeros(design.model.n_inputs), layout.RunLimits())
+    b, ip = layout.pack(design, spec)
+    f = lambda name: layout.field(b, ip, name)  # noqa: E731
     S = design.layout.n_segments
     thr = design.accommodation.monitor_threshold_rad
-    n_sens = int(ip[step.I_NSENS])
+    n_sens = int(ip[layout.I_NSENS])
     ch_of = design.layout.channel_of
 
     def flag(k):
         step.monitor_flag(k, b, ip, S)
-        return int(f("misc")[step.M_ACT_FLAG])
+        return int(f("misc")[layout.M_ACT_FLAG])
 
     f("mism")[:] = 0.5 * thr
     assert flag(10) == -1
@@ -70,7 +71,7 @@ def test_the_flag_goes_to_the_first_actuator_in_use_of_a_channel_not_handled_abo
     f("handled")[n_sens + ch_of[3]] = 1.0  # its channel handled
     assert flag(10) == -1
     f("handled")[:] = 0.0
-    f("sv")[step.SV_BLANK_UNTIL] = 20  # a settling time
+    f("sv")[SV_BLANK_UNTIL] = 20  # a settling time
     assert flag(10) == -1 and flag(20) == 3
 
 

@@ -111,3 +111,38 @@ def test_every_module_with_compiled_functions_is_in_the_cache_fingerprint():
     compiling = {p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*.py") if _compiles(p)}
     assert compiling <= set(JIT_SOURCES), sorted(compiling - set(JIT_SOURCES))
     assert all((PACKAGE / rel).exists() for rel in JIT_SOURCES)
+
+
+def test_every_module_whose_constants_are_compiled_in_is_in_the_cache_fingerprint():
+    # numba freezes a global number (or tuple, or array) into the compiled code that reads it,
+    # so a module whose constants a compiled function reads (ftfc/loop/layout.py: the offsets
+    # of a run's fields, read by the per-sample step) changes the compiled code as much as one
+    # that defines it: it belongs in JIT_SOURCES too.
+    import importlib
+
+    import numpy as np
+
+    from ftfc.core.jit import JIT_SOURCES
+
+    missing = set()
+    for rel in JIT_SOURCES:
+        tree = ast.parse((PACKAGE / rel).read_text(encoding="utf-8"))
+        origin = {}
+        for node in tree.body:
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("ftfc."):
+                for a in node.names:
+                    origin[a.asname or a.name] = (node.module, a.name)
+        read = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.FunctionDef) and any(
+                    isinstance(f := (d.func if isinstance(d, ast.Call) else d), ast.Name)
+                    and f.id == "jit" for d in node.decorator_list):
+                read |= {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+        for name in read & set(origin):
+            module, attr = origin[name]
+            value = getattr(importlib.import_module(module), attr)
+            if isinstance(value, (int, float, tuple, np.ndarray, np.generic)):
+                path = module.removeprefix("ftfc.").replace(".", "/") + ".py"
+                if path not in JIT_SOURCES:
+                    missing.add(f"{path} ({attr}, read compiled in {rel})")
+    assert not missing, sorted(missing)

@@ -61,15 +61,15 @@ def test_each_outputs_estimate_without_its_own_sensor_is_exact_when_the_observer
 def _voting_run(vote_s=0.2):
     """The B747 design's packed run, pair detection on, and a setter of one sample's readings
     (observers' state and readings in use at zero: every estimate is 0)."""
-    from ftfc.loop import step
+    from ftfc.loop import layout, step
 
     sc = load_scenario(SC / "b747_nominal.toml").without_faults().with_overrides(
         {"accommodation.sensor_pair_detection": True, "accommodation.pair_vote_s": vote_s})
     design, _ = build_design(sc)
     p = design.model.n_outputs
-    spec = step.StepSpec(100, np.zeros(p), np.zeros(design.model.n_inputs), step.RunLimits())
-    b, ip = step.pack(design, spec)
-    f = lambda name: step.field(b, ip, name)  # noqa: E731
+    spec = layout.StepSpec(100, np.zeros(p), np.zeros(design.model.n_inputs), layout.RunLimits())
+    b, ip = layout.pack(design, spec)
+    f = lambda name: layout.field(b, ip, name)  # noqa: E731
     f("s_thr")[:] = 0.01
     f("est_ms")[:] = 0.1 ** 2  # the estimate's fault-free RMS error: 0.1, its band 0.3
 
@@ -80,9 +80,9 @@ def _voting_run(vote_s=0.2):
         f("smism")[0] = 0.0 if agree else abs(yp - yr)
         step.pair_vote(k, b, ip, False, p)
         m = f("misc")
-        return int(m[step.M_PAIR]), m[step.M_PAIR_PRIMARY], int(m[step.M_PAIR_NEW])
+        return int(m[layout.M_PAIR]), m[layout.M_PAIR_PRIMARY], int(m[layout.M_PAIR_NEW])
 
-    return design, sample, int(ip[step.I_PAIR_N])
+    return design, sample, int(ip[layout.I_PAIR_N])
 
 
 def test_the_vote_blames_the_reading_outside_the_estimates_band_and_waits_otherwise():

@@ -27,9 +27,10 @@ from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, R
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
-from ftfc.loop.step import (CODE_BANK, CODE_DECIDE, CODE_NON_FINITE, CODE_OK, CODE_STATE_LIMIT,
-                            F_SEG, I_CR, NO_AXES, NO_GRID, O_F, SCHEDULED, RunLimits,
-                            ScheduleData, StepSpec, advance, decide_sample, field, pack, set_run)
+from ftfc.loop.layout import (CODE_BANK, CODE_DECIDE, CODE_NON_FINITE, CODE_OK, CODE_STATE_LIMIT,
+                              F_SEG, I_CR, NO_AXES, NO_GRID, O_F, SCHEDULED, RunLimits,
+                              ScheduleData, StepSpec, field, pack, set_run)
+from ftfc.loop.step import advance, decide_sample
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, ActuatorModel, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
 
@@ -150,7 +151,7 @@ def _grid(design):
     """A synthetic three-node schedule along KCAS (250, 300, 350 kt) of the paper's design:
     each node's controller 5 % stronger and thresholds 10 % lower than the last, so the
     interpolation shows in every number."""
-    from ftfc.loop.step import schedulable_values
+    from ftfc.loop.layout import schedulable_values
 
     v = schedulable_values(design)
     rows = []
@@ -166,7 +167,7 @@ def _grid_2d(design):
     25,000 ft / 250 and 350 kt), each node's controller and thresholds scaled as in
     :func:`_grid`: the bilinear weights in both directions, the unflyable nodes of every corner
     of a cell, and a condition whose every flyable node has no weight."""
-    from ftfc.loop.step import schedulable_values
+    from ftfc.loop.layout import schedulable_values
 
     v = schedulable_values(design)
     rows = []

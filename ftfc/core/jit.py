@@ -28,7 +28,8 @@ __all__ = ["jit", "direct", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
-#: Every file of the package that defines compiled functions (a test keeps this list complete).
+#: Every file of the package that defines compiled functions or constants compiled into them (a
+#: test keeps this list complete).
 JIT_SOURCES = (
     "core/jit.py",
     "plant/actuators.py",
@@ -39,6 +40,7 @@ JIT_SOURCES = (
     "fdi/isolation.py",
     "ftc/accommodation.py",
     "ftc/schedule.py",
+    "loop/layout.py",
     "loop/step.py",
     "loop/batch.py",
     "loop/jsbsim.py",

@@ -25,7 +25,7 @@ from ftfc.experiment.scenarios import Scenario, design_condition, design_given
 from ftfc.experiment.schema import DEG
 from ftfc.ftc.closed_loop import ClosedLoopDesign, design_closed_loop
 from ftfc.ftc.lqr import OutputFeedback, lqr_design, output_feedback, state_feedback
-from ftfc.loop.step import RunLimits
+from ftfc.loop.layout import RunLimits
 
 __all__ = ["flight_condition", "build_model", "flight_model", "build_layout", "build_controller",
            "unknown_input_matrix", "thresholds", "design_key", "cached_design",

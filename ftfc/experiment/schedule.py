@@ -23,7 +23,7 @@ from ftfc.core.errors import FtfcError, ScenarioError
 from ftfc.core.models import zoh
 from ftfc.experiment.scenarios import Scenario
 from ftfc.ftc.closed_loop import ClosedLoopDesign
-from ftfc.loop.step import ScheduleData, schedulable_block
+from ftfc.loop.layout import ScheduleData, schedulable_block
 
 __all__ = ["Schedule", "design_for", "schedule_axes", "build_schedule", "node_scenario",
            "check_interpolation", "peak_over_threshold"]
@@ -242,9 +242,9 @@ def build_schedule(scenario: Scenario, *, with_plants: bool = False) -> Schedule
 
 def blended_constants(sch: Schedule, altitude_ft: float, kcas: float) -> dict[str, np.ndarray]:
     """The schedulable constants the step uses at ``(altitude_ft, kcas)``, by field
-    (:data:`ftfc.loop.step.SCHEDULED`), from the compiled interpolation itself."""
+    (:data:`ftfc.loop.layout.SCHEDULED`), from the compiled interpolation itself."""
     from ftfc.ftc.schedule import blend
-    from ftfc.loop.step import SCHEDULED, schedulable_values
+    from ftfc.loop.layout import SCHEDULED, schedulable_values
 
     row = np.zeros(sch.data.grid.shape[1])
     blend(row, 0, row.size, sch.data.grid, sch.data.axes, sch.data.na, sch.data.nv,

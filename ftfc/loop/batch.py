@@ -20,15 +20,15 @@ from ftfc.core.errors import SimulationError
 from ftfc.core.jit import jit
 from ftfc.core.models import LinearModel, zoh
 from ftfc.ftc.closed_loop import ClosedLoopDesign
+from ftfc.ftc.schedule import blend
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
                                RunSpec, collect, draw_noise, record_starts, sensor_index,
                                series_from_record)
-from ftfc.ftc.schedule import blend
-from ftfc.loop.step import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR, I_IDEAL, I_M,
-                            I_N, I_NA, I_NO, I_NV, I_P, I_Q, I_RATE, I_S, I_SCHED_EVERY, NO_AXES,
-                            NO_GRID,
-                            O_F, O_INT, RunLimits, ScheduleData, StepSpec, decide, pack, set_run,
-                            step)
+from ftfc.loop.layout import (CODE_DECIDE, CODE_OK, F_ACT_COEF, F_INP, F_SEG, I_CR, I_IDEAL, I_M,
+                              I_N, I_NA, I_NO, I_NV, I_P, I_Q, I_RATE, I_S, I_SCHED_EVERY,
+                              NO_AXES, NO_GRID, O_F, O_INT, RunLimits, ScheduleData, StepSpec,
+                              pack, set_run)
+from ftfc.loop.step import decide, step
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
 
@@ -49,7 +49,7 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     replica's coefficients). ``rec`` (R, N + 1, cr) when recording, else (R, 2, cr) scratch;
     ``x_rec`` (R, N, n) or (R, 0, n); ``light`` (R, N, len(light_cols)) or (R, 0, ...): the
     record columns ``light_cols`` of every sample (kept when the whole record is not).
-    ``grid``, ``axes``: a scheduled design (:class:`ftfc.loop.step.ScheduleData`);
+    ``grid``, ``axes``: a scheduled design (:class:`ftfc.loop.layout.ScheduleData`);
     ``plant_grid`` (n_nodes, n n + n m) or (0, 0): the scheduled plant, interpolated on the
     true air data every ``I_SCHED_EVERY`` samples. Out: ``codes`` (why each run stopped,
     0 = flew to the end) and ``last`` (its last step). ``P, M, NO, S_, Q``: the numbers of
@@ -209,7 +209,7 @@ def simulate_linear(
         lateral model has no longitudinal motion; a scheduled run follows it). Default zeros.
     air_noise_std, air_monitor_threshold : ndarray (3,), optional
         The air-data sensors' noise [ft, kt, -] and the pair disagreement that switches one
-        to its redundant twin (see :class:`ftfc.loop.step.StepSpec`).
+        to its redundant twin (see :class:`ftfc.loop.layout.StepSpec`).
     schedule : ScheduleData, optional
         A scheduled design (its grid's constants interpolated on the air data in use) and, with
         ``plant_grid``, a scheduled plant (interpolated on the true air data).

@@ -29,10 +29,11 @@ from ftfc.ftc.accommodation import SV_N_RECONF
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
                                collect, draw_noise, sensor_index, series_from_record)
-from ftfc.loop.step import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
-                            CODE_STEP_FAILED, F_INP, I_CR, I_N, I_P, NO_AXES, NO_GRID, O_F,
-                            PACKED_SIGNATURE, RunLimits, ScheduleData, StepSpec, advance_packed,
-                            decide_packed, field, pack, packed_offset, packed_run, set_run)
+from ftfc.loop.layout import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
+                              CODE_STEP_FAILED, F_INP, I_CR, I_N, I_P, NO_AXES, NO_GRID, O_F,
+                              RunLimits, ScheduleData, StepSpec, field, pack, set_run)
+from ftfc.loop.step import (PACKED_SIGNATURE, advance_packed, decide_packed, packed_offset,
+                            packed_run)
 from ftfc.plant.jsbsim import adapter as jsb
 from ftfc.plant.jsbsim.hold import N_IN, hold_update
 
@@ -75,7 +76,7 @@ class JsbsimRun:
         The air-data sensors' noise [ft, kt, -] and the pair disagreement that switches one to
         its redundant twin.
     schedule : ScheduleData or None
-        A scheduled design (:class:`ftfc.loop.step.ScheduleData`).
+        A scheduled design (:class:`ftfc.loop.layout.ScheduleData`).
     """
 
     design: ClosedLoopDesign

@@ -17,7 +17,7 @@ from ftfc.fdi.isolation import PAIR_STEP_RECORD, PAIR_STEP_WIDTH
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
-from ftfc.loop.step import (M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_DET_AFTER, M_ISO_AFTER,
+from ftfc.loop.layout import (M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_DET_AFTER, M_ISO_AFTER,
                             M_ISO_AFTER_FAULT, M_ONSET, M_RUNSUM, field as step_field,
                             record_columns)
 
@@ -34,8 +34,8 @@ AIR_NOISE_SEED_OFFSET = 2_000_003
 
 def sensor_index(model, component: str) -> int:
     """The step's index of a sensor: an output of the model, or an air-data sensor
-    (:data:`ftfc.loop.step.AIR_DATA`, after the outputs)."""
-    from ftfc.loop.step import AIR_DATA
+    (:data:`ftfc.loop.layout.AIR_DATA`, after the outputs)."""
+    from ftfc.loop.layout import AIR_DATA
 
     if component in AIR_DATA:
         return model.n_outputs + AIR_DATA.index(component)
@@ -59,7 +59,7 @@ class BatchResult:
     ``accommodation_step``, ``failed_segment``, ``unaccommodated_fault`` (a channel isolated
     while no actuator of it was flagged by its position monitor, so none was switched off),
     ``diverged`` (bool), ``diverged_step`` and ``diverged_code`` (a ``CODE_*`` of
-    :mod:`ftfc.loop.step`); measured against the run's fault onset ``onset_step``
+    :mod:`ftfc.loop.layout`); measured against the run's fault onset ``onset_step``
     (``n_steps`` when fault-free): ``detected_after_onset_step``,
     ``isolated_after_onset_step`` and ``isolated_after_onset_fault``. ``peak_before`` and
     ``peak_after`` (R, n_residuals) are the largest residual norms before and from the onset.
@@ -89,7 +89,7 @@ class BatchResult:
     track_sq_cumsum: np.ndarray
     series: dict[str, np.ndarray] = field(default_factory=dict)
     #: per run: the sample an air-data sensor was switched to its redundant twin (-1: none) and
-    #: which (index into :data:`ftfc.loop.step.AIR_DATA`, -1: none)
+    #: which (index into :data:`ftfc.loop.layout.AIR_DATA`, -1: none)
     air_switch_step: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     air_switched: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     #: per run, the first vote of the sensor-pair detector (1: the primary blamed, 0: the
@@ -138,7 +138,7 @@ def record_starts(dims: dict[str, int]) -> dict[str, int]:
 
 def split_record(record: np.ndarray, dims: dict[str, int]) -> dict[str, np.ndarray]:
     """The record (..., cr) as named column blocks (views), see
-    :func:`ftfc.loop.step.record_columns`."""
+    :func:`ftfc.loop.layout.record_columns`."""
     cols = record_columns(dims["p"], dims["m"], dims["no"], dims["S"], dims["q"])
     out, c = {}, 0
     for name, w in cols.items():

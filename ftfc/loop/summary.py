@@ -20,7 +20,7 @@ from ftfc.core.faults import FaultSpec
 from ftfc.fdi.isolation import STEP_MARGIN
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import BatchResult
-from ftfc.loop.step import AIR_DATA, AIR_UNITS, DIVERGED_REASONS
+from ftfc.loop.layout import AIR_DATA, AIR_UNITS, DIVERGED_REASONS
 
 __all__ = ["outcome_summary", "accommodation_summary", "fault_dict", "timeseries_frame",
            "column_unit", "true_component"]
