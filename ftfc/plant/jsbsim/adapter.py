@@ -25,6 +25,7 @@ if os.environ["JSBSIM_DEBUG"] != "0":  # a user's own setting would print to std
     os.environ["JSBSIM_DEBUG"] = "0"
 
 import collections
+import functools
 import math
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -404,14 +405,22 @@ def input_reader(getters, out: np.ndarray, start: int, flag_at: int = -1):
     scope: dict[str, Any] = dict(zip(names, getters))
     scope.update(pack=struct.Struct(f"{len(getters) + (flag_at >= 0)}d").pack_into,
                  mv=memoryview(out).cast("B"), off=start * out.itemsize)
-    values = [n + "()" for n in names]
+    exec(_reader_code(len(getters), flag_at), scope)  # noqa: S102 - built from our own names only
+    return scope["reads"]
+
+
+@functools.lru_cache(maxsize=None)
+def _reader_code(n: int, flag_at: int):
+    """The compiled source of :func:`input_reader`'s function for ``n`` getters (compiling it
+    was 0.5 ms of every run's set-up; the same few shapes recur run after run)."""
+    names = [f"g{i}" for i in range(n)]
+    values = [nm + "()" for nm in names]
     if flag_at >= 0:
         values.insert(flag_at, "flag")
     src = (f"def reads({'flag, ' if flag_at >= 0 else ''}pack=pack, mv=mv, off=off, "
-           f"{', '.join(n + '=' + n for n in names)}):\n"
+           f"{', '.join(nm + '=' + nm for nm in names)}):\n"
            f"    pack(mv, off, {', '.join(values)})\n")
-    exec(src, scope)  # noqa: S102 - built from our own names only
-    return scope["reads"]
+    return compile(src, "<ftfc input_reader>", "exec")
 
 
 def has_property(fdm: jsbsim.FGFDMExec, prop: Prop | str) -> bool:
