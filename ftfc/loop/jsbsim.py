@@ -30,8 +30,8 @@ from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, BatchResult,
                                collect, draw_noise, sensor_index, series_from_record)
 from ftfc.loop.layout import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_OK, CODE_STATE_LIMIT,
-                              CODE_STEP_FAILED, F_INP, I_CR, I_N, I_P, NO_AXES, NO_GRID, O_F,
-                              RunLimits, ScheduleData, StepSpec, field, pack, set_run)
+                              CODE_STEP_FAILED, F_CMD, F_INP, I_CR, I_N, I_P, NO_AXES, NO_GRID,
+                              O_F, RunLimits, ScheduleData, StepSpec, field, pack, set_run)
 from ftfc.loop.step import (PACKED_SIGNATURE, advance_packed, decide_packed, packed_offset,
                             packed_run)
 from ftfc.plant.jsbsim import adapter as jsb
@@ -122,13 +122,13 @@ def advance_held(k, big, ipx):
     return code
 
 
-def _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud, cmd, injections,
-         run, div, reads, write_hold, advance, decide, DECIDE=CODE_DECIDE, OK=CODE_OK,
-         N_RECONF=SV_N_RECONF):
-    """The per-sample loop of :func:`fly_jsbsim`, every name a local. ``run``: one JSBSim step
-    (with the hold when ``write_hold`` is None, else bare, and ``write_hold`` writes the
-    hold's commands that ``advance`` computed); ``advance`` and ``decide``: the compiled packed
-    entry points, called directly. Returns the last code and the sample it stopped at."""
+def _fly(big, ipx, N, sv, gains, channels, layout, plant, write, injections, run, div, reads,
+         advance, decide, DECIDE=CODE_DECIDE, OK=CODE_OK, N_RECONF=SV_N_RECONF):
+    """The per-sample loop of :func:`fly_jsbsim`, every name a local. ``write``: writes the
+    sample's commands that ``advance`` computed (the channels', and the hold's when it runs
+    inside ``advance``); ``run``: one JSBSim step (with the hold when it does not);
+    ``advance`` and ``decide``: the compiled packed entry points, called directly. Returns the
+    last code and the sample it stopped at."""
     k = 0
     while True:
         code = advance(k, big, ipx)
@@ -140,13 +140,10 @@ def _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud, cmd,
                     plant.set_allocation(c, gains[layout.channel_of == i])
         elif code != OK or k >= N:
             return code, k
-        set_ail(cmd[0])
-        set_rud(cmd[1])
-        if k in injections:
+        if k in injections:  # flags JSBSim reads in its next step, as the commands after
             for f in injections[k]:
                 _inject(plant, f)
-        if write_hold is not None:
-            write_hold()
+        write()
         if div == 1:
             ok = run()
         else:
@@ -251,7 +248,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     b = big[nh:nh + L]
     o_rec = nh + L + inputs.size
     record = big[o_rec:o_rec + (N + 1) * n_cols].reshape((N + 1, n_cols))
-    inp, cmd = field(b, ip, "inp"), memoryview(field(b, ip, "cmd"))
+    inp = field(b, ip, "inp")
     sv, gains = field(b, ip, "sv"), field(b, ip, "gains")
     buf = b
     channels = layout.channels
@@ -264,16 +261,23 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     if int(ip[O_F + F_INP]) != 0 or not inp.flags.c_contiguous:
         raise ValueError("the exchange field must come first in the run's array, contiguous")
     set_ail, set_rud = plant.command_setters()
+    o_cmd = nh + int(ip[O_F + F_CMD])  # the channel commands in the packed run
     if inside:
         # one read: the hold's inputs but altitude and KCAS (which the loop's reads hold; the
-        # end of its array), the step-ok flag, the loop's
+        # end of its array), the step-ok flag, the loop's; one write: the channels', the hold's
         reads = jsb.input_reader(hold.getters()[2:] + getters, big, nh - N_IN + 2,
                                  flag_at=N_IN - 2)
-        write_hold = hold.command_writer(big, 0)
+        write = hold.command_writer(big, 0, first=((set_ail, o_cmd), (set_rud, o_cmd + 1)))
         step, advance = plant.stepper(checked=False, hold=False), advance_held
     else:
         reads = jsb.input_reader(getters, big, nh, flag_at=0)
-        write_hold, advance = None, advance_packed
+        advance = advance_packed
+        mv = memoryview(big)
+
+        def write() -> None:
+            set_ail(mv[o_cmd])
+            set_rud(mv[o_cmd + 1])
+
         # the step's own checks (non-finite outputs, bank, altitude loss) replace the plant's
         step = plant.stepper(checked=False)
     # The compiled functions called directly (ftfc.core.jit.direct), in their one signature,
@@ -289,9 +293,8 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     gc_was_on = gc.isenabled()
     gc.disable()
     try:
-        code, last = _fly(big, ipx, N, sv, gains, channels, layout, plant, set_ail, set_rud,
-                          cmd, injections, step, int(run.rate_divisor), reads, write_hold, advance,
-                          decide)
+        code, last = _fly(big, ipx, N, sv, gains, channels, layout, plant, write, injections,
+                          step, int(run.rate_divisor), reads, advance, decide)
     finally:
         if gc_was_on:
             gc.enable()

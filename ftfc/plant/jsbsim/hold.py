@@ -248,16 +248,23 @@ class LongitudinalHold:
 
         return step, state
 
-    def command_writer(self, buf: np.ndarray, o: int):
+    def command_writer(self, buf: np.ndarray, o: int, first=None):
         """A function writing the commands of the last :func:`hold_update` on the hold's array
         at ``buf[o]`` (its own, or the closed loop's copy of it) to JSBSim: elevator, the
-        throttle of every engine driven, the speedbrake when it changed."""
+        throttle of every engine driven, the speedbrake when it changed. ``first``: two
+        ``(setter, index)`` pairs written before them from ``buf`` (the closed loop's aileron
+        and rudder commands: every write of a sample in one Python call)."""
         mv = memoryview(buf)
         set_de, set_thr, set_sb = self._de, self._set_thr, self._sb
         s = o + N_CONST
         i_de, i_thr, i_sb, i_sb_set = s + X_DE, s + X_THR, s + X_SB, s + X_SB_SET
+        lateral = first is not None
+        (set_a, i_a), (set_b, i_b) = first if lateral else ((None, 0), (None, 0))
 
         def write() -> None:
+            if lateral:
+                set_a(mv[i_a])
+                set_b(mv[i_b])
             set_de(mv[i_de])
             thr = mv[i_thr]
             for w in set_thr:  # the list release_engine changes in place
