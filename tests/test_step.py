@@ -424,3 +424,27 @@ def test_the_batch_warm_up_compiles_the_signature_simulate_linear_uses():
         for noise in (None, std):
             simulate_linear(design, [RunSpec(1, None)], 20, noise_std=noise, record=record)
     assert len(batch.run_batch.signatures) == 1, batch.run_batch.signatures
+
+
+def test_a_designs_packed_constants_are_made_once_and_cannot_be_changed_through_a_run():
+    # pack keeps each design's packed constants (tiles, pseudo-inverses) for the runs that
+    # follow: the second pack must give the same arrays as the first, a run writing its own
+    # copy must not reach the kept ones, they must be read-only, and they must go with the design.
+    import gc
+
+    from ftfc.loop import layout
+
+    design = _paper()
+    spec = StepSpec(50, np.zeros(4), np.zeros(2), RunLimits(state_limit=1e3))
+    b1, ip1 = pack(design, spec)
+    first = b1.copy()
+    b1[:] = np.nan  # a run's own array: its writes stay there
+    b2, ip2 = pack(design, spec)
+    assert np.array_equal(ip1, ip2) and np.array_equal(b2, first)
+    W = layout.schedulable_values(design)["W"]
+    with pytest.raises(ValueError, match="read-only"):
+        W[0] = 1.0
+    n = len(layout._MADE)
+    del design, W
+    gc.collect()
+    assert len(layout._MADE) < n
