@@ -164,7 +164,12 @@ def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
          "closed_loop_steps_per_s": loop, "bare_steps_per_s": bare,
          "closed_loop_us_per_step": 1e6 / loop, "bare_us_per_step": 1e6 / bare,
          "repeats": repeats, "all_closed_loop_steps_per_s": loop_rates,
-         "all_bare_steps_per_s": bare_rates, "diverged_reason": reason,
+         "all_bare_steps_per_s": bare_rates,
+         # each flight over the bare run just before it: less moved by a machine whose speed
+         # drifts within the benchmark than the ratio of the two bests (the value)
+         "paired_ratios": [lo / b for lo, b in zip(loop_rates, bare_rates)],
+         "paired_ratio_median": float(np.median([lo / b for lo, b in zip(loop_rates, bare_rates)])),
+         "diverged_reason": reason,
          "warm_up_s": warm_up_s})
 
 
