@@ -318,8 +318,9 @@ def pack(design: ClosedLoopDesign, spec: StepSpec) -> tuple[np.ndarray, np.ndarr
 
 
 def schedulable_values(design: ClosedLoopDesign) -> dict[str, np.ndarray]:
-    """A design's schedulable constants (:data:`SCHEDULED`), as :func:`pack` stores them."""
-    return _schedulable(design)[0]
+    """A design's schedulable constants (:data:`SCHEDULED`), as :func:`pack` stores them
+    (read-only arrays, kept for the design's next runs; the dict is the caller's own)."""
+    return dict(_schedulable(design)[0])
 
 
 #: The design constants :func:`_schedulable` made, by design (see there).
