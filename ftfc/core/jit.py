@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -113,3 +113,63 @@ def direct(f, signature):
     ``f`` itself."""
     compile_ = getattr(f, "compile", None)
     return f if compile_ is None else compile_(signature)
+
+
+def _unchecked_python(a):
+    """With the JIT off: the array itself (the same indexing, checked by numpy)."""
+    return a
+
+
+def _unchecked_row_python(a, i):
+    """With the JIT off: row ``i`` of the array (a view: writes reach the array)."""
+    return a[i]
+
+
+if numba.config.DISABLE_JIT:
+    unchecked, unchecked_row = _unchecked_python, _unchecked_row_python
+else:
+    from numba.core import errors, types
+    from numba.core.extending import intrinsic
+
+    @intrinsic
+    def unchecked(typingctx, a):
+        """A raw pointer to the data of the C-contiguous array ``a``, indexed like it
+        (``p[i]``, ``p[i] = x``) without numba's wrap-around of negative indices and without
+        reference counting; valid while ``a`` lives.
+
+        numba turns every signed index into ``i if i >= 0 else i + size``, a select that
+        blocks vector loads and costs three instructions at each access; it offers no switch
+        to turn that off (numba issues 1533, 3205; unsigned indices skip it). The per-sample
+        step indexes its run's arrays only at offsets it computed itself, never negative, so
+        it reads them through this pointer (measured 2026-12-22: without the wrap-around the
+        batch of 1,000 paper runs took 0.26 instead of 0.44 s). Like numba's own indexing
+        (``boundscheck`` off) nothing checks bounds. With the JIT off, ``a`` itself.
+        """
+        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"):
+            raise errors.TypingError(f"unchecked() needs a 1-D C-contiguous array, not {a}")
+        sig = types.CPointer(a.dtype)(a)
+
+        def codegen(context, builder, signature, args):
+            return context.make_array(signature.args[0])(context, builder, args[0]).data
+
+        return sig, codegen
+
+    @intrinsic
+    def unchecked_row(typingctx, a, i):
+        """:func:`unchecked` for row ``i`` of the 2-D C-contiguous array ``a``: a raw pointer
+        to ``a[i, 0]``, indexed like the row (the step's record row and its rows of inputs).
+        With the JIT off, ``a[i]``."""
+        if not (isinstance(a, types.Array) and a.ndim == 2 and a.layout == "C"
+                and isinstance(i, types.Integer)):
+            raise errors.TypingError(f"unchecked_row() needs a 2-D C-contiguous array and an "
+                                     f"integer, not {a}, {i}")
+        sig = types.CPointer(a.dtype)(a, i)
+
+        def codegen(context, builder, signature, args):
+            ary = context.make_array(signature.args[0])(context, builder, args[0])
+            row = context.cast(builder, args[1], signature.args[1], types.intp)
+            n_cols = builder.extract_value(ary.shape, 1)
+            return builder.gep(ary.data, [builder.mul(row, n_cols)])
+
+        return sig, codegen
+

@@ -121,10 +121,10 @@ def fly_run(b_batch, ip_batch, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light
             rk, rprev = k & 1, (k - 1) & 1
         kn = kk if nr_.shape[0] > 1 else 0
         kf = kk if fn.shape[0] > 1 else 0
-        code = step(k, b, ip, nr_, kn, shared, ks_, fn[kf], rr, rk, rprev, grid, axes, P, M, NO,
-                    S_, Q)
+        code = step(k, b, ip, nr_, kn, shared, ks_, 0, fn[kf], rr, rk, rprev, grid, axes, P, M,
+                    NO, S_, Q)
         if code == CODE_DECIDE:  # error_model numpy keeps this call cheap to have here
-            decide(k, b, ip, shared, ks_, rr, rk)
+            decide(k, b, ip, shared, ks_, 0, rr, rk)
             code = CODE_OK
         if code != CODE_OK or k >= N:
             break

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ftfc.core.jit import jit
+from ftfc.core.jit import jit, unchecked, unchecked_row
 from ftfc.fdi.evaluation import accumulate, evaluate
 from ftfc.fdi.isolation import pair_vote as vote_pairs
 from ftfc.fdi.residuals import bank_step
@@ -96,9 +96,9 @@ def _rc(ip, block):
 
 
 @jit(inline="always")
-def finish(k, b, ip, rec, rprev, p, m, S):
+def finish(k, b, ip, prev, p, m, S):
     """Finish sample ``k - 1`` with what the plant reached (in the ``inp`` field): its record
-    row ``rec[rprev]`` gets the measured segment positions and effective deflections, the
+    row ``prev`` gets the measured segment positions and effective deflections, the
     actuator position monitor compares them with the healthy replica, and the divergence
     limits are checked. Returns ``CODE_OK`` or why the run stops. ``p, m, S``: the numbers
     of outputs, inputs and actuators (as ``ip`` holds them)."""
@@ -112,10 +112,10 @@ def finish(k, b, ip, rec, rprev, p, m, S):
     a = b[scal + S_M_ALPHA]
     for i in range(S):
         x = b[c_seg + i]
-        rec[rprev, r_seg + i] = x
+        prev[r_seg + i] = x
         b[mism + i] += a * (abs(x - b[expected + i]) - b[mism + i])
     for i in range(m):
-        rec[rprev, r_eff + i] = b[c_ueff + i] - b[ueff_trim + i]
+        prev[r_eff + i] = b[c_ueff + i] - b[ueff_trim + i]
     if b[inp] == 0.0:
         return CODE_STEP_FAILED
     for i in range(p):
@@ -166,12 +166,12 @@ def monitor_flag(k, b, ip, S):
 
 
 @jit(inline="always")
-def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p, m, no, S, q):
+def sample(k, b, ip, noise, shared, cs, fault_noise, row, grid, axes, p, m, no, S, q):
     """Sample ``k`` of one run from the plant's reads in the ``inp`` field (see the module
-    docstring): ``noise[kn]`` (2p + 6,) this sample's scaled noise of the primary and redundant
-    sensors, then of the primary and redundant air-data sensors, ``shared[ks]`` (q + m, ...)
+    docstring): ``noise`` (2p + 6,) this sample's scaled noise of the primary and redundant
+    sensors, then of the primary and redundant air-data sensors, ``shared[cs:]`` (q + m, ...)
     its reference and excitation, ``fault_noise`` the standard-normal draw of a noise fault,
-    ``rec[rk]`` its record row; ``grid`` and ``axes``: a scheduled run's grid
+    ``row`` its record row (rows of the drivers' arrays, :func:`step`); ``grid`` and ``axes``: a scheduled run's grid
     (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
     :data:`CODE_DECIDE` when the supervisor must run (then :func:`decide` finishes the sample),
     else concludes it and returns :data:`CODE_OK`. ``p, m, no, S, q``: the numbers of outputs,
@@ -191,7 +191,7 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
     air_mism, air_sw, air_thr = ip[o + F_AIR_MISM], ip[o + F_AIR_SWITCHED], ip[o + F_AIR_THR]
     for i in range(3):
         b[air_t + i] = b[inp + 1 + p + i]
-    measure(k, b, air_t, air_p, air_r, ip[o + F_HELD] + 1, 3, noise, kn, 2 * p,
+    measure(k, b, air_t, air_p, air_r, ip[o + F_HELD] + 1, 3, noise, 2 * p,
             ip[I_AIR_NOISY] != 0, s_code if s_j >= p else 0, s_j - p, s_onset, s_mag,
             fault_noise, dt)
     r_air_u = _rc(ip, R_AIR_USED)
@@ -204,7 +204,7 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
             b[misc + M_AIR_SWITCH_STEP] = k
             b[misc + M_AIR_SWITCHED] = i
         b[air_u + i] = ar if b[air_sw + i] != 0.0 else ap
-        rec[rk, r_air_u + i] = b[air_u + i]
+        row[r_air_u + i] = b[air_u + i]
     # ---- a scheduled design: its constants interpolated on the air data in use
     every = ip[I_SCHED_EVERY]
     if every > 0 and k % every == 0:
@@ -217,8 +217,8 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
     for i in range(p):
         y = b[inp + 1 + i] - b[y_trim + i]
         b[y_true + i] = y
-        rec[rk, i] = y
-    measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, kn, 0, ip[I_NOISY] != 0,
+        row[i] = y
+    measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, 0, ip[I_NOISY] != 0,
             s_code if s_j < p else 0, s_j, s_onset, s_mag, fault_noise, dt,
             b[misc + M_S_REDUNDANT] != 0.0)
     for i in range(p):
@@ -226,9 +226,9 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
         b[smism + i] += a * (abs(yp - yr) - b[smism + i])
         yu = yr if b[switched + i] != 0.0 else yp
         b[y_u + i] = yu
-        rec[rk, r_yu + i] = yu
-        rec[rk, r_yp + i] = yp
-        rec[rk, r_yr + i] = yr
+        row[r_yu + i] = yu
+        row[r_yp + i] = yp
+        row[r_yr + i] = yr
     first = k == 0
     fresh = first or b[sv + SV_PENDING] != 0.0
     if ip[I_PAIR] != 0:
@@ -245,15 +245,15 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
         if has_ref and q > 0:
             g = 0.0
             for j in range(q):
-                g += shared[ks, j] * b[G + i * q + j]
+                g += shared[cs + j] * b[G + i * q + j]
             ui = ui + g
         if ip[I_HAS_EXC] != 0:
-            ui = ui + shared[ks, q + i]
+            ui = ui + shared[cs + q + i]
         b[u + i] = ui
         b[cmd + i] = ui
-        rec[rk, r_u + i] = ui
+        row[r_u + i] = ui
     for j in range(q):
-        rec[rk, r_ref + j] = shared[ks, j] if has_ref else 0.0
+        row[r_ref + j] = shared[cs + j] if has_ref else 0.0
     # ---- segment commands a_k u_i, healthy replica, known channel input
     seg, gains, act, uk = ip[o + F_SEG], ip[o + F_GAINS], ip[o + F_ACT], ip[o + F_U_KNOWN]
     for i in range(S):
@@ -269,7 +269,7 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
         b[uk + m + j] = b[inp + 1 + p + 3 + m + S + j] - b[ip[o + F_D_TRIM] + j]
     r_uk = _rc(ip, R_U_KNOWN)
     for i in range(m):
-        rec[rk, r_uk + i] = b[uk + i]
+        row[r_uk + i] = b[uk + i]
     # ---- both banks: residual norms, observer update. At the first sample the observers
     # start at the trim the run starts at (x_hat = 0: z = -H S y0) and the filter at 0, its
     # fault-free mean, so the residual is the steady fault-free one from the first sample
@@ -294,10 +294,10 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
     r_norm = _rc(ip, R_NORMS)
     for i in range(no):
         x = b[norms + i]
-        rec[rk, r_norm + i] = x
+        row[r_norm + i] = x
         if x > b[pk + i]:
             b[pk + i] = x
-    rec[rk, _rc(ip, R_FIRED_BITS)] = code
+    row[_rc(ip, R_FIRED_BITS)] = code
     # ---- the supervisor only when something fires or a decision is under way
     if ip[I_ACT_MON] != 0:
         monitor_flag(k, b, ip, S)
@@ -305,16 +305,17 @@ def sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p,
          or b[misc + M_PAIR_NEW] >= 0.0 or b[misc + M_ACT_FLAG] >= 0.0)
             and k >= b[sv + SV_QUIET_UNTIL]):
         return CODE_DECIDE
-    rec[rk, _rc(ip, R_DETECTED)] = 0.0
-    rec[rk, _rc(ip, R_LABEL)] = -1.0
-    conclude(k, b, ip, shared, ks, rec, rk, p, S, q)
+    row[_rc(ip, R_DETECTED)] = 0.0
+    row[_rc(ip, R_LABEL)] = -1.0
+    conclude(k, b, ip, shared, cs, row, p, S, q)
     return CODE_OK
 
 
 @jit(inline="always")
-def conclude(k, b, ip, shared, ks, rec, rk, p, S, q):
+def conclude(k, b, ip, shared, cs, row, p, S, q):
     """The end of sample ``k`` (after the supervisor, if it ran): the tracking error (of the
-    tracked outputs, else of every output) and the rest of the record row."""
+    tracked outputs, else of every output; references ``shared[cs:]``) and the rest of the
+    record row ``row``."""
     o = O_F
     inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
     y_true, gains, switched = ip[o + F_Y_TRUE], ip[o + F_GAINS], ip[o + F_SWITCHED]
@@ -322,7 +323,7 @@ def conclude(k, b, ip, shared, ks, rec, rk, p, S, q):
     acc = 0.0
     if ip[I_HAS_REF] != 0:
         for j in range(q):
-            e = b[y_true + ip[tracked + j]] - shared[ks, j]
+            e = b[y_true + ip[tracked + j]] - shared[cs + j]
             acc += e * e
     else:
         for j in range(p):
@@ -330,19 +331,19 @@ def conclude(k, b, ip, shared, ks, rec, rk, p, S, q):
     b[misc + M_RUNSUM] += acc * b[scal + S_DT]
     r_air = _rc(ip, R_AIR)
     for i in range(3):
-        rec[rk, r_air + i] = b[inp + 1 + p + i]
+        row[r_air + i] = b[inp + 1 + p + i]
     bank = ip[I_BANK]
-    rec[rk, _rc(ip, R_BANK)] = b[inp + 1 + bank] if bank >= 0 else 0.0
-    rec[rk, _rc(ip, R_TRACK)] = b[misc + M_RUNSUM]
+    row[_rc(ip, R_BANK)] = b[inp + 1 + bank] if bank >= 0 else 0.0
+    row[_rc(ip, R_TRACK)] = b[misc + M_RUNSUM]
     r_gain, r_sw = _rc(ip, R_GAINS), _rc(ip, R_SWITCHED)
     for i in range(S):
-        rec[rk, r_gain + i] = b[gains + i]
+        row[r_gain + i] = b[gains + i]
     for i in range(p):
-        rec[rk, r_sw + i] = b[switched + i]
+        row[r_sw + i] = b[switched + i]
 
 
 @jit
-def decide(k, b, ip, shared, ks, rec, rk):
+def decide(k, b, ip, shared, ks, cs, rec, rk):
     """The supervisor at sample ``k`` (after :func:`sample` returned :data:`CODE_DECIDE`),
     then :func:`conclude`. Its own compiled function: it is called only on the samples where
     something fires, and takes views of the run's fields."""
@@ -379,28 +380,33 @@ def decide(k, b, ip, shared, ks, rec, rk):
             misc[M_ISO_AFTER_FAULT] = iso
     rec[rk, _rc(ip, R_DETECTED)] = sv[SV_DETECTED]
     rec[rk, _rc(ip, R_LABEL)] = sv[SV_LABEL]
-    conclude(k, b, ip, shared, ks, rec, rk, ip[I_P], ip[I_S], ip[I_Q])
+    conclude(k, unchecked(b), unchecked(ip), unchecked_row(shared, ks), cs,
+             unchecked_row(rec, rk), ip[I_P], ip[I_S], ip[I_Q])
 
 
 @jit(inline="always")
-def step(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, rprev, grid, axes, p, m, no, S,
-         q):
+def step(k, b, ip, noise, kn, shared, ks, cs, fault_noise, rec, rk, rprev, grid, axes, p, m, no,
+         S, q):
     """One step of one run: :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row
-    ``rprev``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rk``); returns a
-    ``CODE_*``. After :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant
+    ``rec[rprev]``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rec[rk]``, with
+    its noise ``noise[kn]`` and its reference and excitation from column ``cs`` of
+    ``shared[ks]``; the rows are C-contiguous 2-D arrays); returns a ``CODE_*``. After :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant
     steps. ``p, m, no, S, q``: the dimensions (as ``ip`` holds them). Both drivers pass them
     as run-time integers, so one compiled step serves every model shape: compiled with them
     as literal constants (2026-12-22, 1,000 paper runs) the batch flew 1.4-1.5 x faster, at
     about 70 s of compiling per shape and with the tracking integral one rounding apart in 4
-    of the 1,000 runs."""
+    of the 1,000 runs. The run's float array, ``ip`` and the rows are read through raw
+    pointers (:func:`ftfc.core.jit.unchecked`: no wrap-around of negative indices, none of
+    which the step ever forms)."""
+    bp, ipp = unchecked(b), unchecked(ip)
     if k > 0:
-        code = finish(k, b, ip, rec, rprev, p, m, S)
+        code = finish(k, bp, ipp, unchecked_row(rec, rprev), p, m, S)
         if code != CODE_OK:
             return code
-    if k >= ip[I_N]:
+    if k >= ipp[I_N]:
         return CODE_OK
-    return sample(k, b, ip, noise, kn, shared, ks, fault_noise, rec, rk, grid, axes, p, m, no, S,
-                  q)
+    return sample(k, bp, ipp, unchecked_row(noise, kn), unchecked_row(shared, ks), cs,
+                  fault_noise, unchecked_row(rec, rk), grid, axes, p, m, no, S, q)
 
 
 @jit
@@ -413,9 +419,8 @@ def advance(k, b, ip, inputs, record, grid, axes):
     p, q, m, N = ip[I_P], ip[I_Q], ip[I_M], ip[I_N]
     kk = k if k < N else N - 1
     c = 2 * p + 6
-    return step(k, b, ip, inputs[:, :c], kk, inputs[:, c:c + q + m], kk, inputs[kk, c + q + m],
-                record, k if k < N else N, k - 1 if k > 0 else N, grid, axes, p, m, ip[I_NO],
-                ip[I_S], q)
+    return step(k, b, ip, inputs, kk, inputs, kk, c, inputs[kk, c + q + m], record,
+                k if k < N else N, k - 1 if k > 0 else N, grid, axes, p, m, ip[I_NO], ip[I_S], q)
 
 
 #: The tail :func:`packed_run` appends to ``ip``: the 7 offsets of its parts in the packed array
@@ -485,9 +490,7 @@ def decide_packed(k, big, ipx):
 @jit
 def decide_sample(k, b, ip, inputs, record):
     """:func:`decide` for the run of :func:`advance` at sample ``k``."""
-    p, q, m = ip[I_P], ip[I_Q], ip[I_M]
-    c = 2 * p + 6
-    decide(k, b, ip, inputs[:, c:c + q + m], k, record, k)
+    decide(k, b, ip, inputs, k, 2 * ip[I_P] + 6, record, k)
 
 
 def warm_up() -> None:

@@ -28,13 +28,13 @@ SENSOR_FAULT_CODES = {"none": 0, "bias": 1, "drift": 2, "stuck": 3, "noise": 4}
 
 
 @jit(inline="always")
-def measure(k, b, o_true, o_primary, o_redundant, o_held, p, noise, kn, c_noise, noisy, code, j,
+def measure(k, b, o_true, o_primary, o_redundant, o_held, p, noise, c_noise, noisy, code, j,
             onset, magnitude, fault_noise, dt, redundant=False):
     """Readings of sample ``k``: ``b[o_primary:]`` and ``b[o_redundant:]`` (p each) from the
     true values ``b[o_true:]``.
 
-    ``noise[kn, c_noise:]`` (2p,) holds the scaled noise of the primary then the redundant
-    sensors (read only when ``noisy``); the fault (``code``, output ``j``, ``onset`` sample,
+    ``noise[c_noise:]`` (2p, in this sample's row) holds the scaled noise of the primary then
+    the redundant sensors (read only when ``noisy``); the fault (``code``, output ``j``, ``onset`` sample,
     ``magnitude``, ``fault_noise`` the standard-normal draw of this sample for a noise fault)
     acts on primary ``j`` (on the redundant sensor ``j`` when ``redundant``; ``code`` 0: no fault
     here); ``b[o_held]`` keeps a stuck reading.
@@ -42,8 +42,8 @@ def measure(k, b, o_true, o_primary, o_redundant, o_held, p, noise, kn, c_noise,
     for i in range(p):
         y = b[o_true + i]
         if noisy:
-            b[o_primary + i] = noise[kn, c_noise + i] + y
-            b[o_redundant + i] = noise[kn, c_noise + p + i] + y
+            b[o_primary + i] = noise[c_noise + i] + y
+            b[o_redundant + i] = noise[c_noise + p + i] + y
         else:
             b[o_primary + i] = y
             b[o_redundant + i] = y
