@@ -141,8 +141,8 @@ else:
         blocks vector loads and costs three instructions at each access; it offers no switch
         to turn that off (numba issues 1533, 3205; unsigned indices skip it). The per-sample
         step indexes its run's arrays only at offsets it computed itself, never negative, so
-        it reads them through this pointer (measured 2026-12-22: without the wrap-around the
-        batch of 1,000 paper runs took 0.26 instead of 0.44 s). Like numba's own indexing
+        it reads them through this pointer (measured 2026-12-22, 1,000 paper runs x 1,000
+        iterations on two threads: 0.25 s through pointers, 0.44 s through the arrays). Like numba's own indexing
         (``boundscheck`` off) nothing checks bounds. With the JIT off, ``a`` itself.
         """
         if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"):

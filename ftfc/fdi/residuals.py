@@ -23,10 +23,6 @@ __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size",
            "output_inverse", "output_estimates", "bank_step"]
 
 
-#: Unsigned indices and steps of the tile loop (see :func:`bank_step`).
-_U = np.uint64
-_1, _2, _3, _4, _5, _6, _7, _8 = (np.uint64(i) for i in range(1, 9))
-
 #: Columns of the block table: state offset, states, residual offset, residuals, W offset.
 BLOCK_COLUMNS = ("z_offset", "n_states", "r_offset", "n_residuals", "w_offset")
 #: Rows of one tile of W: the residual and state rows of a block are computed 8 at a time in
@@ -132,10 +128,11 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
 
     Each tile of 8 rows is accumulated in registers column by column over ``[y, z_o, u]``:
     every output sums its terms in index order (no reassociation), and the 8 rows of a column
-    are one vector operation. The tiles are indexed with unsigned integers: numba wraps a
-    signed index around (a negative one counts from the end), and that select at each load
-    kept the compiler from loading the 8 rows as one vector (measured 2026-12-22, the paper's
-    six observers: 261 against 131 ns a sample for the tiles).
+    are one vector operation. The per-sample step passes ``b`` and ``blocks`` as raw pointers
+    (:func:`ftfc.core.jit.unchecked`): with an array, numba's wrap-around of signed indices (a
+    select at each load) kept the compiler from loading the 8 rows as one vector (measured
+    2026-12-22 on the paper's six observers with unsigned indices, which skip it the same way:
+    261 against 131 ns a sample for the tiles).
     """
     for o in range(n_obs):
         t = o_blocks + 5 * o
@@ -151,32 +148,31 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
                         acc -= b[o_cp + i * p + j] * b[o_y + j]
                 b[z + i] = acc
         n_rows = nr_o + n_o
-        c = _U(o_w + w0)
+        c = o_w + w0
         for row in range(0, n_rows, 8):
             a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
             for part in range(3):  # the columns of y, then z_o, then u
                 src, n = (o_y, p) if part == 0 else ((z, n_o) if part == 1 else (o_u, m))
-                s = _U(src)
-                for j in range(_U(n)):
-                    vj = b[s + j]
+                for j in range(n):
+                    vj = b[src + j]
                     a0 += b[c] * vj
-                    a1 += b[c + _1] * vj
-                    a2 += b[c + _2] * vj
-                    a3 += b[c + _3] * vj
-                    a4 += b[c + _4] * vj
-                    a5 += b[c + _5] * vj
-                    a6 += b[c + _6] * vj
-                    a7 += b[c + _7] * vj
-                    c += _8
-            w = _U(o_work + row)
+                    a1 += b[c + 1] * vj
+                    a2 += b[c + 2] * vj
+                    a3 += b[c + 3] * vj
+                    a4 += b[c + 4] * vj
+                    a5 += b[c + 5] * vj
+                    a6 += b[c + 6] * vj
+                    a7 += b[c + 7] * vj
+                    c += 8
+            w = o_work + row
             b[w] = a0
-            b[w + _1] = a1
-            b[w + _2] = a2
-            b[w + _3] = a3
-            b[w + _4] = a4
-            b[w + _5] = a5
-            b[w + _6] = a6
-            b[w + _7] = a7
+            b[w + 1] = a1
+            b[w + 2] = a2
+            b[w + 3] = a3
+            b[w + 4] = a4
+            b[w + 5] = a5
+            b[w + 6] = a6
+            b[w + 7] = a7
         s2 = 0.0
         for i in range(nr_o):
             r = b[o_work + i]

@@ -17,7 +17,7 @@ import numba
 import numpy as np
 
 from ftfc.core.errors import SimulationError
-from ftfc.core.jit import jit
+from ftfc.core.jit import jit, unchecked
 from ftfc.core.models import LinearModel, zoh
 from ftfc.ftc.closed_loop import ClosedLoopDesign
 from ftfc.ftc.schedule import blend
@@ -100,14 +100,16 @@ def fly_run(b_batch, ip_batch, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light
     Bk[:, :] = Bd
     a_code, a_seg = int(af[0]), int(af[1])
     a_mag, a_hard, a_onset = af[2], af[3], int(af[4])
+    # the plant's side through raw pointers too (see ftfc.loop.step.step)
+    bp, ipp, pbp = unchecked(b), unchecked(ip), unchecked(pb)
     k = 0
     while True:
-        plant_outputs(C, pb, 0, b, inp + 1)  # deviations: the linear plant's trim is zero
+        plant_outputs(C, pbp, 0, bp, inp + 1)  # deviations: the linear plant's trim is zero
         for i in range(m):
-            b[c_ueff + i] = 0.0
+            bp[c_ueff + i] = 0.0
         for i in range(S):
-            b[c_seg + i] = pb[seg_out + i]
-            b[c_ueff + ip[ch_of + i]] += pb[seg_out + i]
+            bp[c_seg + i] = pbp[seg_out + i]
+            bp[c_ueff + ipp[ch_of + i]] += pbp[seg_out + i]
         kk = k if k < N else N - 1  # the last step only finishes sample N - 1
         ks_ = kk if shared.shape[0] > 1 else 0
         for i in range(3):  # the linear plant's true air data: its profile
@@ -135,9 +137,9 @@ def fly_run(b_batch, ip_batch, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light
             for j in range(light_cols.size):
                 lr[k, j] = rr[rk, light_cols[j]]
         # the plant's actuators with the run's fault, then the plant
-        actuator_step(b, seg, pb, o_act, b, coef, S, ideal, rate_limited)
-        actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pb, seg_out, o_held)
-        plant_update(Ak, Bk, pb, 0, n, pb, seg_out, ip, ch_of, S)
+        actuator_step(bp, seg, pbp, o_act, bp, coef, S, ideal, rate_limited)
+        actuator_fault(k, a_onset, a_code, a_seg, a_mag, a_hard, pbp, seg_out, o_held)
+        plant_update(Ak, Bk, pbp, 0, n, pbp, seg_out, ipp, ch_of, S)
         k += 1
     b_batch[:] = b
     return code, k
