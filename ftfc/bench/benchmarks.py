@@ -157,6 +157,7 @@ def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
         steps_flown = int(extra["steps_flown"])
         loop_rates.append(steps_flown * div / dt_loop)
     bare, loop = max(bare_rates), max(loop_rates)
+    paired = [lo / b for lo, b in zip(loop_rates, bare_rates)]
     return BenchLine(
         "nonlinear loop / bare fdm.run()", loop / bare, "ratio", 0.6, ">=",
         {"scenario": sc.name, "fault": None if fault is None else fault.name,
@@ -167,8 +168,7 @@ def bench_nonlinear(scenarios: Path, duration_s: float, repeats: int,
          "all_bare_steps_per_s": bare_rates,
          # each flight over the bare run just before it: less moved by a machine whose speed
          # drifts within the benchmark than the ratio of the two bests (the value)
-         "paired_ratios": [lo / b for lo, b in zip(loop_rates, bare_rates)],
-         "paired_ratio_median": float(np.median([lo / b for lo, b in zip(loop_rates, bare_rates)])),
+         "paired_ratios": paired, "paired_ratio_median": float(np.median(paired)),
          "diverged_reason": reason,
          "warm_up_s": warm_up_s})
 

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "unchecked", "unchecked_row", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "JIT_SOURCES", "jit_fingerprint",
+           "jit_cache_dir"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -142,8 +143,9 @@ else:
         to turn that off (numba issues 1533, 3205; unsigned indices skip it). The per-sample
         step indexes its run's arrays only at offsets it computed itself, never negative, so
         it reads them through this pointer (measured 2026-12-22, 1,000 paper runs x 1,000
-        iterations on two threads: 0.25 s through pointers, 0.44 s through the arrays). Like numba's own indexing
-        (``boundscheck`` off) nothing checks bounds. With the JIT off, ``a`` itself.
+        iterations on two threads: 0.25 s through pointers, 0.44 s through the arrays). Like
+        numba's own indexing (``boundscheck`` off) nothing checks bounds. With the JIT off,
+        ``a`` itself.
         """
         if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"):
             raise errors.TypingError(f"unchecked() needs a 1-D C-contiguous array, not {a}")

@@ -171,11 +171,12 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, row, grid, axes, p, m, no, 
     docstring): ``noise`` (2p + 6,) this sample's scaled noise of the primary and redundant
     sensors, then of the primary and redundant air-data sensors, ``shared[cs:]`` (q + m, ...)
     its reference and excitation, ``fault_noise`` the standard-normal draw of a noise fault,
-    ``row`` its record row (rows of the drivers' arrays, :func:`step`); ``grid`` and ``axes``: a scheduled run's grid
-    (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
-    :data:`CODE_DECIDE` when the supervisor must run (then :func:`decide` finishes the sample),
-    else concludes it and returns :data:`CODE_OK`. ``p, m, no, S, q``: the numbers of outputs,
-    inputs, residuals, actuators and tracked outputs."""
+    ``row`` its record row (rows of the drivers' arrays, :func:`step`); ``grid`` and
+    ``axes``: a scheduled run's grid (:mod:`ftfc.ftc.schedule`). The channel commands are
+    left in the ``cmd`` field. Returns :data:`CODE_DECIDE` when the supervisor must run (then
+    :func:`decide` finishes the sample), else concludes it and returns :data:`CODE_OK`.
+    ``p, m, no, S, q``: the numbers of outputs, inputs, residuals, actuators and tracked
+    outputs."""
     o = O_F
     inp, scal, misc, sv = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC], ip[o + F_SV]
     y_true, y_p, y_r, y_u = ip[o + F_Y_TRUE], ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U]
@@ -390,10 +391,11 @@ def step(k, b, ip, noise, kn, shared, ks, cs, fault_noise, rec, rk, rprev, grid,
     """One step of one run: :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row
     ``rec[rprev]``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rec[rk]``, with
     its noise ``noise[kn]`` and its reference and excitation from column ``cs`` of
-    ``shared[ks]``; the rows are C-contiguous 2-D arrays); returns a ``CODE_*``. After :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant
-    steps. ``p, m, no, S, q``: the dimensions (as ``ip`` holds them). Both drivers pass them
-    as run-time integers, so one compiled step serves every model shape: compiled with them
-    as literal constants (2026-12-22, 1,000 paper runs) the batch flew 1.4-1.5 x faster, at
+    ``shared[ks]``; the rows are C-contiguous 2-D arrays); returns a ``CODE_*``. After
+    :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant steps. ``p, m, no,
+    S, q``: the dimensions (as ``ip`` holds them). Both drivers pass them as run-time
+    integers, so one compiled step serves every model shape: compiled with them as literal
+    constants (2026-12-22, 1,000 paper runs) the batch flew 1.4-1.5 x faster, at
     about 70 s of compiling per shape and with the tracking integral one rounding apart in 4
     of the 1,000 runs. The run's float array, ``ip`` and the rows are read through raw
     pointers (:func:`ftfc.core.jit.unchecked`: no wrap-around of negative indices, none of

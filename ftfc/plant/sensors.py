@@ -34,10 +34,10 @@ def measure(k, b, o_true, o_primary, o_redundant, o_held, p, noise, c_noise, noi
     true values ``b[o_true:]``.
 
     ``noise[c_noise:]`` (2p, in this sample's row) holds the scaled noise of the primary then
-    the redundant sensors (read only when ``noisy``); the fault (``code``, output ``j``, ``onset`` sample,
-    ``magnitude``, ``fault_noise`` the standard-normal draw of this sample for a noise fault)
-    acts on primary ``j`` (on the redundant sensor ``j`` when ``redundant``; ``code`` 0: no fault
-    here); ``b[o_held]`` keeps a stuck reading.
+    the redundant sensors (read only when ``noisy``); the fault (``code``, output ``j``,
+    ``onset`` sample, ``magnitude``, ``fault_noise`` the standard-normal draw of this sample
+    for a noise fault) acts on primary ``j`` (on the redundant sensor ``j`` when
+    ``redundant``; ``code`` 0: no fault here); ``b[o_held]`` keeps a stuck reading.
     """
     for i in range(p):
         y = b[o_true + i]
