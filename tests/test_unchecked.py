@@ -10,7 +10,7 @@ import numba
 import numpy as np
 import pytest
 
-from ftfc.core.jit import jit, unchecked, unchecked_row
+from ftfc.core.jit import jit, tile_columns, unchecked, unchecked_row
 
 pytestmark = pytest.mark.skipif(numba.config.DISABLE_JIT, reason="the pointers are compiled "
                                 "code; with the JIT off they are the arrays themselves")
@@ -55,3 +55,64 @@ def test_a_strided_array_is_refused_at_compile_time():
         _pointer_of(np.arange(10.0)[::2])
     with pytest.raises(numba.core.errors.TypingError, match="C-contiguous"):
         _row_of(np.zeros((4, 6))[:, :3])
+
+
+@jit(cache=False)
+def _tile_vector(b, out, w, y, n_y, z, n_z, u, n_u):
+    return tile_columns(unchecked(b), out, w, y, n_y, z, n_z, u, n_u)
+
+
+@jit(cache=False)
+def _tile_scalar(b, out, w, y, n_y, z, n_z, u, n_u):
+    """The tile as 8 scalar contracted sums (what bank_step computed before the intrinsic)."""
+    a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
+    c = w
+    for part in range(3):
+        src, n = (y, n_y) if part == 0 else ((z, n_z) if part == 1 else (u, n_u))
+        for j in range(n):
+            v = b[src + j]
+            a0 += b[c] * v
+            a1 += b[c + 1] * v
+            a2 += b[c + 2] * v
+            a3 += b[c + 3] * v
+            a4 += b[c + 4] * v
+            a5 += b[c + 5] * v
+            a6 += b[c + 6] * v
+            a7 += b[c + 7] * v
+            c += 8
+    b[out], b[out + 1], b[out + 2], b[out + 3] = a0, a1, a2, a3
+    b[out + 4], b[out + 5], b[out + 6], b[out + 7] = a4, a5, a6, a7
+    return c
+
+
+@pytest.mark.parametrize("n_y, n_z, n_u", [(4, 4, 2), (3, 7, 0), (0, 1, 5), (0, 0, 0), (9, 12, 3)])
+def test_the_vector_tile_equals_the_scalar_fused_sums_bit_for_bit(n_y, n_z, n_u):
+    """The observer tile in two 4-lane vectors (ftfc.fdi.residuals.bank_step) is the scalar
+    contracted sum of each row, term by term in column order: the same bits, on values spread
+    over many magnitudes (where an unfused product or another order would round otherwise),
+    at odd offsets (unaligned vectors) and with empty parts; and a numpy product's values."""
+    rng = np.random.default_rng(n_y * 100 + n_z * 10 + n_u)
+    n_cols = n_y + n_z + n_u
+    y, z, u, w, out = 3, 3 + n_y + 1, 3 + n_y + n_z + 5, 41, 41 + 8 * n_cols + 3
+    b = rng.standard_normal(out + 11) * 10.0 ** rng.integers(-8, 8, out + 11)
+    b_vec, b_sca = b.copy(), b.copy()
+    c_vec = _tile_vector(b_vec, out, w, y, n_y, z, n_z, u, n_u)
+    c_sca = _tile_scalar(b_sca, out, w, y, n_y, z, n_z, u, n_u)
+    assert c_vec == c_sca == w + 8 * n_cols
+    assert b_vec.tobytes() == b_sca.tobytes()  # the 8 outputs, and nothing else written
+    x = np.concatenate([b[y:y + n_y], b[z:z + n_z], b[u:u + n_u]])
+    W = b[w:w + 8 * n_cols].reshape(n_cols, 8).T
+    scale = np.abs(W) @ np.abs(x) + 1e-300
+    assert np.all(np.abs(b_vec[out:out + 8] - W @ x) <= 1e-13 * scale)
+
+
+@jit(cache=False)
+def _tile_of(a):
+    return tile_columns(a, 0, 0, 0, 1, 0, 0, 0, 0)
+
+
+def test_the_tile_refuses_a_strided_or_integer_array():
+    with pytest.raises(numba.core.errors.TypingError, match="C-contiguous float64"):
+        _tile_of(np.zeros(40)[::2])
+    with pytest.raises(numba.core.errors.TypingError, match="C-contiguous float64"):
+        _tile_of(np.zeros(40, dtype=np.int64))

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "unchecked", "unchecked_row", "JIT_SOURCES", "jit_fingerprint",
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "JIT_SOURCES",
+           "jit_fingerprint",
            "jit_cache_dir"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
@@ -126,8 +127,25 @@ def _unchecked_row_python(a, i):
     return a[i]
 
 
+def _tile_columns_python(b, out, w, y, n_y, z, n_z, u, n_u):
+    """With the JIT off: the same sums, element by element (one rounding for the product and
+    one for the sum, where the compiled version fuses them: the JIT-off run is its own
+    reference)."""
+    acc = [0.0] * 8
+    for src, n in ((y, n_y), (z, n_z), (u, n_u)):
+        for j in range(n):
+            v = b[src + j]
+            for r in range(8):
+                acc[r] += b[w + r] * v
+            w += 8
+    for r in range(8):
+        b[out + r] = acc[r]
+    return w
+
+
 if numba.config.DISABLE_JIT:
     unchecked, unchecked_row = _unchecked_python, _unchecked_row_python
+    tile_columns = _tile_columns_python
 else:
     from numba.core import errors, types
     from numba.core.extending import intrinsic
@@ -175,3 +193,75 @@ else:
 
         return sig, codegen
 
+
+    @intrinsic
+    def tile_columns(typingctx, b, out, w, y, n_y, z, n_z, u, n_u):
+        """One tile of 8 rows of the observers' packed matrices times ``[y; z; u]``:
+        ``b[out + r] = sum_j b[w + 8 j + r] * x_j`` for the 8 rows ``r``, ``x`` the ``n_y``
+        values at ``b[y:]``, then ``n_z`` at ``b[z:]``, then ``n_u`` at ``b[u:]``, the columns
+        in that order, each term a fused multiply-add onto the sum so far (from 0.0); returns
+        the offset after the tile's last column. ``b``: a raw pointer (:func:`unchecked`) or a
+        1-D C-contiguous float64 array.
+
+        For :func:`ftfc.fdi.residuals.bank_step`: the 8 rows are two 4-lane vectors, loaded,
+        multiplied by the broadcast column value and added in one vector instruction each, the
+        sums kept in registers until the one store of the tile. Written as 8 scalar sums, LLVM
+        kept them scalar (8 scalar fused multiply-adds a column: its vectorisers do not pack
+        sums carried through a loop, and numba gives no vector type). Each lane does what the
+        scalar contracted sum did, ``fma(w, x, acc)`` in column order, so the results are the
+        same to the bit. With the JIT off, plain Python sums.
+        """
+        if isinstance(b, types.Array):
+            if not (b.ndim == 1 and b.layout == "C" and b.dtype == types.float64):
+                raise errors.TypingError(f"tile_columns() needs a 1-D C-contiguous float64 "
+                                         f"array or pointer, not {b}")
+        elif not (isinstance(b, types.CPointer) and b.dtype == types.float64):
+            raise errors.TypingError(f"tile_columns() needs a float64 array or pointer, not {b}")
+        ints = (out, w, y, n_y, z, n_z, u, n_u)
+        if not all(isinstance(t, types.Integer) for t in ints):
+            raise errors.TypingError(f"tile_columns() needs integer offsets, not {ints}")
+        sig = types.intp(b, *ints)
+
+        def codegen(context, builder, signature, args):
+            from llvmlite import ir
+
+            from numba.core import cgutils
+
+            if isinstance(signature.args[0], types.Array):
+                ptr = context.make_array(signature.args[0])(context, builder, args[0]).data
+            else:
+                ptr = args[0]
+            out_i, w_i, *parts = (context.cast(builder, a, t, types.intp)
+                                  for a, t in zip(args[1:], signature.args[1:]))
+            intp = context.get_value_type(types.intp)
+            v4 = ir.VectorType(ir.DoubleType(), 4)
+            v4p = v4.as_pointer()
+            fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4] * 3),
+                                                 "llvm.fma.v4f64")
+            four, eight = ir.Constant(intp, 4), ir.Constant(intp, 8)
+            splat = ir.Constant(ir.VectorType(ir.IntType(32), 4), [0, 0, 0, 0])
+
+            def vec(i):
+                return builder.bitcast(builder.gep(ptr, [i]), v4p)
+
+            zero = ir.Constant(v4, [0.0] * 4)
+            lo = cgutils.alloca_once_value(builder, zero)
+            hi = cgutils.alloca_once_value(builder, zero)
+            col = cgutils.alloca_once_value(builder, w_i)
+            for src, n in zip(parts[0::2], parts[1::2]):
+                with cgutils.for_range(builder, n) as loop:
+                    c = builder.load(col)
+                    v = builder.load(builder.gep(ptr, [builder.add(src, loop.index)]))
+                    vv = builder.insert_element(ir.Constant(v4, ir.Undefined), v,
+                                                ir.Constant(ir.IntType(32), 0))
+                    vv = builder.shuffle_vector(vv, ir.Constant(v4, ir.Undefined), splat)
+                    w_lo = builder.load(vec(c), align=8)
+                    w_hi = builder.load(vec(builder.add(c, four)), align=8)
+                    builder.store(builder.call(fma, [w_lo, vv, builder.load(lo)]), lo)
+                    builder.store(builder.call(fma, [w_hi, vv, builder.load(hi)]), hi)
+                    builder.store(builder.add(c, eight), col)
+            builder.store(builder.load(lo), vec(out_i), align=8)
+            builder.store(builder.load(hi), vec(builder.add(out_i, four)), align=8)
+            return builder.load(col)
+
+        return sig, codegen

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftfc.core.jit import jit
+from ftfc.core.jit import jit, tile_columns
 from ftfc.fdi.banks import StackedObservers
 
 __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size", "restart_matrix",
@@ -26,8 +26,8 @@ __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size",
 #: Columns of the block table: state offset, states, residual offset, residuals, W offset.
 BLOCK_COLUMNS = ("z_offset", "n_states", "r_offset", "n_residuals", "w_offset")
 #: Rows of one tile of W: the residual and state rows of a block are computed 8 at a time in
-#: registers (one AVX-512 or two AVX2 vectors), column by column; a block's rows are padded
-#: with zeros to a multiple of 8.
+#: registers (two 4-lane vectors, :func:`ftfc.core.jit.tile_columns`), column by column; a
+#: block's rows are padded with zeros to a multiple of 8.
 TILE = 8
 
 
@@ -126,13 +126,16 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
     vectors with ``alpha = 1 - exp(-dt/tau)``, restarted at the residual when
     ``restart_filter``.
 
-    Each tile of 8 rows is accumulated in registers column by column over ``[y, z_o, u]``:
-    every output sums its terms in index order (no reassociation), and the 8 rows of a column
-    are one vector operation. The per-sample step passes ``b`` and ``blocks`` as raw pointers
-    (:func:`ftfc.core.jit.unchecked`): with an array, numba's wrap-around of signed indices (a
-    select at each load) kept the compiler from loading the 8 rows as one vector (measured
-    2026-12-22 on the paper's six observers with unsigned indices, which skip it the same way:
-    261 against 131 ns a sample for the tiles).
+    Each tile of 8 rows is :func:`ftfc.core.jit.tile_columns`: two 4-lane vectors of sums in
+    registers, one fused multiply-add each per column of ``[y, z_o, u]``, every output summing
+    its terms in index order (no reassociation), so a row's result is the same bits as a
+    scalar contracted sum. Written as 8 scalar sums the compiler kept them scalar, and read
+    through numba's array indexing it also put a wrap-around select before each load; the
+    per-sample step passes ``b`` and ``blocks`` as raw pointers (:func:`ftfc.core.jit.unchecked`).
+    Measured 2026-12-22 on the paper's six observers: the tiles in the step 261 ns with array
+    indexing, 131 ns without the select; one bank call in a compiled loop 122 ns as scalar
+    sums through pointers, 86 ns as vectors (a fault-free batch run-step on one thread 342 ->
+    320 ns).
     """
     for o in range(n_obs):
         t = o_blocks + 5 * o
@@ -149,30 +152,8 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
                 b[z + i] = acc
         n_rows = nr_o + n_o
         c = o_w + w0
-        for row in range(0, n_rows, 8):
-            a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
-            for part in range(3):  # the columns of y, then z_o, then u
-                src, n = (o_y, p) if part == 0 else ((z, n_o) if part == 1 else (o_u, m))
-                for j in range(n):
-                    vj = b[src + j]
-                    a0 += b[c] * vj
-                    a1 += b[c + 1] * vj
-                    a2 += b[c + 2] * vj
-                    a3 += b[c + 3] * vj
-                    a4 += b[c + 4] * vj
-                    a5 += b[c + 5] * vj
-                    a6 += b[c + 6] * vj
-                    a7 += b[c + 7] * vj
-                    c += 8
-            w = o_work + row
-            b[w] = a0
-            b[w + 1] = a1
-            b[w + 2] = a2
-            b[w + 3] = a3
-            b[w + 4] = a4
-            b[w + 5] = a5
-            b[w + 6] = a6
-            b[w + 7] = a7
+        for row in range(0, n_rows, TILE):  # the columns of y, then z_o, then u
+            c = tile_columns(b, o_work + row, c, o_y, p, z, n_o, o_u, m)
         s2 = 0.0
         for i in range(nr_o):
             r = b[o_work + i]
