@@ -312,7 +312,7 @@ def simulate_linear(
     else:
         # only the integral at the end is known: it stands for every sample
         track = np.tile(rec[np.arange(R), (last - 1) & 1, starts["track"]], (N, 1))
-    out = collect(list(bufs), ip, dt, N, codes, last, track, series)
+    out = collect(bufs, ip, dt, N, codes, last, track, series)
     out.light = light_series
     return out
 

@@ -311,7 +311,7 @@ def fly_jsbsim(run: JsbsimRun, plant) -> tuple[BatchResult, dict[str, np.ndarray
     air = series.pop("air")[:, 0, :]
     air_used = series["air_used"][:, 0, :]
     bank = series.pop("bank_abs_rad")[:, 0]
-    batch = collect([buf], ip, dt, N, np.array([code]), np.array([last]), track, series)
+    batch = collect(buf[None, :], ip, dt, N, np.array([code]), np.array([last]), track, series)
     extra = {"altitude_ft": np.full(N, np.nan), "kcas": np.full(N, np.nan),
              "mach": np.full(N, np.nan), "phi_abs_rad": np.full(N, np.nan)}
     extra["altitude_ft"][:last] = air[:last, 0]

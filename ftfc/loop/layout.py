@@ -368,9 +368,10 @@ def schedulable_block(design: ClosedLoopDesign) -> np.ndarray:
 
 
 def field(buf: np.ndarray, ip: np.ndarray, name: str) -> np.ndarray:
-    """A view of one field of a run's float array."""
+    """A view of one field of a run's float array (of every run's, along the last axis of a
+    batch's (R, L) array)."""
     i = FIELDS.index(name)
-    return buf[ip[O_F + i]:ip[O_F + i + 1]]
+    return buf[..., ip[O_F + i]:ip[O_F + i + 1]]
 
 
 def set_run(buf: np.ndarray, ip: np.ndarray, onset: int, sensor_fault=None,

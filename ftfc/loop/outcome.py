@@ -147,16 +147,18 @@ def split_record(record: np.ndarray, dims: dict[str, int]) -> dict[str, np.ndarr
     return out
 
 
-def collect(bufs: Sequence[np.ndarray], ip: np.ndarray, dt: float, n_steps: int,
+def collect(bufs: np.ndarray, ip: np.ndarray, dt: float, n_steps: int,
             codes: np.ndarray, last: np.ndarray, track: np.ndarray,
             series: dict[str, np.ndarray] | None = None) -> BatchResult:
-    """A :class:`BatchResult` from the runs' float arrays after their last step.
+    """A :class:`BatchResult` from the runs' float arrays (R, L) after their last step.
 
     ``codes`` and ``last``: per run, why it stopped (``CODE_OK`` when it flew to the end) and
-    the step it stopped at; ``track`` (N, R) the running tracking integral.
+    the step it stopped at; ``track`` (N, R) the running tracking integral. Each field is
+    copied out of ``bufs`` for all runs at once (the result keeps no view of ``bufs``).
     """
-    sv = np.array([step_field(b, ip, "sv") for b in bufs])
-    misc = np.array([step_field(b, ip, "misc") for b in bufs])
+    bufs = np.atleast_2d(bufs)
+    sv = np.array(step_field(bufs, ip, "sv"))
+    misc = np.array(step_field(bufs, ip, "misc"))
     ints = lambda a: np.asarray(a, dtype=np.int64)  # noqa: E731
     codes = ints(codes)
     return BatchResult(
@@ -175,26 +177,26 @@ def collect(bufs: Sequence[np.ndarray], ip: np.ndarray, dt: float, n_steps: int,
         detected_after_onset_step=ints(misc[:, M_DET_AFTER]),
         isolated_after_onset_step=ints(misc[:, M_ISO_AFTER]),
         isolated_after_onset_fault=ints(misc[:, M_ISO_AFTER_FAULT]),
-        peak_before=np.array([step_field(b, ip, "peak_before") for b in bufs]),
-        peak_after=np.array([step_field(b, ip, "peak_after") for b in bufs]),
+        peak_before=np.array(step_field(bufs, ip, "peak_before")),
+        peak_after=np.array(step_field(bufs, ip, "peak_after")),
         track_sq_cumsum=track,
         series=series or {},
         air_switch_step=ints(misc[:, M_AIR_SWITCH_STEP]),
         air_switched=ints(misc[:, M_AIR_SWITCHED]),
         pair_vote=ints(misc[:, M_PAIR_VOTE]),
         pair_vote_sensor=ints(misc[:, M_PAIR_VOTE_SENSOR]),
-        pair_step=np.array([_pair_step_record(b, ip) for b in bufs]),
-        cusum_peak_before=np.array([step_field(b, ip, "cg_peak") for b in bufs]),
+        pair_step=np.array(_pair_step_record(bufs, ip)),
+        cusum_peak_before=np.array(step_field(bufs, ip, "cg_peak")),
     )
 
 
 def _pair_step_record(buf: np.ndarray, ip: np.ndarray) -> np.ndarray:
-    """The pair step test's record (2p): each pair's largest statistic while it agreed before
-    the onset, then its statistic at its first disagreement (-1: none)
+    """The pair step test's record (2p, along the last axis): each pair's largest statistic
+    while it agreed before the onset, then its statistic at its first disagreement (-1: none)
     (:func:`ftfc.fdi.isolation.pair_vote`)."""
     st = step_field(buf, ip, "pair_step")
-    p = st.size // PAIR_STEP_WIDTH
-    return st[PAIR_STEP_RECORD * p:(PAIR_STEP_RECORD + 2) * p]
+    p = st.shape[-1] // PAIR_STEP_WIDTH
+    return st[..., PAIR_STEP_RECORD * p:(PAIR_STEP_RECORD + 2) * p]
 
 
 def final_runsum(buf: np.ndarray, ip: np.ndarray) -> float:
