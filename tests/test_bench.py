@@ -124,3 +124,23 @@ def test_a_childs_peak_memory_is_its_own_not_its_parents():
     assert big.sum() == big.size
     assert own < 300 * 2**20  # the child's own: python, numpy and ftfc's imports
     assert inherited > 450 * 2**20  # the pitfall the VmHWM reading avoids
+
+
+def test_one_cores_flop_rate_is_read_with_one_blas_thread(monkeypatch):
+    """The linear line's ceiling counts one core's rate per thread: it is measured in a child
+    whose BLAS has one thread (numpy's BLAS in the bench's own process uses every core)."""
+    import subprocess
+
+    from ftfc.bench import benchmarks
+
+    seen = []
+    real_run = subprocess.run
+
+    def spy(cmd, *args, **kwargs):
+        seen.append(kwargs.get("env", {}))
+        return real_run(cmd, *args, **kwargs)
+
+    monkeypatch.setattr(benchmarks.subprocess, "run", spy)
+    rate = benchmarks.one_core_flop_rate(size=64, repeats=2)
+    assert math.isfinite(rate) and rate > 0
+    assert len(seen) == 1 and seen[0]["OPENBLAS_NUM_THREADS"] == "1"

@@ -316,8 +316,9 @@ def flops_per_run_step(design, plant_states: int) -> int:
 
 
 def core_flop_rate(size: int = 256, repeats: int = 5) -> float:
-    """The machine's floating-point rate on one core: a float64 matrix product of ``size``
-    (numpy's BLAS), best of ``repeats`` [flop/s]. Set the BLAS to one thread to read one core."""
+    """The floating-point rate of a float64 matrix product of ``size`` in this process (numpy's
+    BLAS, with as many threads as it has), best of ``repeats`` [flop/s]; one core's rate is
+    :func:`one_core_flop_rate`."""
     a = np.random.default_rng(0).standard_normal((size, size))
     b = a.T.copy()
     best = math.inf
@@ -326,6 +327,20 @@ def core_flop_rate(size: int = 256, repeats: int = 5) -> float:
         a @ b
         best = min(best, time.perf_counter() - t0)
     return 2.0 * size ** 3 / best
+
+
+def one_core_flop_rate(size: int = 256, repeats: int = 5) -> float:
+    """One core's floating-point rate: :func:`core_flop_rate` in a child process whose BLAS
+    has one thread [flop/s]. (In the benchmark's own process numpy's BLAS uses every core: on
+    2026-12-22 its rate came out 29.8, 36.0 and 54.3 GFLOP/s in three runs, the last above one
+    core's peak here, about 48 GFLOP/s, so the ceiling was counted up to twice.)"""
+    code = ("from ftfc.bench.benchmarks import core_flop_rate; "
+            f"print(repr(core_flop_rate({int(size)}, {int(repeats)})))")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    if proc.returncode != 0:
+        raise BenchError(f"measuring one core's flop rate failed: {proc.stderr.strip()[-400:]}")
+    return float(proc.stdout.strip().splitlines()[-1])
 
 
 def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
@@ -370,7 +385,7 @@ def bench_linear(scenarios: Path, n_runs: int, n_steps: int, baseline_runs: int,
     rate = n_runs / t_batch
     base_rate = len(sub) / t_base
     flops = flops_per_run_step(design, m.n_states)
-    core = core_flop_rate()
+    core = one_core_flop_rate()
     import numba
 
     threads = numba.get_num_threads()
