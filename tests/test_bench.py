@@ -66,6 +66,9 @@ def test_campaign_benchmarks_in_child_processes(tmp_path):
     scal = next(r for r in result["results"] if r["name"].startswith("JSBSim campaign"))
     assert scal["details"]["bare_jsbsim_steps"] == 2000
     assert scal["details"]["bare_jsbsim_2_process_speedup"] > 0
+    # one repeat: its speed-up over the ceiling measured after it is the line itself
+    assert len(scal["details"]["paired_ratios"]) == 1
+    assert scal["details"]["paired_ratio_median"] == pytest.approx(scal["value"], rel=1e-12)
     mem = next(r for r in result["results"] if r["name"] == "peak RSS, linear campaign")
     assert mem["details"]["runs"] >= 24 and mem["unit"] == "MiB"
     # a smaller campaign of the same kind flew first (the caches warm for the measured one)

@@ -584,7 +584,10 @@ def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str
 def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
                   repeats: int = 2, ceiling_steps: int = 300_000) -> BenchLine:
     """Wall time of a JSBSim campaign on 1 and 2 workers (child processes, from start to end),
-    alternated ``repeats`` times; the best of each (a noisy neighbour slows both, not one)."""
+    alternated ``repeats`` times, each pair followed by one measurement of the machine's
+    ceiling (:func:`_bare_jsbsim_scaling`); the line is the best speed-up over the best
+    ceiling (a noisy neighbour slows both, not one), and the details keep each repeat's
+    speed-up over the ceiling measured just after it (``paired_ratios``, their median)."""
     camp = _write_jsbsim_campaign(folder, scenarios, runs, duration_s)
     # The design (trim, linearisation, banks: about 2 s with the imports of the design tools)
     # is serial in both cases; it is made once, untimed, by a one-run campaign into a cache
@@ -593,14 +596,23 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
     cache = {"FTFC_CACHE_DIR": str(folder / "design_cache")}
     primer = _write_jsbsim_campaign(folder, scenarios, 1, duration_s, name="scaling_primer")
     prime = _campaign_child(primer, folder / "scaling_primer", 1, folder, cache)
-    ones, twos = [], []
-    for i in range(max(1, repeats)):
+    ones, twos, bares = [], [], []
+    for i in range(max(1, repeats)):  # each repeat's ceiling measured right after its campaigns
         ones.append(_campaign_child(camp, folder / f"scaling_w1_{i}", 1, folder, cache))
         twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder, cache))
+        bares.append(_bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps, 1))
     one = min(ones, key=lambda d: d["wall_process"])
     two = min(twos, key=lambda d: d["wall_process"])
-    ceiling = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps, repeats)
+    b1 = [b["bare_1_process_s"][0] for b in bares]
+    b2 = [b["bare_2_processes_slower_s"][0] for b in bares]
+    ceiling = {"bare_jsbsim_steps": ceiling_steps, "bare_1_process_s": b1,
+               "bare_2_processes_slower_s": b2,
+               "bare_jsbsim_2_process_speedup": 2.0 * min(b1) / min(b2)}
     speedup = one["wall_process"] / two["wall_process"]
+    # the machine's speed drifts between minutes: each repeat's speed-up over the ceiling
+    # measured just after it, beside the best-of ratio of the headline
+    paired = [(o["wall_process"] / t["wall_process"]) / b["bare_jsbsim_2_process_speedup"]
+              for o, t, b in zip(ones, twos, bares)]
     return BenchLine(
         "JSBSim campaign 2/1-worker speed-up / machine's 2-process ceiling",
         speedup / ceiling["bare_jsbsim_2_process_speedup"], "ratio", 0.95, ">=",
@@ -615,7 +627,8 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
          "cores_used_2_workers": two["cpu_s"] / two["wall_process"], "blas_threads": 1,
          "load_average_at_start": [one["load_average_1min_at_start"],
                                    two["load_average_1min_at_start"]],
-         "cores": machine_info()["cores"], **ceiling})
+         "cores": machine_info()["cores"], "paired_ratios": paired,
+         "paired_ratio_median": float(np.median(paired)), **ceiling})
 
 
 def bench_memory(scenarios: Path, runs: int, chunk_size: int, folder: Path) -> BenchLine:
