@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.io
 import scipy.linalg
 
 from ftfc.core.errors import ModelError
@@ -367,6 +366,8 @@ def save_arrays(path: Path, data: Mapping[str, Any]) -> None:
     if path.suffix == ".npz":
         np.savez(path, **data)
     elif path.suffix == ".mat":
+        import scipy.io  # here, not at the top: 0.1 s of every process's start-up otherwise
+
         scipy.io.savemat(path, dict(data), long_field_names=True)
     else:
         raise ModelError(f"{path}: unknown file type {path.suffix!r}; use .mat or .npz")
@@ -379,6 +380,8 @@ def load_arrays(path: str | Path) -> dict[str, Any]:
         with np.load(path, allow_pickle=False) as f:
             return {k: f[k] for k in f.files}
     if path.suffix == ".mat":
+        import scipy.io
+
         raw = scipy.io.loadmat(path)
         return {k: v for k, v in raw.items() if not k.startswith("__")}
     raise ModelError(f"{path}: unknown file type {path.suffix!r}; use .mat or .npz")
