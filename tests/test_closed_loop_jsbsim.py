@@ -138,3 +138,22 @@ def test_controller_and_banks_at_a_rate_divisor():
     assert len(r.timeseries) == 2400
     assert s["isolated"] == "beta" and s["diverged_reason"] is None
     assert 30.0 < s["isolated_time_s"] < 31.5
+
+
+@pytest.mark.parametrize("name", ["b747_aileron_stuck", "paper_sensor_fault"])
+def test_a_campaigns_run_without_tables_has_the_same_summary(name):
+    """A campaign keeps a run's summary only (``frames=False``: no time-series tables); the
+    summary, the deviation from the fault-free twin included, is the one with the tables."""
+    import json
+
+    sc = load_scenario(SC / f"{name}.toml")
+    if sc.mode == "jsbsim":
+        sc = sc.with_overrides({"simulation.duration_s": 40.0})
+    full = run_scenario(sc, twin=True)
+    bare = run_scenario(sc, twin=True, frames=False)
+    assert bare.timeseries is None and bare.twin is None and bare.unaccommodated is None
+    assert full.timeseries is not None and full.twin is not None
+    dev = full.summary["deviation_from_fault_free_last_20pct"]
+    assert dev and any(v > 0 for v in dev.values())  # the fault moved the run off its twin
+    assert json.dumps(bare.summary, sort_keys=True, default=str) == json.dumps(
+        full.summary, sort_keys=True, default=str)

@@ -130,7 +130,7 @@ def _fly_jsbsim(run: PlannedRun, campaign: str) -> dict:
     from ftfc.experiment.runner import run_scenario
 
     try:
-        return make_row(run, campaign, run_scenario(run.scenario, twin=True).summary)
+        return make_row(run, campaign, run_scenario(run.scenario, twin=True, frames=False).summary)
     except Exception as exc:  # noqa: BLE001 - recorded, the campaign goes on
         return make_row(run, campaign, None, _reason(exc))
 

@@ -43,8 +43,8 @@ class RunResult:
     scenario : Scenario
     summary : dict
         JSON-ready; see the README for every key.
-    timeseries : pandas.DataFrame
-        One row per iteration.
+    timeseries : pandas.DataFrame or None
+        One row per iteration (None when flown with ``frames=False``).
     twin : pandas.DataFrame or None
         The fault-free twin's time series (None for a fault-free scenario).
     unaccommodated : pandas.DataFrame or None
@@ -55,7 +55,7 @@ class RunResult:
 
     scenario: Scenario
     summary: dict
-    timeseries: pd.DataFrame
+    timeseries: pd.DataFrame | None
     twin: pd.DataFrame | None = None
     unaccommodated: pd.DataFrame | None = None
     design_info: dict = field(default_factory=dict)
@@ -103,21 +103,26 @@ def _design_notes(info: dict) -> dict:
                                for k, v in info[bank]["observers"].items()}}
 
 
-def _add_deviation(summary: dict, design: ClosedLoopDesign, ts: pd.DataFrame, twin: pd.DataFrame) -> None:
-    """Largest output deviation from the fault-free twin over the last 20 % of the run."""
+def _add_deviation(summary: dict, design: ClosedLoopDesign, x: np.ndarray,
+                   x_twin: np.ndarray) -> None:
+    """Largest state deviation from the fault-free twin over the last 20 % of the run (``x``,
+    ``x_twin``: (N, n) the two runs' recorded states)."""
     m = design.model
-    n = len(ts)
+    n = x.shape[0]
     tail = slice(int(0.8 * n), n)
     dev = {}
-    for name, unit in zip(m.state_names, m.state_units):
-        col = f"{name}_{column_unit(unit)}"
-        dev[col] = float(np.max(np.abs(ts[col].values[tail] - twin[col].values[tail])))
+    for i, (name, unit) in enumerate(zip(m.state_names, m.state_units)):
+        dev[f"{name}_{column_unit(unit)}"] = float(np.max(np.abs(x[tail, i] - x_twin[tail, i])))
     summary["deviation_from_fault_free_last_20pct"] = dev
 
 
 def run_scenario(scenario: Scenario, *, twin: bool = True,
-                 counterfactual: bool | None = None) -> RunResult:
+                 counterfactual: bool | None = None, frames: bool = True) -> RunResult:
     """Fly a scenario (with its fault-free twin) and summarise it.
+
+    ``frames``: also make the time series tables (False for a campaign, which keeps the
+    summary only: the tables then are None; measured 2026-12-22, up to 3 ms of a 40 s JSBSim
+    run with its twin, 170-176 ms, within the machine's noise).
 
     ``counterfactual``: also fly the same fault with accommodation off (the reconfiguration
     figure and the run report show what accommodation saved); default: in linear mode, where it
@@ -129,7 +134,7 @@ def run_scenario(scenario: Scenario, *, twin: bool = True,
     (:func:`ftfc.experiment.build.run_limits`).
     """
     if scenario.mode == "jsbsim":
-        return _run_jsbsim(scenario, twin=twin, counterfactual=bool(counterfactual))
+        return _run_jsbsim(scenario, twin=twin, counterfactual=bool(counterfactual), frames=frames)
     design, info, sch = design_for(scenario)
     fault = fdi_fault(scenario)
     if engine_faults(scenario):
@@ -141,15 +146,16 @@ def run_scenario(scenario: Scenario, *, twin: bool = True,
     kw = _linear_inputs(scenario, design, sch)
     batch = simulate_linear(design, specs, scenario.n_steps, **kw)
     summary = summarise_batch_run(scenario, design, batch, 0, 1 if len(specs) > 1 else None)
-    ts = timeseries_frame(design, batch.series, 0)
-    twin_ts = timeseries_frame(design, batch.series, 1) if len(specs) > 1 else None
+    has_twin = len(specs) > 1
+    ts = timeseries_frame(design, batch.series, 0) if frames else None
+    twin_ts = timeseries_frame(design, batch.series, 1) if frames and has_twin else None
     unacc = None
     if fault is not None and design.accommodation.enabled and counterfactual is not False:
         off = dataclasses.replace(design, accommodation=dataclasses.replace(design.accommodation, enabled=False))
         b2 = simulate_linear(off, specs[:1], scenario.n_steps, **kw)
-        unacc = timeseries_frame(off, b2.series, 0)
-    if twin_ts is not None:
-        _add_deviation(summary, design, ts, twin_ts)
+        unacc = timeseries_frame(off, b2.series, 0) if frames else None
+    if has_twin:
+        _add_deviation(summary, design, batch.series["x"][:, 0], batch.series["x"][:, 1])
     summary["design"] = _design_notes(info)
     return RunResult(scenario, summary, ts, twin_ts, unacc, info)
 
@@ -168,7 +174,8 @@ def _linear_inputs(scenario: Scenario, design: ClosedLoopDesign, sch) -> dict:
                 schedule=None if sch is None else sch.data)
 
 
-def _run_jsbsim(scenario: Scenario, *, twin: bool = True, counterfactual: bool = False) -> RunResult:
+def _run_jsbsim(scenario: Scenario, *, twin: bool = True, counterfactual: bool = False,
+                frames: bool = True) -> RunResult:
     """Fly a JSBSim-mode scenario (and its fault-free twin, which keeps any engine failure: the
     twin differs from the run by the banks' fault only)."""
     from ftfc.loop.jsbsim import fly_jsbsim
@@ -198,10 +205,10 @@ def _run_jsbsim(scenario: Scenario, *, twin: bool = True, counterfactual: bool =
         ts["phi_abs_rad"] = ex["phi_abs_rad"]
         return ts
 
-    ts = frame(batch, extra)
-    twin_ts = frame(twin_batch, twin_extra) if twin_batch is not None else None
-    if twin_ts is not None:
-        _add_deviation(summary, design, ts, twin_ts)
+    ts = frame(batch, extra) if frames else None
+    twin_ts = frame(twin_batch, twin_extra) if frames and twin_batch is not None else None
+    if twin_batch is not None:
+        _add_deviation(summary, design, batch.series["x"][:, 0], twin_batch.series["x"][:, 0])
     model = design.model
     summary["flight"] = dict(scenario.section("flight"))
     summary["trim"] = dict(model.trim)
@@ -238,7 +245,7 @@ def _run_jsbsim(scenario: Scenario, *, twin: bool = True, counterfactual: bool =
             design.accommodation, enabled=False))
         off_run = dataclasses.replace(run, design=off)
         off_batch, off_extra, _ = fly_jsbsim(off_run, build_plant(scenario, off))
-        unacc = frame(off_batch, off_extra)
+        unacc = frame(off_batch, off_extra) if frames else None
     return RunResult(scenario, summary, ts, twin_ts, unacc, info)
 
 
