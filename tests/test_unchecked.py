@@ -10,7 +10,7 @@ import numba
 import numpy as np
 import pytest
 
-from ftfc.core.jit import jit, tile_columns, unchecked, unchecked_row
+from ftfc.core.jit import borrowed, jit, tile_columns, unchecked, unchecked_row
 
 pytestmark = pytest.mark.skipif(numba.config.DISABLE_JIT, reason="the pointers are compiled "
                                 "code; with the JIT off they are the arrays themselves")
@@ -116,3 +116,35 @@ def test_the_tile_refuses_a_strided_or_integer_array():
         _tile_of(np.zeros(40)[::2])
     with pytest.raises(numba.core.errors.TypingError, match="C-contiguous float64"):
         _tile_of(np.zeros(40, dtype=np.int64))
+
+
+@jit(cache=False)
+def _through_borrowed(a, lo, hi):
+    v = borrowed(a, lo, hi)
+    s = 0.0
+    for j in range(v.size):
+        s += v[j]
+        v[j] = -v[j]
+    return s, v.size
+
+
+def test_a_borrowed_view_reads_and_writes_its_slice_only():
+    """The supervisor's views (ftfc.loop.step.fv) count no reference on the run's arrays:
+    they read and write exactly the slice, and have its length."""
+    a = np.arange(10.0)
+    s, n = _through_borrowed(a, 3, 7)
+    assert (s, n) == (3.0 + 4.0 + 5.0 + 6.0, 4)
+    expected = np.arange(10.0)
+    expected[3:7] *= -1.0
+    assert np.array_equal(a, expected)
+    assert _through_borrowed(np.arange(4.0), 2, 2) == (0.0, 0)  # an empty view
+
+
+@jit(cache=False)
+def _borrow_of(a):
+    return borrowed(a, 0, 2)[0]
+
+
+def test_a_borrowed_view_of_a_strided_array_is_refused():
+    with pytest.raises(numba.core.errors.TypingError, match="C-contiguous"):
+        _borrow_of(np.arange(10.0)[::2])

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "JIT_SOURCES",
-           "jit_fingerprint",
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "borrowed",
+           "JIT_SOURCES", "jit_fingerprint",
            "jit_cache_dir"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
@@ -143,9 +143,15 @@ def _tile_columns_python(b, out, w, y, n_y, z, n_z, u, n_u):
     return w
 
 
+def _borrowed_python(a, lo, hi):
+    """With the JIT off: the slice itself (a view)."""
+    return a[lo:hi]
+
+
 if numba.config.DISABLE_JIT:
     unchecked, unchecked_row = _unchecked_python, _unchecked_row_python
     tile_columns = _tile_columns_python
+    borrowed = _borrowed_python
 else:
     from numba.core import errors, types
     from numba.core.extending import intrinsic
@@ -263,5 +269,35 @@ else:
             builder.store(builder.load(lo), vec(out_i), align=8)
             builder.store(builder.load(hi), vec(builder.add(out_i, four)), align=8)
             return builder.load(col)
+
+        return sig, codegen
+
+    @intrinsic
+    def borrowed(typingctx, a, lo, hi):
+        """``a[lo:hi]`` of a 1-D C-contiguous array as a view that holds no reference to
+        ``a``'s memory: numba counts every view it makes on its parent's allocation with an
+        atomic increment and decrement (about 20 cycles each here), and the supervisor
+        (:func:`ftfc.loop.step.decide`) takes some 25 views of its run's arrays at each sample
+        it runs. Valid while ``a`` lives: use it only for views that do not outlive the call
+        that makes them. ``0 <= lo <= hi <= a.size`` is the caller's to keep (nothing checks
+        it, as for numba's own slices with ``boundscheck`` off). With the JIT off, the slice."""
+        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
+                and isinstance(lo, types.Integer) and isinstance(hi, types.Integer)):
+            raise errors.TypingError(f"borrowed() needs a 1-D C-contiguous array and two "
+                                     f"integers, not {a}, {lo}, {hi}")
+        sig = a(a, lo, hi)
+
+        def codegen(context, builder, signature, args):
+            aryty = signature.args[0]
+            src = context.make_array(aryty)(context, builder, args[0])
+            out = context.make_array(aryty)(context, builder)
+            lo_i = context.cast(builder, args[1], signature.args[1], types.intp)
+            hi_i = context.cast(builder, args[2], signature.args[2], types.intp)
+            itemsize = context.get_constant(
+                types.intp, context.get_abi_sizeof(context.get_data_type(aryty.dtype)))
+            context.populate_array(out, data=builder.gep(src.data, [lo_i]),
+                                   shape=[builder.sub(hi_i, lo_i)], strides=[itemsize],
+                                   itemsize=itemsize, meminfo=None)
+            return out._getvalue()
 
         return sig, codegen
