@@ -539,11 +539,11 @@ def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path,
 
 
 def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str],
-                         steps: int = 300_000, repeats: int = 2) -> dict[str, Any]:
-    """What the machine itself gives: bare ``fdm.run()`` of the composed B747 in one process,
-    then in two processes at once (released together once both have loaded and trimmed); the
-    throughput ratio is the ceiling of any 2-worker JSBSim speed-up here (shared caches, clock
-    and memory)."""
+                         steps: int = 300_000) -> tuple[float, float]:
+    """What the machine itself gives: the wall time [s] of ``steps`` bare ``fdm.run()`` of the
+    composed B747 in one process, then that of the slower of two processes at once (released
+    together once both have loaded and trimmed); ``2 * one / two`` is the ceiling of any
+    2-worker JSBSim speed-up here (shared caches, clock and memory)."""
     base = Path(scenarios) / "b747_nominal.toml"
     code = ("import sys, time; from ftfc.experiment.scenarios import load_scenario; "
             "from ftfc.experiment.build import cached_design, build_plant; "
@@ -572,13 +572,7 @@ def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str
             out.append(float(o.strip().splitlines()[-1]))
         return out
 
-    ones, twos = [], []
-    for _ in range(max(1, repeats)):  # alternated, best of each
-        ones.append(together(1)[0])
-        twos.append(max(together(2)))
-    one, two = min(ones), min(twos)
-    return {"bare_jsbsim_steps": steps, "bare_1_process_s": ones,
-            "bare_2_processes_slower_s": twos, "bare_jsbsim_2_process_speedup": 2.0 * one / two}
+    return together(1)[0], max(together(2))
 
 
 def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
@@ -596,23 +590,23 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
     cache = {"FTFC_CACHE_DIR": str(folder / "design_cache")}
     primer = _write_jsbsim_campaign(folder, scenarios, 1, duration_s, name="scaling_primer")
     prime = _campaign_child(primer, folder / "scaling_primer", 1, folder, cache)
-    ones, twos, bares = [], [], []
+    ones, twos, b1, b2 = [], [], [], []
     for i in range(max(1, repeats)):  # each repeat's ceiling measured right after its campaigns
         ones.append(_campaign_child(camp, folder / f"scaling_w1_{i}", 1, folder, cache))
         twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder, cache))
-        bares.append(_bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps, 1))
+        t1, t2 = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps)
+        b1.append(t1)
+        b2.append(t2)
     one = min(ones, key=lambda d: d["wall_process"])
     two = min(twos, key=lambda d: d["wall_process"])
-    b1 = [b["bare_1_process_s"][0] for b in bares]
-    b2 = [b["bare_2_processes_slower_s"][0] for b in bares]
     ceiling = {"bare_jsbsim_steps": ceiling_steps, "bare_1_process_s": b1,
                "bare_2_processes_slower_s": b2,
                "bare_jsbsim_2_process_speedup": 2.0 * min(b1) / min(b2)}
     speedup = one["wall_process"] / two["wall_process"]
     # the machine's speed drifts between minutes: each repeat's speed-up over the ceiling
     # measured just after it, beside the best-of ratio of the headline
-    paired = [(o["wall_process"] / t["wall_process"]) / b["bare_jsbsim_2_process_speedup"]
-              for o, t, b in zip(ones, twos, bares)]
+    paired = [(o["wall_process"] / t["wall_process"]) / (2.0 * c1 / c2)
+              for o, t, c1, c2 in zip(ones, twos, b1, b2)]
     return BenchLine(
         "JSBSim campaign 2/1-worker speed-up / machine's 2-process ceiling",
         speedup / ceiling["bare_jsbsim_2_process_speedup"], "ratio", 0.95, ">=",

@@ -25,8 +25,7 @@ from pathlib import Path
 import numba
 
 __all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "borrowed",
-           "JIT_SOURCES", "jit_fingerprint",
-           "jit_cache_dir"]
+           "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -153,8 +152,17 @@ if numba.config.DISABLE_JIT:
     tile_columns = _tile_columns_python
     borrowed = _borrowed_python
 else:
-    from numba.core import errors, types
+    from llvmlite import ir
+    from numba.core import cgutils, errors, types
     from numba.core.extending import intrinsic
+
+    def _vector_1d(a) -> bool:
+        """Whether numba type ``a`` is a 1-D C-contiguous array."""
+        return isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
+
+    def _data(context, builder, ty, value):
+        """The data pointer of array ``value`` of numba type ``ty``."""
+        return context.make_array(ty)(context, builder, value).data
 
     @intrinsic
     def unchecked(typingctx, a):
@@ -171,12 +179,12 @@ else:
         numba's own indexing (``boundscheck`` off) nothing checks bounds. With the JIT off,
         ``a`` itself.
         """
-        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"):
+        if not _vector_1d(a):
             raise errors.TypingError(f"unchecked() needs a 1-D C-contiguous array, not {a}")
         sig = types.CPointer(a.dtype)(a)
 
         def codegen(context, builder, signature, args):
-            return context.make_array(signature.args[0])(context, builder, args[0]).data
+            return _data(context, builder, signature.args[0], args[0])
 
         return sig, codegen
 
@@ -199,7 +207,6 @@ else:
 
         return sig, codegen
 
-
     @intrinsic
     def tile_columns(typingctx, b, out, w, y, n_y, z, n_z, u, n_u):
         """One tile of 8 rows of the observers' packed matrices times ``[y; z; u]``:
@@ -218,7 +225,7 @@ else:
         same to the bit. With the JIT off, plain Python sums.
         """
         if isinstance(b, types.Array):
-            if not (b.ndim == 1 and b.layout == "C" and b.dtype == types.float64):
+            if not (_vector_1d(b) and b.dtype == types.float64):
                 raise errors.TypingError(f"tile_columns() needs a 1-D C-contiguous float64 "
                                          f"array or pointer, not {b}")
         elif not (isinstance(b, types.CPointer) and b.dtype == types.float64):
@@ -229,12 +236,8 @@ else:
         sig = types.intp(b, *ints)
 
         def codegen(context, builder, signature, args):
-            from llvmlite import ir
-
-            from numba.core import cgutils
-
             if isinstance(signature.args[0], types.Array):
-                ptr = context.make_array(signature.args[0])(context, builder, args[0]).data
+                ptr = _data(context, builder, signature.args[0], args[0])
             else:
                 ptr = args[0]
             out_i, w_i, *parts = (context.cast(builder, a, t, types.intp)
@@ -281,21 +284,21 @@ else:
         it runs. Valid while ``a`` lives: use it only for views that do not outlive the call
         that makes them. ``0 <= lo <= hi <= a.size`` is the caller's to keep (nothing checks
         it, as for numba's own slices with ``boundscheck`` off). With the JIT off, the slice."""
-        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
-                and isinstance(lo, types.Integer) and isinstance(hi, types.Integer)):
+        if not (_vector_1d(a) and isinstance(lo, types.Integer)
+                and isinstance(hi, types.Integer)):
             raise errors.TypingError(f"borrowed() needs a 1-D C-contiguous array and two "
                                      f"integers, not {a}, {lo}, {hi}")
         sig = a(a, lo, hi)
 
         def codegen(context, builder, signature, args):
             aryty = signature.args[0]
-            src = context.make_array(aryty)(context, builder, args[0])
             out = context.make_array(aryty)(context, builder)
             lo_i = context.cast(builder, args[1], signature.args[1], types.intp)
             hi_i = context.cast(builder, args[2], signature.args[2], types.intp)
             itemsize = context.get_constant(
                 types.intp, context.get_abi_sizeof(context.get_data_type(aryty.dtype)))
-            context.populate_array(out, data=builder.gep(src.data, [lo_i]),
+            context.populate_array(out, data=builder.gep(_data(context, builder, aryty, args[0]),
+                                                         [lo_i]),
                                    shape=[builder.sub(hi_i, lo_i)], strides=[itemsize],
                                    itemsize=itemsize, meminfo=None)
             return out._getvalue()
