@@ -77,7 +77,9 @@ def fly_run(b_batch, ip_batch, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light
     reference on its parent's allocation atomically, so views of rows of one batch array,
     taken by both threads at every decision sample, made the threads wait on each other
     (measured 2026-12-22, 1,000 paper runs: 1.29 x from one thread to two, 1.76 x fault-free,
-    where no decision runs)."""
+    where no decision runs). The supervisor's views now count no reference at all
+    (:func:`ftfc.core.jit.borrowed`); the copies stay, so that no other access to a shared
+    allocation can bring the wait back."""
     b, ip = b_batch.copy(), ip_batch.copy()
     N, p, m, S = ip[I_N], P, M, S_
     n = Ad.shape[0]
@@ -113,10 +115,10 @@ def fly_run(b_batch, ip_batch, pb, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light
         kk = k if k < N else N - 1  # the last step only finishes sample N - 1
         ks_ = kk if shared.shape[0] > 1 else 0
         for i in range(3):  # the linear plant's true air data: its profile
-            b[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
+            bp[inp + 1 + p + i] = shared[ks_, shared.shape[1] - 3 + i]
         if scheduled_plant and every > 0 and k % every == 0:
-            blend(pm, 0, pm.size, plant_grid, axes, ip[I_NA], ip[I_NV], b[inp + 1 + p],
-                  b[inp + 2 + p])
+            blend(pm, 0, pm.size, plant_grid, axes, ipp[I_NA], ipp[I_NV], bp[inp + 1 + p],
+                  bp[inp + 2 + p])
         if recording:
             rk, rprev = k, (k - 1 if k > 0 else N)
         else:
