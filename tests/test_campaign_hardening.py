@@ -175,3 +175,133 @@ def test_scheduler_addresses_that_cannot_be_a_scheduler_are_refused_at_once(tmp_
         assert len(err) == 1 and "--scheduler" in err[0], err
         assert time.monotonic() - t0 < 10  # no 20 s connection timeout
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------------------- start method
+# Each in a fresh interpreter: the test process itself runs threads (pytest-xdist's) and may
+# have started numba's parallel pool, which is what the choice looks at.
+START_METHOD = """
+import sys, threading, numpy as np, numba
+from ftfc.experiment.execute import worker_start_method
+print(worker_start_method())
+t = threading.Thread(target=threading.Event().wait, args=(2.0,), daemon=True)
+t.start()
+print(worker_start_method())
+t.join()
+print(worker_start_method())
+
+@numba.njit(parallel=True)
+def total(x):
+    s = 0.0
+    for i in numba.prange(x.size):
+        s += x[i]
+    return s
+
+total(np.ones(100))
+print(worker_start_method())
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="workers are forked on Linux only")
+def test_workers_are_forked_only_where_no_thread_runs_and_numba_has_no_pool():
+    out = subprocess.run([sys.executable, "-c", START_METHOD], capture_output=True, text=True,
+                         check=True).stdout.split()
+    # clean: fork; a thread running: spawn; the thread ended: fork; numba's pool started: spawn
+    assert out == ["fork", "spawn", "fork", "spawn"]
+
+
+FORK_VS_SPAWN = """
+import sys
+from pathlib import Path
+from ftfc.experiment import execute
+from ftfc.experiment.campaign import run_campaign
+
+camp, out = Path(sys.argv[1]), Path(sys.argv[2])
+for method in ("fork", "spawn"):
+    execute.worker_start_method = lambda m=method: m
+    res = run_campaign(camp, out / method, workers=2, progress=False)
+    assert (res.table["status"] == "ok").all(), res.table["reason"].tolist()
+"""
+
+JSBSIM_AND_LINEAR = f"""
+[campaign]
+name = "both"
+base = "{ROOT / 'scenarios' / 'b747_nominal.toml'}"
+master_seed = 5
+twins = true
+
+[set]
+"simulation.duration_s" = 2.0
+
+[[faults]]
+kind = "none"
+
+[[faults]]
+target = "sensor"
+component = "p"
+kind = "bias"
+magnitude_deg = 2.0
+onset_s = 1.0
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="workers are forked on Linux only")
+def test_forked_and_spawned_workers_give_the_same_rows(small, tmp_path):
+    """The same bytes from forked and spawned workers, for linear batches (numba's parallel
+    loop in a forked worker) and JSBSim runs with their linear twins, and the same as flown in
+    this process."""
+    camp, serial = small
+    both = tmp_path / "both.toml"
+    both.write_text(JSBSIM_AND_LINEAR)
+    for c, name in ((camp, "small"), (both, "both")):
+        subprocess.run([sys.executable, "-c", FORK_VS_SPAWN, str(c), str(tmp_path / name)],
+                       check=True, capture_output=True, text=True)
+        fork = (tmp_path / name / "fork" / "runs.csv").read_bytes()
+        assert fork == (tmp_path / name / "spawn" / "runs.csv").read_bytes()
+    ref = serial.folder / "runs.csv"
+    assert (tmp_path / "small" / "fork" / "runs.csv").read_bytes() == ref.read_bytes()
+    assert b"jsbsim" in (tmp_path / "both" / "fork" / "runs.csv").read_bytes()
+
+
+BLAS_THREADS = """
+import ctypes, json, multiprocessing, os
+from concurrent.futures import ProcessPoolExecutor
+import numpy, scipy.linalg
+from ftfc.experiment import execute
+
+def counts():
+    out = {}
+    with open("/proc/self/maps") as f:
+        paths = {ln.split()[-1] for ln in f if "openblas" in ln.rsplit("/", 1)[-1]}
+    for path in paths:
+        lib = ctypes.CDLL(path)
+        for name in ("openblas_get_num_threads", "scipy_openblas_get_num_threads",
+                     "openblas_get_num_threads64_", "scipy_openblas_get_num_threads64_"):
+            if hasattr(lib, name):
+                out[os.path.basename(path)] = getattr(lib, name)()
+                break
+    return out
+
+if __name__ == "__main__":
+    ctx = multiprocessing.get_context(execute.worker_start_method())
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=execute.worker_init,
+                             initargs=(os.getpid(),)) as pool:
+        print(json.dumps([ctx.get_start_method(), counts(), pool.submit(counts).result()]))
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the libraries are found in /proc")
+def test_a_forked_worker_runs_one_maths_library_thread(tmp_path):
+    """The parent's libraries loaded with two threads (no OPENBLAS_NUM_THREADS); the forked
+    worker's are set to one by its initializer."""
+    script = tmp_path / "blas.py"
+    script.write_text(BLAS_THREADS)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["OPENBLAS_NUM_THREADS"] = "2"  # what the parent has on a 2-core machine, on any machine
+    method, parent, worker = json.loads(subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env,
+        check=True).stdout)
+    assert method == "fork"
+    assert parent and set(parent.values()) == {2}
+    assert worker.keys() == parent.keys() and set(worker.values()) == {1}

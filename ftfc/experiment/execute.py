@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -26,7 +27,8 @@ from ftfc.experiment.plan import PlannedRun, Task
 from ftfc.experiment.rows import make_row
 
 __all__ = ["fly_task", "task_design", "execute", "default_workers", "check_scheduler_address",
-           "OnRows", "MAX_WORKER_DEATHS"]
+           "OnRows", "MAX_WORKER_DEATHS", "worker_start_method",
+           "worker_init", "one_blas_thread", "exit_with_parent"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -186,17 +188,46 @@ def execute(tasks: Sequence[Task], on_rows: OnRows, workers: int, scheduler: str
         _execute_processes(order, on_rows, workers, event)
 
 
+def worker_start_method() -> str:
+    """How :func:`execute` starts its local workers: ``"fork"`` where that is safe, else
+    ``"spawn"``.
+
+    A spawned worker starts a new interpreter and imports what flying needs (numpy, numba,
+    JSBSim, ftfc: about 0.85 s, and 0.2 s to load the compiled step); with two workers on two
+    cores, that second of start-up is serial time the one-worker campaign (flown in this
+    process, which has imported it all already) does not pay. A forked worker inherits the
+    imports: two workers ready in 0.30 s against 1.24-1.45 s spawned (measured 2026-12-22).
+
+    Fork is used only on Linux, and only when this process runs no other Python thread (a
+    thread holding a lock at the fork would leave that lock held in the child forever: a Dask
+    client, or the manager thread of a pool not yet shut down, mean spawn) and has not started
+    numba's parallel thread pool (GNU OpenMP's pool does not survive a fork: a forked linear
+    worker would hang in its first parallel batch). OpenBLAS's own threads stop before a fork
+    and restart in the child (its ``pthread_atfork`` handlers). The rows do not depend on how
+    the workers were started (a run is a function of its task; tested).
+    """
+    import threading
+
+    if sys.platform != "linux" or threading.active_count() > 1:
+        return "spawn"
+    parallel = sys.modules.get("numba.np.ufunc.parallel")
+    if parallel is not None and getattr(parallel, "_is_initialized", True):
+        return "spawn"
+    return "fork"
+
+
 def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int,
-                       on_event: OnEvent) -> None:
+                       on_event: OnEvent, start_method: str | None = None) -> None:
+    """Local worker processes (started by ``start_method``, default
+    :func:`worker_start_method`)."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    # spawn, not fork: a forked child would inherit the parent's threads and any JSBSim state
-    ctx = multiprocessing.get_context("spawn")
     # One maths-library thread per worker: each worker is one core's worth of work, and idle
     # OpenBLAS pools spin (measured by the benchmark: 5 of 17.6 CPU-s of a JSBSim campaign).
-    # The children inherit the environment at spawn; a value the user set is kept.
+    # A spawned child inherits the environment (a value the user set is kept); a forked one
+    # is set to one thread by its initializer (worker_init).
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     pending = list(tasks)  # in submission order
@@ -205,13 +236,16 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int,
     deaths = {t.task_id: 0 for t in tasks}
     while pending or suspects:
         if suspects:
+            ctx = multiprocessing.get_context(start_method or worker_start_method())
             _fly_alone(suspects, on_rows, on_event, ctx, attempts, deaths)
             continue
         n_workers = min(workers, len(pending))
+        ctx = multiprocessing.get_context(start_method or worker_start_method())
         pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
-                                   initializer=exit_with_parent, initargs=(os.getpid(),))
-        # Start the workers first (they import while this process designs), then hand each
-        # task its design, made once here per design (memoised) rather than once per worker.
+                                   initializer=worker_init, initargs=(os.getpid(),))
+        # Start the workers first (they load the compiled step, and when spawned import what
+        # flying needs, while this process designs), then hand each task its design, made
+        # once here per design (memoised) rather than once per worker.
         futures = {}
         broken = False
         try:
@@ -255,7 +289,7 @@ def _fly_alone(suspects: list[Task], on_rows: OnRows, on_event: OnEvent, ctx: An
     from concurrent.futures.process import BrokenProcessPool
 
     t = suspects[0]
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=exit_with_parent,
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=worker_init,
                                initargs=(os.getpid(),))
     attempts[t.task_id] += 1
     try:
@@ -284,7 +318,7 @@ def _now() -> str:
 
 
 def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
-    """A worker's initializer: end the worker when the process that started it is gone.
+    """End this worker when the process that started it is gone (part of :func:`worker_init`).
 
     A campaign killed outright (SIGKILL, out of memory) cannot shut its pool down, and its
     workers, blocked on the task queue that their siblings also hold open, never see the end
@@ -301,6 +335,49 @@ def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
         os._exit(3)
 
     threading.Thread(target=watch, name="ftfc-exit-with-parent", daemon=True).start()
+
+
+def worker_init(parent_pid: int) -> None:
+    """Every local worker's initializer: :func:`exit_with_parent`, and one maths-library thread
+    (:func:`one_blas_thread`; a spawned worker has it from its environment already, a forked
+    one inherits the parent's libraries as they were set up)."""
+    exit_with_parent(parent_pid)
+    one_blas_thread()
+
+
+_BLAS_SETTERS = ("openblas_set_num_threads", "scipy_openblas_set_num_threads",
+                 "openblas_set_num_threads64_", "scipy_openblas_set_num_threads64_")
+
+
+def one_blas_thread() -> list[str]:
+    """Set every OpenBLAS library loaded in this process (numpy's and scipy's each bring their
+    own) to one thread; returns the file names of those it set.
+
+    A worker is one core's worth of work and an idle OpenBLAS pool spins (measured by the
+    benchmark: 5 of 17.6 CPU-s of a JSBSim campaign); ``OPENBLAS_NUM_THREADS`` acts only when a
+    library loads, which in a forked worker happened in the parent. Linux only (the libraries
+    are found in ``/proc/self/maps``); elsewhere, or for another BLAS, nothing is set."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as f:
+            paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.rsplit("/", 1)[-1]})
+    except OSError:
+        return []
+    done = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
+        except OSError:
+            continue
+        for name in _BLAS_SETTERS:
+            setter = getattr(lib, name, None)
+            if setter is not None:
+                setter.argtypes = [ctypes.c_int]
+                setter(1)
+                done.append(os.path.basename(path))
+                break
+    return done
 
 
 def _warm_up() -> None:
