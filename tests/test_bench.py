@@ -66,6 +66,13 @@ def test_campaign_benchmarks_in_child_processes(tmp_path):
     scal = next(r for r in result["results"] if r["name"].startswith("JSBSim campaign"))
     assert scal["details"]["bare_jsbsim_steps"] == 2000
     assert scal["details"]["bare_jsbsim_2_process_speedup"] > 0
+    # three back-to-back pairs after the repeat; the ceiling is their median
+    pairs = scal["details"]["bare_jsbsim_pair_speedups"]
+    assert len(pairs) == 1 and len(pairs[0]) == 3
+    assert scal["details"]["bare_jsbsim_2_process_speedup"] == pytest.approx(
+        float(np.median(pairs[0])), rel=1e-12)
+    t1, t2 = scal["details"]["bare_1_process_s"], scal["details"]["bare_2_processes_slower_s"]
+    assert pairs[0] == pytest.approx([2 * a / b for a, b in zip(t1, t2)], rel=1e-12)
     # one repeat: its speed-up over the ceiling measured after it is the line itself
     assert len(scal["details"]["paired_ratios"]) == 1
     assert scal["details"]["paired_ratio_median"] == pytest.approx(scal["value"], rel=1e-12)

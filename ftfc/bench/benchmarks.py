@@ -539,11 +539,18 @@ def _campaign_child(campaign: Path, out: Path, workers: int, cwd: Path,
 
 
 def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str],
-                         steps: int = 300_000) -> tuple[float, float]:
-    """What the machine itself gives: the wall time [s] of ``steps`` bare ``fdm.run()`` of the
-    composed B747 in one process, then that of the slower of two processes at once (released
-    together once both have loaded and trimmed); ``2 * one / two`` is the ceiling of any
-    2-worker JSBSim speed-up here (shared caches, clock and memory)."""
+                         steps: int = 100_000, pairs: int = 3) -> list[tuple[float, float]]:
+    """What the machine itself gives, as ``pairs`` measurements taken back to back: the wall
+    time [s] of ``steps`` bare ``fdm.run()`` of the composed B747 in one process, and that of
+    the slower of two processes at once; ``2 * one / two`` is the ceiling of any 2-worker JSBSim
+    speed-up here (shared caches, clock and memory).
+
+    Every process flies once, from its trim (a flight continued from another measurement's end
+    would be another flight): all ``3 * pairs`` are started, loaded and trimmed first, untimed,
+    then released one or two at a time, each pair's two measurements within about two seconds
+    of each other (one before two, then two before one, alternately). A single pair a minute
+    apart gave 2.36 on 2026-12-22 (1 process 3.64 s, 2 processes 2.90 s: the machine had sped up
+    in between), which no 2-process run can reach."""
     base = Path(scenarios) / "b747_nominal.toml"
     code = ("import sys, time; from ftfc.experiment.scenarios import load_scenario; "
             "from ftfc.experiment.build import cached_design, build_plant; "
@@ -552,36 +559,62 @@ def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str
             "print('ready', flush=True); sys.stdin.readline(); t = time.perf_counter(); "
             f"[run() for _ in range({int(steps)})]; print(time.perf_counter() - t)")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", **env_extra)
+    procs = [subprocess.Popen([sys.executable, "-c", code], cwd=folder, env=env,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(3 * pairs)]
 
-    def together(n: int) -> list[float]:
-        procs = [subprocess.Popen([sys.executable, "-c", code], cwd=folder, env=env,
-                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, text=True) for _ in range(n)]
-        for pr in procs:  # wait until every child is ready, then release them at once
-            if pr.stdout.readline().strip() != "ready":
-                pr.wait()
-                raise BenchError(f"bare JSBSim child failed: {pr.stderr.read().strip()[-400:]}")
-        for pr in procs:
+    def fail(pr: subprocess.Popen) -> BenchError:
+        pr.kill()
+        return BenchError(f"bare JSBSim child failed: {pr.communicate()[1].strip()[-400:]}")
+
+    def release(group: list[subprocess.Popen]) -> float:
+        """Release ``group`` at once; the slowest one's time [s]."""
+        for pr in group:
             pr.stdin.write("go\n")
             pr.stdin.flush()
         out = []
-        for pr in procs:
-            o, e = pr.communicate()
+        for pr in group:
+            o, _ = pr.communicate()
             if pr.returncode != 0:
-                raise BenchError(f"bare JSBSim child failed: {e.strip()[-400:]}")
+                raise fail(pr)
             out.append(float(o.strip().splitlines()[-1]))
-        return out
+        return max(out)
 
-    return together(1)[0], max(together(2))
+    try:
+        for pr in procs:  # wait until every child is ready
+            if pr.stdout.readline().strip() != "ready":
+                raise fail(pr)
+        result = []
+        for i in range(pairs):
+            alone, both = procs[3 * i], procs[3 * i + 1:3 * i + 3]
+            if i % 2 == 0:
+                t1 = release([alone])
+                t2 = release(both)
+            else:
+                t2 = release(both)
+                t1 = release([alone])
+            result.append((t1, t2))
+        return result
+    finally:
+        for pr in procs:
+            if pr.poll() is None:
+                pr.kill()
+                pr.communicate()
 
 
 def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
-                  repeats: int = 2, ceiling_steps: int = 300_000) -> BenchLine:
+                  repeats: int = 2, ceiling_steps: int = 100_000,
+                  ceiling_pairs: int = 3) -> BenchLine:
     """Wall time of a JSBSim campaign on 1 and 2 workers (child processes, from start to end),
-    alternated ``repeats`` times, each pair followed by one measurement of the machine's
-    ceiling (:func:`_bare_jsbsim_scaling`); the line is the best speed-up over the best
-    ceiling (a noisy neighbour slows both, not one), and the details keep each repeat's
-    speed-up over the ceiling measured just after it (``paired_ratios``, their median)."""
+    alternated ``repeats`` times, each pair of campaigns followed by ``ceiling_pairs``
+    back-to-back measurements of the machine's ceiling (:func:`_bare_jsbsim_scaling`).
+
+    The line is the best speed-up (best 1-worker time over best 2-worker time: a noisy
+    neighbour slows a campaign, never speeds it up) over the median of the ceiling's pairs
+    (each pair's two times taken within seconds of each other, so the machine's drift between
+    minutes does not enter its ratio). The details keep each repeat's speed-up over the median
+    of the pairs measured just after it (``paired_ratios``, their median), every pair, and the
+    best-of-each ceiling (best one-process time over best two-process time)."""
     camp = _write_jsbsim_campaign(folder, scenarios, runs, duration_s)
     # The design (trim, linearisation, banks: about 2 s with the imports of the design tools)
     # is serial in both cases; it is made once, untimed, by a one-run campaign into a cache
@@ -590,26 +623,32 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
     cache = {"FTFC_CACHE_DIR": str(folder / "design_cache")}
     primer = _write_jsbsim_campaign(folder, scenarios, 1, duration_s, name="scaling_primer")
     prime = _campaign_child(primer, folder / "scaling_primer", 1, folder, cache)
-    ones, twos, b1, b2 = [], [], [], []
+    ones, twos, measured = [], [], []
     for i in range(max(1, repeats)):  # each repeat's ceiling measured right after its campaigns
         ones.append(_campaign_child(camp, folder / f"scaling_w1_{i}", 1, folder, cache))
         twos.append(_campaign_child(camp, folder / f"scaling_w2_{i}", 2, folder, cache))
-        t1, t2 = _bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps)
-        b1.append(t1)
-        b2.append(t2)
+        measured.append(_bare_jsbsim_scaling(scenarios, folder, cache, ceiling_steps,
+                                             max(1, ceiling_pairs)))
     one = min(ones, key=lambda d: d["wall_process"])
     two = min(twos, key=lambda d: d["wall_process"])
-    ceiling = {"bare_jsbsim_steps": ceiling_steps, "bare_1_process_s": b1,
-               "bare_2_processes_slower_s": b2,
-               "bare_jsbsim_2_process_speedup": 2.0 * min(b1) / min(b2)}
+    pair_ratios = [[2.0 * t1 / t2 for t1, t2 in rep] for rep in measured]
+    every = [t for rep in measured for t in rep]
+    ceiling_value = float(np.median([r for rep in pair_ratios for r in rep]))
+    ceiling = {"bare_jsbsim_steps": ceiling_steps, "ceiling_pairs": max(1, ceiling_pairs),
+               "bare_1_process_s": [t1 for t1, _ in every],
+               "bare_2_processes_slower_s": [t2 for _, t2 in every],
+               "bare_jsbsim_pair_speedups": pair_ratios,
+               "bare_jsbsim_2_process_speedup": ceiling_value,
+               "bare_jsbsim_best_of_each_speedup":
+                   2.0 * min(t1 for t1, _ in every) / min(t2 for _, t2 in every)}
     speedup = one["wall_process"] / two["wall_process"]
     # the machine's speed drifts between minutes: each repeat's speed-up over the ceiling
     # measured just after it, beside the best-of ratio of the headline
-    paired = [(o["wall_process"] / t["wall_process"]) / (2.0 * c1 / c2)
-              for o, t, c1, c2 in zip(ones, twos, b1, b2)]
+    paired = [(o["wall_process"] / t["wall_process"]) / float(np.median(r))
+              for o, t, r in zip(ones, twos, pair_ratios)]
     return BenchLine(
         "JSBSim campaign 2/1-worker speed-up / machine's 2-process ceiling",
-        speedup / ceiling["bare_jsbsim_2_process_speedup"], "ratio", 0.95, ">=",
+        speedup / ceiling_value, "ratio", 0.95, ">=",
         {"speedup_2_vs_1": speedup, "runs": runs, "duration_s": duration_s, "repeats": repeats,
          "design_cache": "warm (made by an untimed one-run campaign first)",
          "primer_wall_s": prime["wall_process"],
@@ -675,7 +714,7 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
                    jsbsim_duration_s: float = 60.0, repeats: int = 5,
                    linear_runs: int = 1000, linear_steps: int = 1000, baseline_runs: int = 10,
                    scaling_runs: int = 500, scaling_duration_s: float = 30.0,
-                   scaling_repeats: int = 2, ceiling_steps: int = 300_000,
+                   scaling_repeats: int = 2, ceiling_steps: int = 100_000,
                    memory_runs: int = 10_000, memory_chunk_size: int = 1000,
                    output: str | Path | None = None, stream: TextIO | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -695,7 +734,8 @@ def run_benchmarks(*, scenarios: str | Path = DEFAULT_SCENARIOS, only: Sequence[
         JSBSim campaign of the scaling benchmark (each run flies its fault-free twin too when it
         has a fault; these are fault-free).
     ceiling_steps
-        Bare ``fdm.run()`` steps per process of the machine's own 1-vs-2-process ceiling.
+        Bare ``fdm.run()`` steps per process of each of the machine's own 1-vs-2-process
+        measurements (three pairs after each repeat of the campaigns).
     memory_runs, memory_chunk_size
         Linear campaign of the memory benchmark.
     output : path, optional

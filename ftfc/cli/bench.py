@@ -65,9 +65,10 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
     g.add_argument("--scaling-repeats", type=positive_int, default=2, metavar="N",
                    help="alternations of the 1- and 2-worker campaigns; best of each "
                         "(default %(default)s)")
-    g.add_argument("--ceiling-steps", type=positive_int, default=300_000, metavar="N",
-                   help="bare fdm.run() steps per process of the machine's 1-vs-2-process "
-                        "ceiling (default %(default)s)")
+    g.add_argument("--ceiling-steps", type=positive_int, default=100_000, metavar="N",
+                   help="bare fdm.run() steps per process of each measurement of the "
+                        "machine's 1-vs-2-process ceiling, three pairs per repeat "
+                        "(default %(default)s)")
     g.add_argument("--memory-runs", type=positive_int, default=10_000, metavar="N",
                    help="runs of the linear memory campaign (default %(default)s)")
     g.add_argument("--memory-chunk-size", type=positive_int, default=1000, metavar="N",
