@@ -264,10 +264,12 @@ def test_forked_and_spawned_workers_give_the_same_rows(small, tmp_path):
 
 
 BLAS_THREADS = """
-import ctypes, json, multiprocessing, os
+import ctypes, json, multiprocessing, os, sys
 from concurrent.futures import ProcessPoolExecutor
-import numpy, scipy.linalg
+import numpy
 from ftfc.experiment import execute
+if len(sys.argv) == 1:
+    import scipy.linalg
 
 def counts():
     out = {}
@@ -282,7 +284,13 @@ def counts():
                 break
     return out
 
-if __name__ == "__main__":
+if __name__ == "__main__" and len(sys.argv) > 1:  # the ftfc command, then scipy's library
+    import numpy.linalg
+    from ftfc.cli.main import main
+    status = main(["run", sys.argv[1], "-o", sys.argv[1] + ".out"])  # no such file: status 2
+    import scipy.linalg  # loaded after the command set the environment
+    print(json.dumps([status, counts()]))
+elif __name__ == "__main__":
     ctx = multiprocessing.get_context(execute.worker_start_method())
     with ProcessPoolExecutor(1, mp_context=ctx, initializer=execute.worker_init,
                              initargs=(os.getpid(),)) as pool:
@@ -305,3 +313,18 @@ def test_a_forked_worker_runs_one_maths_library_thread(tmp_path):
     assert method == "fork"
     assert parent and set(parent.values()) == {2}
     assert worker.keys() == parent.keys() and set(worker.values()) == {1}
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the libraries are found in /proc")
+def test_the_ftfc_command_runs_one_maths_library_thread(tmp_path):
+    """numpy's OpenBLAS loaded with two threads is set to one by the command; scipy's, loaded
+    after it, starts with one (the environment it set)."""
+    script = tmp_path / "blas.py"
+    script.write_text(BLAS_THREADS)
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    status, counts = json.loads(subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "missing.toml")], capture_output=True,
+        text=True, env=env, check=True).stdout.strip().splitlines()[-1])
+    assert status == 2
+    assert len(counts) == 2 and set(counts.values()) == {1}, counts

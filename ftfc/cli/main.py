@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ftfc.cli.types import positive_float, scenario_overrides
+from ftfc.core.blas import one_blas_thread
 from ftfc.core.errors import FtfcError, OutputError, ScenarioError
 
 __all__ = ["main", "build_parser", "Parser"]
@@ -205,6 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) or a bad argument (2, said in one line)
         return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
+    one_blas_thread()  # ftfc's matrices are small; OpenBLAS's threads would only spin
     try:
         return int(args.func(args) or 0)
     except FtfcError as exc:

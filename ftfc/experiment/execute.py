@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ftfc.core.blas import one_blas_thread
 from ftfc.core.errors import CampaignError
 from ftfc.experiment.kernels import kernels_for, prepare_kernels
 from ftfc.experiment.plan import PlannedRun, Task
@@ -28,7 +29,7 @@ from ftfc.experiment.rows import make_row
 
 __all__ = ["fly_task", "task_design", "execute", "default_workers", "check_scheduler_address",
            "OnRows", "MAX_WORKER_DEATHS", "worker_start_method",
-           "worker_init", "one_blas_thread", "exit_with_parent"]
+           "worker_init", "exit_with_parent"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -343,41 +344,6 @@ def worker_init(parent_pid: int) -> None:
     one inherits the parent's libraries as they were set up)."""
     exit_with_parent(parent_pid)
     one_blas_thread()
-
-
-_BLAS_SETTERS = ("openblas_set_num_threads", "scipy_openblas_set_num_threads",
-                 "openblas_set_num_threads64_", "scipy_openblas_set_num_threads64_")
-
-
-def one_blas_thread() -> list[str]:
-    """Set every OpenBLAS library loaded in this process (numpy's and scipy's each bring their
-    own) to one thread; returns the file names of those it set.
-
-    A worker is one core's worth of work and an idle OpenBLAS pool spins (measured by the
-    benchmark: 5 of 17.6 CPU-s of a JSBSim campaign); ``OPENBLAS_NUM_THREADS`` acts only when a
-    library loads, which in a forked worker happened in the parent. Linux only (the libraries
-    are found in ``/proc/self/maps``); elsewhere, or for another BLAS, nothing is set."""
-    import ctypes
-
-    try:
-        with open("/proc/self/maps") as f:
-            paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.rsplit("/", 1)[-1]})
-    except OSError:
-        return []
-    done = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
-        except OSError:
-            continue
-        for name in _BLAS_SETTERS:
-            setter = getattr(lib, name, None)
-            if setter is not None:
-                setter.argtypes = [ctypes.c_int]
-                setter(1)
-                done.append(os.path.basename(path))
-                break
-    return done
 
 
 def _warm_up() -> None:
