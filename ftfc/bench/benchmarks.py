@@ -620,7 +620,13 @@ def bench_scaling(scenarios: Path, runs: int, duration_s: float, folder: Path,
     # is serial in both cases; it is made once, untimed, by a one-run campaign into a cache
     # folder of this benchmark, and every timed campaign loads it from there
     # (ftfc.experiment.cache), as a user's second campaign at a flight condition does.
-    cache = {"FTFC_CACHE_DIR": str(folder / "design_cache")}
+    # Only the design is made afresh: the compiled kernels come from this installation's own
+    # cache (a fresh FTFC_CACHE_DIR alone also moved them, and the primer compiled them for
+    # 100-120 s in every run of this benchmark).
+    from ftfc.core.jit import jit_cache_dir
+
+    cache = {"FTFC_CACHE_DIR": str(folder / "design_cache"),
+             "NUMBA_CACHE_DIR_FTFC_BASE": str(jit_cache_dir().parent)}
     primer = _write_jsbsim_campaign(folder, scenarios, 1, duration_s, name="scaling_primer")
     prime = _campaign_child(primer, folder / "scaling_primer", 1, folder, cache)
     ones, twos, measured = [], [], []
