@@ -30,6 +30,7 @@ from ftfc.experiment.rows import RUN_COLUMNS
 from ftfc.cli.main import main
 from ftfc.core.errors import CampaignError, ScenarioError
 from ftfc.analysis.aggregates import REQUIRED_COLUMNS
+from campaign_texts import jsbsim_with_twins
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"
@@ -537,26 +538,7 @@ def test_calibrate_never_overwrites_what_ftfc_did_not_write(tmp_path):
 # ------------------------------------------------------------------------------- JSBSim
 def test_jsbsim_runs_are_tasks_and_twins_are_linked(tmp_path):
     pytest.importorskip("jsbsim")
-    camp = write(tmp_path, f"""
-[campaign]
-name = "jsb"
-base = "{B747}"
-master_seed = 11
-twins = true
-
-[set]
-"simulation.duration_s" = 2.0
-
-[[faults]]
-kind = "none"
-
-[[faults]]
-target = "sensor"
-component = "p"
-kind = "bias"
-magnitude_deg = 2.0
-onset_s = 1.0
-""")
+    camp = write(tmp_path, jsbsim_with_twins("jsb"))
     plan = plan_campaign(load_campaign(camp))
     assert [t.kind for t in plan.tasks].count("jsbsim") == 2
     res = run_campaign(camp, tmp_path / "out", workers=2, progress=False)

@@ -24,6 +24,7 @@ from ftfc.core.errors import CampaignError
 from ftfc.experiment import campaign as campaign_mod
 from ftfc.experiment import execute
 from ftfc.experiment.campaign import load_campaign, plan_campaign, read_rows, run_campaign
+from campaign_texts import jsbsim_with_twins
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"
@@ -223,26 +224,6 @@ for method in ("fork", "spawn"):
     assert (res.table["status"] == "ok").all(), res.table["reason"].tolist()
 """
 
-JSBSIM_AND_LINEAR = f"""
-[campaign]
-name = "both"
-base = "{ROOT / 'scenarios' / 'b747_nominal.toml'}"
-master_seed = 5
-twins = true
-
-[set]
-"simulation.duration_s" = 2.0
-
-[[faults]]
-kind = "none"
-
-[[faults]]
-target = "sensor"
-component = "p"
-kind = "bias"
-magnitude_deg = 2.0
-onset_s = 1.0
-"""
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="workers are forked on Linux only")
@@ -252,7 +233,7 @@ def test_forked_and_spawned_workers_give_the_same_rows(small, tmp_path):
     this process."""
     camp, serial = small
     both = tmp_path / "both.toml"
-    both.write_text(JSBSIM_AND_LINEAR)
+    both.write_text(jsbsim_with_twins("both", master_seed=5))
     for c, name in ((camp, "small"), (both, "both")):
         subprocess.run([sys.executable, "-c", FORK_VS_SPAWN, str(c), str(tmp_path / name)],
                        check=True, capture_output=True, text=True)

@@ -43,6 +43,7 @@ from ftfc.report.report import (
 )
 from ftfc.experiment.results import read_run, write_run
 from ftfc.experiment.scenarios import load_scenario
+from campaign_texts import jsbsim_with_twins
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_sensor_fault.toml"
@@ -372,26 +373,7 @@ def test_magnitudes_are_shown_in_degrees():
 def test_jsbsim_campaign_with_twins(tmp_path):
     pytest.importorskip("jsbsim")
     camp = tmp_path / "jsb.toml"
-    camp.write_text(f"""
-[campaign]
-name = "jsb-twins"
-base = "{B747}"
-master_seed = 11
-twins = true
-
-[set]
-"simulation.duration_s" = 3.0
-
-[[faults]]
-kind = "none"
-
-[[faults]]
-target = "sensor"
-component = "p"
-kind = "bias"
-magnitude_deg = 3.0
-onset_s = 1.0
-""")
+    camp.write_text(jsbsim_with_twins("jsb-twins", duration_s=3.0, bias_deg=3.0))
     run_campaign(camp, tmp_path / "out", workers=2, progress=False)
     rep = build_report(tmp_path / "out", signature=False)
     s, page = check_report(rep.folder)
