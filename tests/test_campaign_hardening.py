@@ -65,7 +65,10 @@ def killer(task, design=None):
             if marker:
                 Path(marker).touch()
             os.kill(os.getpid(), signal.SIGKILL)
-    return execute.fly_task(task, design)
+    return _FLY_TASK(task, design)
+
+
+_FLY_TASK = execute.fly_task  # the real one, also in a forked worker (which inherits the patch)
 
 
 @pytest.fixture(scope="module")
@@ -309,3 +312,44 @@ def test_the_ftfc_command_runs_one_maths_library_thread(tmp_path):
         text=True, env=env, check=True).stdout.strip().splitlines()[-1])
     assert status == 2
     assert len(counts) == 2 and set(counts.values()) == {1}, counts
+
+
+FORKED_KILL = """
+import json, sys
+from pathlib import Path
+sys.path.insert(0, sys.argv[3])
+import test_campaign_hardening as t
+from ftfc.experiment import execute
+from ftfc.experiment.campaign import run_campaign
+
+if __name__ == "__main__":  # not again in a spawned worker, which imports this file
+    seen = []
+    choose = execute.worker_start_method
+    execute.worker_start_method = lambda: seen.append(choose()) or seen[-1]
+    execute.fly_task = t.killer
+    run_campaign(Path(sys.argv[1]), Path(sys.argv[2]), workers=2, progress=False)
+    print(json.dumps(seen))
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="workers are forked on Linux only")
+def test_a_forked_worker_killed_once_costs_one_more_attempt_and_nothing_else(small, tmp_path):
+    """The death of a worker handled as above when the workers are forked (a fresh interpreter:
+    the test process may have started numba's pool, and then spawns)."""
+    camp, serial = small
+    script = tmp_path / "kill.py"
+    script.write_text(FORKED_KILL)
+    env = dict(os.environ, FTFC_TEST_KILL_TASK=VICTIM,
+               FTFC_TEST_KILL_ONCE=str(tmp_path / "killed-once"))
+    out = subprocess.run([sys.executable, str(script), str(camp), str(tmp_path / "out"),
+                          str(Path(__file__).parent)], capture_output=True, text=True, env=env,
+                         check=True).stdout
+    methods = json.loads(out.strip().splitlines()[-1])
+    assert methods[0] == "fork" and len(methods) >= 2  # the first pool, then the victim alone
+    assert (tmp_path / "killed-once").exists()
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "out" / "runs.csv", keep_default_na=False)
+    ref = pd.read_csv(serial.folder / "runs.csv", keep_default_na=False)
+    assert (table["status"] == "ok").all() and (table["attempts"] == 2).any()
+    assert _without(table).equals(_without(ref))
