@@ -548,9 +548,10 @@ def _bare_jsbsim_scaling(scenarios: Path, folder: Path, env_extra: dict[str, str
     Every process flies once, from its trim (a flight continued from another measurement's end
     would be another flight): all ``3 * pairs`` are started, loaded and trimmed first, untimed,
     then released one or two at a time, each pair's two measurements within about two seconds
-    of each other (one before two, then two before one, alternately). A single pair a minute
-    apart gave 2.36 on 2026-12-22 (1 process 3.64 s, 2 processes 2.90 s: the machine had sped up
-    in between), which no 2-process run can reach."""
+    of each other (one before two, then two before one, alternately). Before, one pair followed
+    each repeat of the campaigns and the ceiling was the best one-process time over the best
+    two-process time: 2.36 on 2026-12-22 (one process 3.43 and 3.64 s, two 3.95 and 2.90 s, a
+    minute apart: the machine had sped up in between), which no two processes can reach."""
     base = Path(scenarios) / "b747_nominal.toml"
     code = ("import sys, time; from ftfc.experiment.scenarios import load_scenario; "
             "from ftfc.experiment.build import cached_design, build_plant; "
