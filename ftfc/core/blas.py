@@ -5,10 +5,11 @@ OpenBLAS to share it between threads, yet OpenBLAS's threads wake for some of th
 then spin, waiting for more work, for about 0.1 s of a core each time: one
 ``scipy.linalg.expm`` or ``scipy.linalg.solve`` of a 6 x 6 matrix cost the other threads
 0.11 CPU-s in the second after it (measured 2026-12-22, scipy 1.17.1's OpenBLAS on 2 cores).
-A linear batch discretises its plant with ``expm`` at its start, so its two compiled threads
-shared the two cores with a spinning OpenBLAS thread for a tenth of a second of a 0.25 s batch;
-a campaign worker is one core's worth of work and an idle pool in it spun 5 of 17.6 CPU-s of a
-JSBSim campaign. The ``ftfc`` command and every campaign worker therefore run OpenBLAS with one
+A linear batch discretises its plant with ``expm`` at its start: a batch of 1,000 paper runs on
+one compiled thread, 0.38-0.40 s, used 0.49 CPU-s, and 0.40 with one OpenBLAS thread (on two
+compiled threads the difference in wall time was within the machine's noise). A campaign
+worker is one core's worth of work, and an idle pool in it spun 5 of 17.6 CPU-s of a JSBSim
+campaign. The ``ftfc`` command and every campaign worker therefore run OpenBLAS with one
 thread (:func:`one_blas_thread`); a program that calls ftfc as a library can do the same, or
 set ``OPENBLAS_NUM_THREADS=1`` before importing numpy.
 """

@@ -218,17 +218,17 @@ def worker_start_method() -> str:
 
 
 def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int,
-                       on_event: OnEvent, start_method: str | None = None) -> None:
-    """Local worker processes (started by ``start_method``, default
-    :func:`worker_start_method`)."""
+                       on_event: OnEvent) -> None:
+    """Local worker processes, started as :func:`worker_start_method` says for each pool."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     # One maths-library thread per worker: each worker is one core's worth of work, and idle
     # OpenBLAS pools spin (measured by the benchmark: 5 of 17.6 CPU-s of a JSBSim campaign).
-    # A spawned child inherits the environment (a value the user set is kept); a forked one
-    # is set to one thread by its initializer (worker_init).
+    # Every worker's initializer sets its OpenBLAS libraries to one thread (worker_init: a
+    # forked worker's were loaded in this process); a spawned one also inherits these
+    # variables for the other libraries (a value the user set is kept).
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     pending = list(tasks)  # in submission order
@@ -237,11 +237,11 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int,
     deaths = {t.task_id: 0 for t in tasks}
     while pending or suspects:
         if suspects:
-            ctx = multiprocessing.get_context(start_method or worker_start_method())
+            ctx = multiprocessing.get_context(worker_start_method())
             _fly_alone(suspects, on_rows, on_event, ctx, attempts, deaths)
             continue
         n_workers = min(workers, len(pending))
-        ctx = multiprocessing.get_context(start_method or worker_start_method())
+        ctx = multiprocessing.get_context(worker_start_method())
         pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
                                    initializer=worker_init, initargs=(os.getpid(),))
         # Start the workers first (they load the compiled step, and when spawned import what
