@@ -169,6 +169,62 @@ def test_one_writer_per_folder_and_resume_checks_the_code(tmp_path, monkeypatch,
     assert res.flown == len(res.table) - len(before)
 
 
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (Linux)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat[stat.rindex(")") + 2:].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="workers are forked on Linux only")
+def test_a_killed_campaign_leaves_no_lock_with_its_forked_workers(tmp_path):
+    """A flock belongs to the open file, which forked workers share: the lock is free the
+    moment the campaign's process dies, though its workers are still there (stopped here, so
+    that they cannot exit meanwhile)."""
+    import fcntl
+    import signal as sig
+
+    camp = tmp_path / "slow.toml"
+    camp.write_text(SLOW)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o",
+                             str(out), "--workers", "2", "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "runs.jsonl").exists() or (out / "runs.jsonl").stat().st_size == 0:
+            assert proc.poll() is None, "the campaign ended before the test could reach it"
+            assert time.monotonic() < deadline, "no rows after 60 s"
+            time.sleep(0.05)
+        workers = _children(proc.pid)
+        assert len(workers) == 2
+        for w in workers:
+            os.kill(w, sig.SIGSTOP)
+        proc.kill()
+        proc.wait()
+        assert all(Path(f"/proc/{w}").exists() for w in workers)
+        with open(out / campaign_mod.LOCK_NAME, "a+") as fh:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises if still held
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+    finally:
+        for w in workers:
+            try:
+                os.kill(w, sig.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 def test_scheduler_addresses_that_cannot_be_a_scheduler_are_refused_at_once(tmp_path, capsys):
     camp = tmp_path / "c.toml"
     camp.write_text(SMALL)

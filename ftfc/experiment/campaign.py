@@ -233,7 +233,16 @@ def _run_in_folder(spec: CampaignSpec, plan: CampaignPlan, out: Path, n_workers:
 class _FolderLock:
     """One writer per campaign folder: an exclusive ``flock`` on ``<folder>/campaign.lock``,
     held while the campaign flies. The kernel drops it when the process ends, however it ends,
-    so a killed campaign leaves no stale lock and ``--resume`` can take it."""
+    so a killed campaign leaves no stale lock and ``--resume`` can take it.
+
+    A ``flock`` belongs to the open file, which a forked worker shares
+    (:func:`ftfc.experiment.execute.worker_start_method`): the lock would outlive a killed
+    campaign for as long as a worker of it lived (up to half a second, or for ever if the
+    worker hung). So a forked child points its copy of the descriptor at ``/dev/null`` as it
+    starts (:func:`_release_in_child`), and only the campaign's own process holds the lock."""
+
+    #: descriptors of the locks this process holds
+    held: set[int] = set()
 
     def __init__(self, folder: Path) -> None:
         self.path = folder / LOCK_NAME
@@ -256,13 +265,30 @@ class _FolderLock:
         self.fh.truncate()
         self.fh.write(f"pid {os.getpid()} since {_now()}\n")
         self.fh.flush()
+        _FolderLock.held.add(self.fh.fileno())
         return self
 
     def __exit__(self, *exc: Any) -> None:
         import fcntl
 
+        _FolderLock.held.discard(self.fh.fileno())
         fcntl.flock(self.fh.fileno(), fcntl.LOCK_UN)
         self.fh.close()
+
+
+def _release_in_child() -> None:
+    """In a forked child: let go of the parent's folder locks (see :class:`_FolderLock`)."""
+    if not _FolderLock.held:
+        return
+    null = os.open(os.devnull, os.O_RDWR)
+    for fd in _FolderLock.held:
+        os.dup2(null, fd)
+    os.close(null)
+    _FolderLock.held.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_release_in_child)
 
 
 #: The lock file of a campaign folder (see :class:`_FolderLock`).
