@@ -31,7 +31,7 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
                     "random faults (>= 10,000) and over a python-control per-run loop "
                     "(>= 50x), with the floating-point ceiling beside it; (3) speed-up of a "
                     "JSBSim campaign on 2 workers over 1, over the machine's own 2-process "
-                    "ceiling (>= 0.95); "
+                    "ceiling, the median of back-to-back pairs of bare runs (>= 0.95); "
                     "(4) peak resident memory of a 10,000-run linear campaign (< 1 GB). "
                     "A missed target is reported in the table (exit status 0); -o writes the "
                     "table as JSON. Takes a few minutes with the default sizes.",
@@ -43,7 +43,7 @@ def register_bench(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+",
                    choices=("nonlinear", "scheduled", "linear", "scaling", "memory"),
                    default=None, metavar="NAME",
-                   help="run only these: nonlinear, linear, scaling, memory (default all)")
+                   help="run only these: nonlinear, scheduled, linear, scaling, memory (default all)")
     p.add_argument("--scenarios", default=str(DEFAULT_SCENARIOS), metavar="DIR",
                    help="folder of the shipped scenario files (default: %(default)s)")
     g = p.add_argument_group("sizes")
