@@ -236,12 +236,12 @@ def _execute_processes(tasks: Sequence[Task], on_rows: OnRows, workers: int,
     attempts = {t.task_id: 0 for t in tasks}
     deaths = {t.task_id: 0 for t in tasks}
     while pending or suspects:
+        # chosen for each pool: the manager thread of one just shut down may still run
+        ctx = multiprocessing.get_context(worker_start_method())
         if suspects:
-            ctx = multiprocessing.get_context(worker_start_method())
             _fly_alone(suspects, on_rows, on_event, ctx, attempts, deaths)
             continue
         n_workers = min(workers, len(pending))
-        ctx = multiprocessing.get_context(worker_start_method())
         pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
                                    initializer=worker_init, initargs=(os.getpid(),))
         # Start the workers first (they load the compiled step, and when spawned import what
