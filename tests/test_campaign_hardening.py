@@ -132,19 +132,30 @@ SLOW = SMALL.replace("runs_per_point = 2", "runs_per_point = 20").replace(
     "chunk_size = 2", "chunk_size = 1")
 
 
-def test_one_writer_per_folder_and_resume_checks_the_code(tmp_path, monkeypatch, capsys):
+def _flying(tmp_path: Path, workers: int) -> tuple[Path, Path, subprocess.Popen]:
+    """The SLOW campaign started by the ``ftfc`` command in a process of its own, once its
+    first rows are written: (campaign file, output folder, process)."""
     camp = tmp_path / "slow.toml"
     camp.write_text(SLOW)
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o",
-                             str(out), "--workers", "1", "--no-progress"],
+                             str(out), "--workers", str(workers), "--no-progress"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not (out / "runs.jsonl").exists() or (out / "runs.jsonl").stat().st_size == 0:
+        ended, late = proc.poll() is not None, time.monotonic() >= deadline
+        if ended or late:
+            proc.kill()
+            proc.wait()
+            assert not ended, "the campaign ended before the test could reach it"
+            assert not late, "no rows after 60 s"
+        time.sleep(0.05)
+    return camp, out, proc
+
+
+def test_one_writer_per_folder_and_resume_checks_the_code(tmp_path, monkeypatch, capsys):
+    camp, out, proc = _flying(tmp_path, workers=1)
     try:
-        deadline = time.monotonic() + 60
-        while not (out / "runs.jsonl").exists() or (out / "runs.jsonl").stat().st_size == 0:
-            assert proc.poll() is None, "the campaign ended before the test could reach it"
-            assert time.monotonic() < deadline, "no rows after 60 s"
-            time.sleep(0.05)
         # a second writer, a fresh start or a resume, is refused while the first one flies
         for resume in (False, True):
             with pytest.raises(CampaignError, match="in use by another ftfc campaign"):
@@ -189,25 +200,14 @@ def test_a_killed_campaign_leaves_no_lock_with_its_forked_workers(tmp_path):
     moment the campaign's process dies, though its workers are still there (stopped here, so
     that they cannot exit meanwhile)."""
     import fcntl
-    import signal as sig
 
-    camp = tmp_path / "slow.toml"
-    camp.write_text(SLOW)
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "ftfc.cli", "campaign", str(camp), "-o",
-                             str(out), "--workers", "2", "--no-progress"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, out, proc = _flying(tmp_path, workers=2)
     workers: list[int] = []
     try:
-        deadline = time.monotonic() + 60
-        while not (out / "runs.jsonl").exists() or (out / "runs.jsonl").stat().st_size == 0:
-            assert proc.poll() is None, "the campaign ended before the test could reach it"
-            assert time.monotonic() < deadline, "no rows after 60 s"
-            time.sleep(0.05)
         workers = _children(proc.pid)
         assert len(workers) == 2
         for w in workers:
-            os.kill(w, sig.SIGSTOP)
+            os.kill(w, signal.SIGSTOP)
         proc.kill()
         proc.wait()
         assert all(Path(f"/proc/{w}").exists() for w in workers)
@@ -217,7 +217,7 @@ def test_a_killed_campaign_leaves_no_lock_with_its_forked_workers(tmp_path):
     finally:
         for w in workers:
             try:
-                os.kill(w, sig.SIGKILL)
+                os.kill(w, signal.SIGKILL)
             except ProcessLookupError:
                 pass
         if proc.poll() is None:
@@ -304,37 +304,26 @@ def test_forked_and_spawned_workers_give_the_same_rows(small, tmp_path):
 
 
 BLAS_THREADS = """
-import ctypes, json, multiprocessing, os, sys
+import json, multiprocessing, os, sys
 from concurrent.futures import ProcessPoolExecutor
 import numpy
+from ftfc.core.blas import blas_threads
 from ftfc.experiment import execute
 if len(sys.argv) == 1:
     import scipy.linalg
-
-def counts():
-    out = {}
-    with open("/proc/self/maps") as f:
-        paths = {ln.split()[-1] for ln in f if "openblas" in ln.rsplit("/", 1)[-1]}
-    for path in paths:
-        lib = ctypes.CDLL(path)
-        for name in ("openblas_get_num_threads", "scipy_openblas_get_num_threads",
-                     "openblas_get_num_threads64_", "scipy_openblas_get_num_threads64_"):
-            if hasattr(lib, name):
-                out[os.path.basename(path)] = getattr(lib, name)()
-                break
-    return out
 
 if __name__ == "__main__" and len(sys.argv) > 1:  # the ftfc command, then scipy's library
     import numpy.linalg
     from ftfc.cli.main import main
     status = main(["run", sys.argv[1], "-o", sys.argv[1] + ".out"])  # no such file: status 2
     import scipy.linalg  # loaded after the command set the environment
-    print(json.dumps([status, counts()]))
+    print(json.dumps([status, blas_threads()]))
 elif __name__ == "__main__":
     ctx = multiprocessing.get_context(execute.worker_start_method())
     with ProcessPoolExecutor(1, mp_context=ctx, initializer=execute.worker_init,
                              initargs=(os.getpid(),)) as pool:
-        print(json.dumps([ctx.get_start_method(), counts(), pool.submit(counts).result()]))
+        print(json.dumps([ctx.get_start_method(), blas_threads(),
+                          pool.submit(blas_threads).result()]))
 """
 
 

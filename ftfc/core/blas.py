@@ -17,12 +17,40 @@ set ``OPENBLAS_NUM_THREADS=1`` before importing numpy.
 from __future__ import annotations
 
 import os
+from typing import Any
 
-__all__ = ["one_blas_thread"]
+__all__ = ["one_blas_thread", "blas_threads"]
 
 
-_BLAS_SETTERS = ("openblas_set_num_threads", "scipy_openblas_set_num_threads",
-                 "openblas_set_num_threads64_", "scipy_openblas_set_num_threads64_")
+#: OpenBLAS's own names of its thread-count functions (``set``/``get``), by build: plain,
+#: scipy's wheels' prefix, the 64-bit-integer builds' suffix (numpy's)
+_BLAS_NAMES = ("openblas_{}_num_threads", "scipy_openblas_{}_num_threads",
+               "openblas_{}_num_threads64_", "scipy_openblas_{}_num_threads64_")
+
+
+def _loaded_openblas(verb: str) -> dict[str, Any]:
+    """Each OpenBLAS library loaded in this process (its file name) and its ``verb``
+    (``"set"`` or ``"get"``) thread-count function; empty where ``/proc/self/maps`` cannot be
+    read (not Linux)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as f:
+            paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.rsplit("/", 1)[-1]})
+    except OSError:
+        return {}
+    found = {}
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
+        except OSError:
+            continue
+        for name in _BLAS_NAMES:
+            fn = getattr(lib, name.format(verb), None)
+            if fn is not None:
+                found[os.path.basename(path)] = fn
+                break
+    return found
 
 
 def one_blas_thread() -> list[str]:
@@ -39,23 +67,14 @@ def one_blas_thread() -> list[str]:
     import ctypes
 
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
-
-    try:
-        with open("/proc/self/maps") as f:
-            paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.rsplit("/", 1)[-1]})
-    except OSError:
-        return []
     done = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
-        except OSError:
-            continue
-        for name in _BLAS_SETTERS:
-            setter = getattr(lib, name, None)
-            if setter is not None:
-                setter.argtypes = [ctypes.c_int]
-                setter(1)
-                done.append(os.path.basename(path))
-                break
+    for name, setter in _loaded_openblas("set").items():
+        setter.argtypes = [ctypes.c_int]
+        setter(1)
+        done.append(name)
     return done
+
+
+def blas_threads() -> dict[str, int]:
+    """The thread count of each OpenBLAS library loaded in this process, by file name."""
+    return {name: int(get()) for name, get in _loaded_openblas("get").items()}
