@@ -125,7 +125,7 @@ def test_a_childs_peak_memory_is_its_own_not_its_parents():
     import sys
 
     big = np.ones(60_000_000)  # 458 MiB, every page touched
-    code = ("import json, resource; from ftfc.bench.benchmarks import own_peak_rss; "
+    code = ("import json, resource; from ftfc.bench.campaigns import own_peak_rss; "
             "print(json.dumps([own_peak_rss(), "
             "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
