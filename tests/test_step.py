@@ -448,3 +448,44 @@ def test_a_designs_packed_constants_are_made_once_and_cannot_be_changed_through_
     del design, W
     gc.collect()
     assert len(layout._MADE) < n
+
+
+def test_runs_side_by_side_in_lanes_fly_as_they_fly_alone():
+    """The batch driver flies its runs four to a group (ftfc.core.jit.LANES), each run in its
+    own lane of every field: nine runs with different faults (sensor and actuator, noise,
+    stuck, drift, hard-over), seeds and onsets, two of them stopping at a bank limit, in one
+    batch, give each run's outcome and record bit for bit as the run flown alone (in lane 0 of
+    a group of its own, the other lanes unused), in every recording mode: no lane reads
+    another's values, a run that stops leaves its state as it stopped and the others flying,
+    and the group's last, partly filled, is handled. (Found this way: a stopped run's peaks
+    were taken after its group's next sample.)"""
+    from dataclasses import replace
+
+    design = _paper(SETTINGS)
+    faults = [None, *FAULTS[1:7], FAULTS[9], FAULTS[8]]
+    specs = [RunSpec(11 + i, None if f is None else replace(f, onset_s=1.0 + 0.25 * i))
+             for i, f in enumerate(faults)]
+    assert len(specs) == 9  # two full groups and one of a single run
+    std = np.radians([0.1, 0.03, 0.03, 0.05])
+    exc = np.zeros((600, 2))
+    exc[20:60, 0] = 0.05
+    limits = RunLimits(3, 0.9, np.inf, 1e3)  # a bank limit two runs reach
+    for record in (True, False, "none"):
+        together = simulate_linear(design, specs, 600, noise_std=std, excitation=exc,
+                                   record=record, limits=limits)
+        for r, sp in enumerate(specs):
+            alone = simulate_linear(design, [sp], 600, noise_std=std, excitation=exc,
+                                    record=record, limits=limits)
+            for key, v in vars(alone).items():
+                w = getattr(together, key)
+                if isinstance(v, np.ndarray):
+                    axis = 1 if key == "track_sq_cumsum" else 0
+                    np.testing.assert_array_equal(np.take(w, [r], axis=axis), v, key)
+                elif isinstance(v, dict):
+                    for name, s in v.items():
+                        np.testing.assert_array_equal(w[name][:, r:r + 1], s, f"{key}/{name}")
+    # two runs of one group stopped at the bank limit, at different samples, beside two of
+    # their group flying on to the end
+    assert list(together.diverged_code[4:8]) == [0, CODE_BANK, 0, CODE_BANK]
+    assert together.diverged_step[5] != together.diverged_step[7]
+    assert np.any(together.accommodation_step >= 0) and np.any(together.failed_segment >= 0)

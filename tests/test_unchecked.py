@@ -10,7 +10,8 @@ import numba
 import numpy as np
 import pytest
 
-from ftfc.core.jit import borrowed, jit, tile_columns, unchecked, unchecked_row
+from ftfc.core.jit import (LANES, SCRATCH, borrowed, jit, lane_view, scratch, tile_columns,
+                           tile_lanes, unchecked, unchecked_row)
 
 pytestmark = pytest.mark.skipif(numba.config.DISABLE_JIT, reason="the pointers are compiled "
                                 "code; with the JIT off they are the arrays themselves")
@@ -148,3 +149,78 @@ def _borrow_of(a):
 def test_a_borrowed_view_of_a_strided_array_is_refused():
     with pytest.raises(numba.core.errors.TypingError, match="C-contiguous"):
         _borrow_of(np.arange(10.0)[::2])
+
+
+@jit(cache=False)
+def _tile_lanes(b, out, w, y, n_y, z, n_z, u, n_u):
+    return tile_lanes(unchecked(b), out, w, y, n_y, z, n_z, u, n_u)
+
+
+@pytest.mark.parametrize("n_y, n_z, n_u", [(4, 4, 2), (3, 7, 0), (0, 1, 5), (0, 0, 0), (9, 12, 3)])
+def test_the_lanes_tile_is_the_one_run_tile_of_each_lane_bit_for_bit(n_y, n_z, n_u):
+    """The batch driver's tile (four runs side by side, each with its own matrix: value i of
+    lane l at i * LANES + l) gives each lane exactly what the one-run tile gives that lane's
+    run alone: the same bits, every lane's values and matrix different, and nothing else
+    written."""
+    rng = np.random.default_rng(7 + n_y * 100 + n_z * 10 + n_u)
+    n_cols = n_y + n_z + n_u
+    y, z, u, w, out = 3, 3 + n_y + 1, 3 + n_y + n_z + 5, 41, 41 + 8 * n_cols + 3
+    size = out + 11
+    runs = rng.standard_normal((LANES, size)) * 10.0 ** rng.integers(-8, 8, (LANES, size))
+    lanes = np.ascontiguousarray(runs.T).ravel()  # value i of run l at i * LANES + l
+    alone = runs.copy()
+    for lane in range(LANES):
+        assert _tile_vector(alone[lane], out, w, y, n_y, z, n_z, u, n_u) == w + 8 * n_cols
+    assert _tile_lanes(lanes, out, w, y, n_y, z, n_z, u, n_u) == w + 8 * n_cols
+    assert lanes.reshape(size, LANES).T.tobytes() == alone.tobytes()
+
+
+@jit(cache=False)
+def _through_lane_view(a, lo, n, stride):
+    v = lane_view(a, lo, n, stride)
+    s = 0.0
+    for j in range(v.size):
+        s += v[j]
+        v[j] = -v[j]
+    return s, v.size
+
+
+def test_a_lane_view_reads_and_writes_its_lane_only():
+    """The supervisor's views of one lane (ftfc.loop.step.fv): every stride-th value from lo,
+    read and written, no other."""
+    a = np.arange(20.0)
+    s, n = _through_lane_view(a, 1 * LANES + 2, 3, LANES)
+    picked = [1 * LANES + 2 + j * LANES for j in range(3)]
+    assert (s, n) == (float(sum(picked)), 3)
+    expected = np.arange(20.0)
+    expected[picked] *= -1.0
+    assert np.array_equal(a, expected)
+    assert _through_lane_view(np.arange(4.0), 2, 0, LANES) == (0.0, 0)  # an empty view
+
+
+@jit(cache=False)
+def _lane_view_of(a):
+    return lane_view(a, 0, 2, 2)[0]
+
+
+def test_a_lane_view_of_a_strided_array_is_refused():
+    with pytest.raises(numba.core.errors.TypingError, match="C-contiguous"):
+        _lane_view_of(np.arange(10.0)[::2])
+
+
+@jit(cache=False)
+def _two_scratches(a):
+    s, t = scratch(), scratch()
+    for j in range(SCRATCH):
+        s[j] = a[j]
+        t[j] = -a[j]
+    total = 0.0
+    for j in range(SCRATCH):
+        total += s[j] * t[j]
+    return total
+
+
+def test_each_scratch_is_its_own_memory():
+    """Two scratches of one function do not share memory (each call site its own)."""
+    a = np.arange(1.0, SCRATCH + 1.0)
+    assert _two_scratches(a) == -float(np.sum(a * a))

@@ -24,8 +24,15 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "borrowed",
-           "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_lanes",
+           "borrowed", "lane_view", "scratch", "fma", "LANES", "SCRATCH", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
+
+#: The lanes of the batch driver's step: runs flown side by side in one compiled step, value
+#: ``i`` of lane ``l`` of a field at ``(offset + i) * LANES + l`` (four doubles: one 256-bit
+#: vector, so each operation of the step is one vector instruction for four runs).
+LANES = 4
+#: The doubles of one :func:`scratch` (a few values of every lane).
+SCRATCH = 4 * LANES
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -73,6 +80,12 @@ def jit_cache_dir() -> Path:
 
 
 def _configure() -> None:
+    # LLVM's straight-line vectoriser on (numba leaves it off): it turns each lane loop of the
+    # batch step (four runs side by side, LANES) into vector instructions; it packs the same
+    # operations the scalar code does, so a result is the same to the bit with it or without
+    # (no reassociation: fastmath allows contraction only, see jit). For every function this
+    # process compiles, ours being the ones it compiles.
+    numba.config.SLP_VECTORIZE = 1
     if numba.config.DISABLE_JIT:
         return
     folder = jit_cache_dir()
@@ -142,6 +155,39 @@ def _tile_columns_python(b, out, w, y, n_y, z, n_z, u, n_u):
     return w
 
 
+def _tile_lanes_python(b, out, w, y, n_y, z, n_z, u, n_u):
+    """With the JIT off: :func:`_tile_columns_python` for each of the :data:`LANES` lanes."""
+    L = LANES
+    acc = [[0.0] * L for _ in range(8)]
+    for src, n in ((y, n_y), (z, n_z), (u, n_u)):
+        for j in range(n):
+            for r in range(8):
+                for lane in range(L):
+                    acc[r][lane] += b[(w + r) * L + lane] * b[(src + j) * L + lane]
+            w += 8
+    for r in range(8):
+        for lane in range(L):
+            b[(out + r) * L + lane] = acc[r][lane]
+    return w
+
+
+def _scratch_python():
+    """With the JIT off: a small array of its own."""
+    import numpy as np
+
+    return np.zeros(SCRATCH)
+
+
+def _fma_python(a, x, c):
+    """With the JIT off: ``a * x + c`` (two roundings: the JIT-off run is its own reference)."""
+    return a * x + c
+
+
+def _lane_view_python(a, lo, n, stride):
+    """With the JIT off: the strided slice itself (a view)."""
+    return a[lo:lo + (n - 1) * stride + 1:stride] if n > 0 else a[lo:lo]
+
+
 def _borrowed_python(a, lo, hi):
     """With the JIT off: the slice itself (a view)."""
     return a[lo:hi]
@@ -150,7 +196,11 @@ def _borrowed_python(a, lo, hi):
 if numba.config.DISABLE_JIT:
     unchecked, unchecked_row = _unchecked_python, _unchecked_row_python
     tile_columns = _tile_columns_python
+    tile_lanes = _tile_lanes_python
     borrowed = _borrowed_python
+    lane_view = _lane_view_python
+    scratch = _scratch_python
+    fma = _fma_python
 else:
     from llvmlite import ir
     from numba.core import cgutils, errors, types
@@ -302,5 +352,119 @@ else:
                                    shape=[builder.sub(hi_i, lo_i)], strides=[itemsize],
                                    itemsize=itemsize, meminfo=None)
             return out._getvalue()
+
+        return sig, codegen
+
+    @intrinsic
+    def tile_lanes(typingctx, b, out, w, y, n_y, z, n_z, u, n_u):
+        """:func:`tile_columns` for :data:`LANES` runs side by side: ``b`` a raw pointer
+        (:func:`unchecked`) to a lanes array (value ``i`` of lane ``l`` at ``i * LANES + l``;
+        the offsets in values), each lane's own matrix in its own lane. The 8 rows of a lane
+        are 8 vector sums of the 4 lanes, one fused multiply-add each per column, in column
+        order from 0.0: each lane does what :func:`tile_columns` does for one run, to the bit.
+        Returns the offset after the tile's last column."""
+        if not (isinstance(b, types.CPointer) and b.dtype == types.float64):
+            raise errors.TypingError(f"tile_lanes() needs a float64 pointer, not {b}")
+        ints = (out, w, y, n_y, z, n_z, u, n_u)
+        if not all(isinstance(t, types.Integer) for t in ints):
+            raise errors.TypingError(f"tile_lanes() needs integer offsets, not {ints}")
+        sig = types.intp(b, *ints)
+
+        def codegen(context, builder, signature, args):
+            ptr = args[0]
+            out_i, w_i, *parts = (context.cast(builder, a, t, types.intp)
+                                  for a, t in zip(args[1:], signature.args[1:]))
+            intp = context.get_value_type(types.intp)
+            v4 = ir.VectorType(ir.DoubleType(), LANES)
+            v4p = v4.as_pointer()
+            fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4] * 3),
+                                                 "llvm.fma.v4f64")
+            lanes, eight = ir.Constant(intp, LANES), ir.Constant(intp, 8)
+
+            def vec(i):  # the lanes of value i
+                return builder.bitcast(builder.gep(ptr, [builder.mul(i, lanes)]), v4p)
+
+            zero = ir.Constant(v4, [0.0] * LANES)
+            acc = [cgutils.alloca_once_value(builder, zero) for _ in range(8)]
+            col = cgutils.alloca_once_value(builder, w_i)
+            for src, n in zip(parts[0::2], parts[1::2]):
+                with cgutils.for_range(builder, n) as loop:
+                    c = builder.load(col)
+                    x = builder.load(vec(builder.add(src, loop.index)), align=8)
+                    for r in range(8):
+                        wr = builder.load(vec(builder.add(c, ir.Constant(intp, r))), align=8)
+                        builder.store(builder.call(fma, [wr, x, builder.load(acc[r])]), acc[r])
+                    builder.store(builder.add(c, eight), col)
+            for r in range(8):
+                builder.store(builder.load(acc[r]), vec(builder.add(out_i, ir.Constant(intp, r))),
+                              align=8)
+            return builder.load(col)
+
+        return sig, codegen
+
+    @intrinsic
+    def lane_view(typingctx, a, lo, n, stride):
+        """``n`` values of the 1-D C-contiguous array ``a`` from ``lo``, every ``stride``-th (one
+        lane of a field of a lanes array: ``lo = offset * LANES + lane``, ``stride = LANES``), as
+        a strided view that holds no reference to ``a``'s memory (see :func:`borrowed`, for
+        the same reason: the supervisor's views). Valid while ``a`` lives; the bounds are the
+        caller's to keep. With the JIT off, the strided slice."""
+        if not (_vector_1d(a) and all(isinstance(t, types.Integer) for t in (lo, n, stride))):
+            raise errors.TypingError(f"lane_view() needs a 1-D C-contiguous array and three "
+                                     f"integers, not {a}, {lo}, {n}, {stride}")
+        view = types.Array(a.dtype, 1, "A")
+        sig = view(a, lo, n, stride)
+
+        def codegen(context, builder, signature, args):
+            aryty = signature.args[0]
+            out = context.make_array(view)(context, builder)
+            lo_i, n_i, st_i = (context.cast(builder, x, t, types.intp)
+                               for x, t in zip(args[1:], signature.args[1:]))
+            itemsize = context.get_constant(
+                types.intp, context.get_abi_sizeof(context.get_data_type(aryty.dtype)))
+            context.populate_array(out, data=builder.gep(_data(context, builder, aryty, args[0]),
+                                                         [lo_i]),
+                                   shape=[n_i], strides=[builder.mul(st_i, itemsize)],
+                                   itemsize=itemsize, meminfo=None)
+            return out._getvalue()
+
+        return sig, codegen
+
+    @intrinsic
+    def scratch(typingctx):
+        """A raw pointer to :data:`SCRATCH` doubles on the stack of the compiled function
+        (one per place it is called from, made once at its entry): temporaries of the lanes
+        that the compiler knows no other pointer reaches. A lane loop that reads the run's
+        array and writes it back cannot be turned into vector instructions (a write to lane 0
+        might change what lane 1 reads next); one that reads into a scratch and a second that
+        writes the scratch back can, and the scratch lives in registers. With the JIT off, a
+        small array."""
+        sig = types.CPointer(types.float64)()
+
+        def codegen(context, builder, signature, args):
+            arr = cgutils.alloca_once(builder, ir.ArrayType(ir.DoubleType(), SCRATCH))
+            return builder.bitcast(arr, ir.DoubleType().as_pointer())
+
+        return sig, codegen
+
+    @intrinsic
+    def fma(typingctx, a, x, c):
+        """``a * x + c`` with one rounding (``llvm.fma``), whatever the compiler does around
+        it. Where the step's lane loops sum products, the four lanes' sums become one vector
+        instruction, and the compiler then fused some of them where the one-lane code was fused
+        and some not (a norm one rounding apart in the batch against the JSBSim driver); an
+        explicit fused multiply-add is the same operation in either. With the JIT off,
+        ``a * x + c``."""
+        if not all(isinstance(t, types.Float) for t in (a, x, c)):
+            raise errors.TypingError(f"fma() needs three floats, not {a}, {x}, {c}")
+        sig = types.float64(types.float64, types.float64, types.float64)
+
+        def codegen(context, builder, signature, args):
+            f = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(ir.DoubleType(), [ir.DoubleType()] * 3),
+                "llvm.fma.f64")
+            vals = [context.cast(builder, v, t, types.float64)
+                    for v, t in zip(args, signature.args)]
+            return builder.call(f, vals)
 
         return sig, codegen

@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftfc.core.jit import jit
+from ftfc.core.jit import jit, scratch
 
 __all__ = ["evaluate", "accumulate"]
 
 
 @jit(inline="always")
 def accumulate(b, o_norms, o_threshold, o_eff, o_ms, o_g, o_gpeak, n, adaptive, a_alpha,
-               a_k, cusum, c_ref, dt, restart, before_onset):
+               a_k, cusum, c_ref, dt, restart, before_onset, L=1):
     """The adaptive thresholds and the CUSUM of one sample (see the module docstring).
 
     ``b[o_eff:]`` gets the thresholds :func:`evaluate` tests against (the calibrated
@@ -42,44 +42,60 @@ def accumulate(b, o_norms, o_threshold, o_eff, o_ms, o_g, o_gpeak, n, adaptive, 
     ``sqrt(b[o_ms:])``); with ``cusum`` the statistics ``b[o_g:]`` are advanced (reset to zero
     first when ``restart``) and their largest value before the fault onset kept in
     ``b[o_gpeak:]``. The CUSUM counts in units of the threshold in use (the adaptive one when
-    adaptive thresholds are on).
+    adaptive thresholds are on). In each of ``L`` lanes (value ``i`` of lane ``l`` at
+    ``(o + i) * L + l``); ``restart`` and ``before_onset``: bit ``l`` for lane ``l`` (with one
+    lane, a flag).
     """
     for i in range(n):
-        x = b[o_norms + i]
-        t = b[o_threshold + i]
-        if adaptive:
-            b[o_ms + i] += a_alpha * (x * x - b[o_ms + i])
-            e = a_k * np.sqrt(b[o_ms + i])
-            t = e if e > t else t
-        b[o_eff + i] = t
-        if cusum:
-            g = 0.0 if restart else b[o_g + i]
-            g += dt * (x / t - c_ref)
-            g = g if g > 0.0 else 0.0
-            b[o_g + i] = g
-            if before_onset and g > b[o_gpeak + i]:
-                b[o_gpeak + i] = g
+        for l in range(L):
+            x = b[(o_norms + i) * L + l]
+            t = b[(o_threshold + i) * L + l]
+            if adaptive:
+                ms = (o_ms + i) * L + l
+                b[ms] += a_alpha * (x * x - b[ms])
+                e = a_k * np.sqrt(b[ms])
+                t = e if e > t else t
+            b[(o_eff + i) * L + l] = t
+            if cusum:
+                g = 0.0 if (int(restart) >> l) & 1 else b[(o_g + i) * L + l]
+                g += dt * (x / t - c_ref)
+                g = g if g > 0.0 else 0.0
+                b[(o_g + i) * L + l] = g
+                gp = (o_gpeak + i) * L + l
+                if (int(before_onset) >> l) & 1 and g > b[gp]:
+                    b[gp] = g
 
 
 @jit(inline="always")
 def evaluate(b, o_norms, o_threshold, o_count, o_fired, n, persistence, cusum=False, o_g=0,
-             o_h=0):
+             o_h=0, L=1, o_code=-1):
     """Threshold and persistence of one sample of ``n`` residual norms; ``b[o_fired:]`` (1.0 /
     0.0) in place, ``b[o_count:]`` counting consecutive samples at or above threshold. With
     ``cusum`` a residual also fires while its CUSUM ``b[o_g + i]`` is at or above its level
     ``b[o_h + i]`` (:func:`accumulate`).
 
-    Returns the fired pattern as an integer code (bit i = residual i fired; 0 = none fired).
+    Returns the fired pattern as an integer code (bit i = residual i fired; 0 = none fired),
+    of the last of ``L`` lanes (laid out as in :func:`accumulate`); with ``o_code >= 0`` each
+    lane's code is also stored at ``b[o_code * L + l]``.
     """
-    code = 0
+    t = scratch()  # read, then write: vector instructions (see ftfc.core.jit.scratch)
     for i in range(n):
-        if b[o_norms + i] >= b[o_threshold + i]:
-            b[o_count + i] += 1.0
-        else:
-            b[o_count + i] = 0.0
-        if b[o_count + i] >= persistence or (cusum and b[o_g + i] >= b[o_h + i]):
-            b[o_fired + i] = 1.0
-            code |= 1 << i
-        else:
-            b[o_fired + i] = 0.0
+        c = (o_count + i) * L
+        for l in range(L):
+            t[l] = b[c + l] + 1.0 if b[(o_norms + i) * L + l] >= b[(o_threshold + i) * L + l] \
+                else 0.0
+        for l in range(L):
+            b[c + l] = t[l]
+    code = 0
+    for l in range(L):
+        code = 0
+        for i in range(n):
+            if b[(o_count + i) * L + l] >= persistence or (
+                    cusum and b[(o_g + i) * L + l] >= b[(o_h + i) * L + l]):
+                b[(o_fired + i) * L + l] = 1.0
+                code |= 1 << i
+            else:
+                b[(o_fired + i) * L + l] = 0.0
+        if o_code >= 0:
+            b[o_code * L + l] = code
     return code

@@ -197,7 +197,7 @@ def pair_step_state(p: int) -> np.ndarray:
 
 
 @jit(inline="always")
-def step_innovation(k, b, y, o_st, r, n, a_ms, a_q, agree):
+def step_innovation(k, b, y, o_st, r, n, a_ms, a_q, agree, L=1, l=0):
     """One sample of the in-line tests for reading ``r`` of ``n`` (value ``y``). The step
     test: its innovation against its linear-trend prediction (:data:`STEP_LEVEL_GAIN`,
     :data:`STEP_TREND_GAIN`), whose mean square is tracked while its pair agrees (``agree``;
@@ -206,30 +206,32 @@ def step_innovation(k, b, y, o_st, r, n, a_ms, a_q, agree):
     held at 1 over the first :data:`STEP_LEARN` time constants, while the variance is learnt).
     The freeze test: the number of samples the reading has not changed at all. The state
     ``b[o_st:]`` holds, n each: levels, trends, mean squares, smoothed squares, the last
-    readings and their unchanged counts (:data:`STEP_SLOTS`)."""
+    readings and their unchanged counts (:data:`STEP_SLOTS`). Of lane ``l`` of ``L`` (value
+    ``i`` of the vector at ``o`` is ``b[(o + i) * L + l]``; ``L = 1``: one run)."""
     lvl, trend, o_ms = o_st + _LEVEL * n + r, o_st + _TREND * n + r, o_st + _MS * n + r
     o_q, last, same = o_st + _Q * n + r, o_st + _LAST * n + r, o_st + _SAME * n + r
     if k == 0:
-        b[lvl], b[trend], b[o_ms], b[o_q], b[last], b[same] = y, 0.0, 0.0, 1.0, y, 0.0
+        b[lvl * L + l], b[trend * L + l], b[o_ms * L + l] = y, 0.0, 0.0
+        b[o_q * L + l], b[last * L + l], b[same * L + l] = 1.0, y, 0.0
         return
-    pred = b[lvl] + b[trend]
+    pred = b[lvl * L + l] + b[trend * L + l]
     e = y - pred
-    ms = b[o_ms]
+    ms = b[o_ms * L + l]
     if k * a_q > STEP_LEARN and ms > 0.0:  # the innovations' variance learnt: a statistic
-        b[o_q] += a_q * (e * e / ms - b[o_q])
+        b[o_q * L + l] += a_q * (e * e / ms - b[o_q * L + l])
     if agree:
         a = a_ms if a_ms > 1.0 / k else 1.0 / k
-        b[o_ms] += a * (e * e - ms)
-    b[lvl] = pred + STEP_LEVEL_GAIN * e
-    b[trend] += STEP_LEVEL_GAIN * STEP_TREND_GAIN * e
-    b[same] = b[same] + 1.0 if y == b[last] else 0.0
-    b[last] = y
+        b[o_ms * L + l] += a * (e * e - ms)
+    b[lvl * L + l] = pred + STEP_LEVEL_GAIN * e
+    b[trend * L + l] += STEP_LEVEL_GAIN * STEP_TREND_GAIN * e
+    b[same * L + l] = b[same * L + l] + 1.0 if y == b[last * L + l] else 0.0
+    b[last * L + l] = y
 
 
 @jit(inline="always")
 def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, o_vote_n,
               o_est_ms, o_est, o_has, o_handled, o_st, p, nz, n_min, a_ms, a_v, active, fresh,
-              before):
+              before, L=1, l=0):
     """The sensor pairs as a detector, voted by a step test and by analytical redundancy;
     returns ``(pair, primary, new)``: the pair whose vote is decided this sample (-1: none)
     and whether it blames the primary (1.0) or the redundant sensor (0.0), and the pair whose
@@ -274,69 +276,72 @@ def pair_vote(k, b, o_yp, o_yr, o_yu, o_z, o_smism, o_sthr, o_vote_p, o_vote_r, 
     and the other's outside: that one failed. Otherwise (both inside: a fault smaller than the
     estimate's error; both outside: the estimate is off, e.g. in a manoeuvre) the pair has
     detected but not isolated, and waits. Without an estimate: at once, against the primary
-    (the one in use, as the air-data monitor). A pair that agrees again starts afresh."""
+    (the one in use, as the air-data monitor). A pair that agrees again starts afresh. Of
+    lane ``l`` of ``L``, laid out as in :func:`step_innovation`."""
     n = 2 * p  # the readings: the primaries, then the redundant ones
     o_q, o_same, o_peak = o_st + _Q * n, o_st + _SAME * n, o_st + PAIR_STEP_RECORD * p
     for i in range(p):
-        agree = (b[o_smism + i] <= b[o_sthr + i]
-                 and (b[o_same + i] >= n_min) == (b[o_same + p + i] >= n_min))
-        step_innovation(k, b, b[o_yp + i], o_st, i, n, a_ms, a_v, agree)
-        step_innovation(k, b, b[o_yr + i], o_st, p + i, n, a_ms, a_v, agree)
+        agree = (b[(o_smism + i) * L + l] <= b[(o_sthr + i) * L + l]
+                 and (b[(o_same + i) * L + l] >= n_min) == (b[(o_same + p + i) * L + l] >= n_min))
+        step_innovation(k, b, b[(o_yp + i) * L + l], o_st, i, n, a_ms, a_v, agree, L, l)
+        step_innovation(k, b, b[(o_yr + i) * L + l], o_st, p + i, n, a_ms, a_v, agree, L, l)
     if a_ms < 1.0 / (k + 1.0):
         a_ms = 1.0 / (k + 1.0)
     w = p + nz
     pair, primary, new = -1, 1.0, -1
     for i in range(p):
         yh = 0.0
-        valid = b[o_has + i] != 0.0 and not fresh
+        valid = b[(o_has + i) * L + l] != 0.0 and not fresh
         if valid:
             row = o_est + i * w
             for j in range(p):
-                yh += b[row + j] * b[o_yu + j]
+                yh += b[(row + j) * L + l] * b[(o_yu + j) * L + l]
             for j in range(nz):
-                yh += b[row + p + j] * b[o_z + j]
-        qp, qr = b[o_q + i], b[o_q + p + i]
+                yh += b[(row + p + j) * L + l] * b[(o_z + j) * L + l]
+        qp, qr = b[(o_q + i) * L + l], b[(o_q + p + i) * L + l]
         q_common = qr if qr < qp else qp
         step = (qp - qr) / (q_common if q_common > 1.0 else 1.0)
-        p_frozen, r_frozen = b[o_same + i] >= n_min, b[o_same + p + i] >= n_min
-        parts = b[o_smism + i] > b[o_sthr + i] or p_frozen != r_frozen
-        if b[o_handled + i] != 0.0 or not parts or not active:
-            b[o_vote_p + i] = -1.0  # no smoothed distance yet
-            b[o_vote_r + i] = -1.0
-            b[o_vote_n + i] = 0.0
+        p_frozen, r_frozen = b[(o_same + i) * L + l] >= n_min, b[(o_same + p + i) * L + l] >= n_min
+        parts = b[(o_smism + i) * L + l] > b[(o_sthr + i) * L + l] or p_frozen != r_frozen
+        if b[(o_handled + i) * L + l] != 0.0 or not parts or not active:
+            b[(o_vote_p + i) * L + l] = -1.0  # no smoothed distance yet
+            b[(o_vote_r + i) * L + l] = -1.0
+            b[(o_vote_n + i) * L + l] = 0.0
             if valid:
-                e = yh - b[o_yu + i]
-                b[o_est_ms + i] += a_ms * (e * e - b[o_est_ms + i])
-            if active and before and b[o_handled + i] == 0.0 and abs(step) > b[o_peak + i]:
-                b[o_peak + i] = abs(step)
+                e = yh - b[(o_yu + i) * L + l]
+                b[(o_est_ms + i) * L + l] += a_ms * (e * e - b[(o_est_ms + i) * L + l])
+            if (active and before and b[(o_handled + i) * L + l] == 0.0
+                    and abs(step) > b[(o_peak + i) * L + l]):
+                b[(o_peak + i) * L + l] = abs(step)
             continue
-        if b[o_vote_n + i] == 0.0:
+        if b[(o_vote_n + i) * L + l] == 0.0:
             if new < 0:
                 new = i
-            if b[o_peak + p + i] < 0.0:
-                b[o_peak + p + i] = abs(step)
-            b[o_peak + 2 * p + i] = step  # the step test's statistic where the pair parted
-        b[o_vote_n + i] += 1.0
+            if b[(o_peak + p + i) * L + l] < 0.0:
+                b[(o_peak + p + i) * L + l] = abs(step)
+            # the step test's statistic where the pair parted
+            b[(o_peak + 2 * p + i) * L + l] = step
+        b[(o_vote_n + i) * L + l] += 1.0
         if valid:
-            dp, dr = abs(b[o_yp + i] - yh), abs(b[o_yr + i] - yh)
-            if b[o_vote_p + i] < 0.0:
-                b[o_vote_p + i], b[o_vote_r + i] = dp, dr
+            dp, dr = abs(b[(o_yp + i) * L + l] - yh), abs(b[(o_yr + i) * L + l] - yh)
+            if b[(o_vote_p + i) * L + l] < 0.0:
+                b[(o_vote_p + i) * L + l], b[(o_vote_r + i) * L + l] = dp, dr
             else:
-                b[o_vote_p + i] += a_v * (dp - b[o_vote_p + i])
-                b[o_vote_r + i] += a_v * (dr - b[o_vote_r + i])
+                b[(o_vote_p + i) * L + l] += a_v * (dp - b[(o_vote_p + i) * L + l])
+                b[(o_vote_r + i) * L + l] += a_v * (dr - b[(o_vote_r + i) * L + l])
         if pair >= 0:
             continue
-        parted = b[o_peak + 2 * p + i]
+        parted = b[(o_peak + 2 * p + i) * L + l]
         if p_frozen != r_frozen:
             pair, primary = i, 1.0 if p_frozen else 0.0  # the frozen reading
-        elif (b[o_vote_n + i] == n_min and not p_frozen and not r_frozen
+        elif (b[(o_vote_n + i) * L + l] == n_min and not p_frozen and not r_frozen
               and abs(parted) >= STEP_MARGIN):
             pair, primary = i, 1.0 if parted > 0.0 else 0.0  # the reading that stepped
-        elif b[o_has + i] == 0.0:
+        elif b[(o_has + i) * L + l] == 0.0:
             pair, primary = i, 1.0
-        elif b[o_vote_n + i] >= n_min and b[o_vote_p + i] >= 0.0:
-            band = PAIR_MARGIN * np.sqrt(b[o_est_ms + i])
-            p_in, r_in = b[o_vote_p + i] <= band, b[o_vote_r + i] <= band
+        elif b[(o_vote_n + i) * L + l] >= n_min and b[(o_vote_p + i) * L + l] >= 0.0:
+            band = PAIR_MARGIN * np.sqrt(b[(o_est_ms + i) * L + l])
+            p_in, r_in = b[(o_vote_p + i) * L + l] <= band, b[(o_vote_r + i) * L + l] <= band
             if p_in != r_in:
                 pair = i
                 primary = 0.0 if p_in else 1.0

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftfc.core.jit import jit, tile_columns
+from ftfc.core.jit import fma, jit, scratch, tile_columns, tile_lanes
 from ftfc.fdi.banks import StackedObservers
 
 __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size", "restart_matrix",
@@ -111,7 +111,7 @@ def output_estimates(C: np.ndarray, observers, output_names) -> tuple[np.ndarray
 
 @jit(inline="always")
 def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_blocks, n_obs, p,
-              m, restart, restart_filter, filtered, alpha, o_cp=0, from_trim=False):
+              m, restart, restart_filter, filtered, alpha, o_cp=0, from_trim=False, L=1):
     """One sample of every observer: residual norms into ``b[o_norms:]``, then the update.
 
     Vectors are a flat float array ``b`` and offsets (see :mod:`ftfc.plant.actuators`): the
@@ -124,50 +124,69 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
     ``x_hat = 0``, the trim (at the first sample: a run starts trimmed, so the estimate starts
     at the truth, not at the first sample's sensor noise). ``filtered``: low-pass the residual
     vectors with ``alpha = 1 - exp(-dt/tau)``, restarted at the residual when
-    ``restart_filter``.
+    ``restart_filter``. In each of ``L`` lanes (1, one run, or :data:`ftfc.core.jit.LANES`
+    runs side by side: value ``i`` of lane ``l`` at ``(o + i) * L + l``, each run with its own
+    matrices); ``restart`` and ``restart_filter``: bit ``l`` for lane ``l`` (one lane: a flag).
 
-    Each tile of 8 rows is :func:`ftfc.core.jit.tile_columns`: two 4-lane vectors of sums in
-    registers, one fused multiply-add each per column of ``[y, z_o, u]``, every output summing
-    its terms in index order (no reassociation), so a row's result is the same bits as a
-    scalar contracted sum. Written as 8 scalar sums the compiler kept them scalar, and read
-    through numba's array indexing it also put a wrap-around select before each load; the
-    per-sample step passes ``b`` and ``blocks`` as raw pointers (:func:`ftfc.core.jit.unchecked`).
-    Measured 2026-12-22 on the paper's six observers: the tiles in the step 261 ns with array
-    indexing, 131 ns without the select; one bank call in a compiled loop 122 ns as scalar
-    sums through pointers, 86 ns as vectors (a fault-free batch run-step on one thread 342 ->
-    320 ns).
+    Each tile of 8 rows is :func:`ftfc.core.jit.tile_columns` (one lane: two 4-lane vectors of
+    sums in registers, one fused multiply-add each per column of ``[y, z_o, u]``) or
+    :func:`ftfc.core.jit.tile_lanes` (four lanes: 8 vectors of the four runs' sums), every
+    output summing its terms in index order (no reassociation), so a row's result is the same
+    bits as a scalar contracted sum, in either. Written as 8 scalar sums the compiler kept
+    them scalar, and read through numba's array indexing it also put a wrap-around select
+    before each load; the per-sample step passes ``b`` and ``blocks`` as raw pointers
+    (:func:`ftfc.core.jit.unchecked`). Measured 2026-12-22 on the paper's six observers: the
+    tiles in the step 261 ns with array indexing, 131 ns without the select; one bank call in
+    a compiled loop 122 ns as scalar sums through pointers, 86 ns as vectors (a fault-free
+    batch run-step on one thread 342 -> 320 ns).
     """
     for o in range(n_obs):
         t = o_blocks + 5 * o
         z0, n_o, r0, nr_o, w0 = blocks[t], blocks[t + 1], blocks[t + 2], blocks[t + 3], blocks[t + 4]
         z = o_z + z0
         if restart:
-            for i in range(n_o):
-                acc = 0.0
-                for j in range(p):
-                    acc += b[o_r0 + (z0 + i) * p + j] * b[o_y + j]
-                if from_trim:
+            for l in range(L):
+                if not (int(restart) >> l) & 1:
+                    continue
+                for i in range(n_o):
+                    acc = 0.0
                     for j in range(p):
-                        acc -= b[o_cp + i * p + j] * b[o_y + j]
-                b[z + i] = acc
+                        acc += b[(o_r0 + (z0 + i) * p + j) * L + l] * b[(o_y + j) * L + l]
+                    if from_trim:
+                        for j in range(p):
+                            acc -= b[(o_cp + i * p + j) * L + l] * b[(o_y + j) * L + l]
+                    b[(z + i) * L + l] = acc
         n_rows = nr_o + n_o
         c = o_w + w0
         for row in range(0, n_rows, TILE):  # the columns of y, then z_o, then u
-            c = tile_columns(b, o_work + row, c, o_y, p, z, n_o, o_u, m)
-        s2 = 0.0
+            if L == 1:
+                c = tile_columns(b, o_work + row, c, o_y, p, z, n_o, o_u, m)
+            else:
+                c = tile_lanes(b, o_work + row, c, o_y, p, z, n_o, o_u, m)
+        t = scratch()  # the lanes' sums of squares, then the states (see scratch)
+        for l in range(L):
+            t[l] = 0.0
         for i in range(nr_o):
-            r = b[o_work + i]
+            for l in range(L):
+                r = b[(o_work + i) * L + l]
+                if filtered:
+                    f = (o_fz + r0 + i) * L + l
+                    if not (int(restart_filter) >> l) & 1:
+                        r = fma(alpha, r - b[f], b[f])
+                    t[L + l] = r
+                t[l] = fma(r, r, t[l])
             if filtered:
-                f = o_fz + r0 + i
-                if restart_filter:
-                    b[f] = r
-                else:
-                    b[f] += alpha * (r - b[f])
-                r = b[f]
-            s2 += r * r
-        b[o_norms + o] = np.sqrt(s2)
+                for l in range(L):
+                    b[(o_fz + r0 + i) * L + l] = t[L + l]
+        for l in range(L):
+            t[l] = np.sqrt(t[l])
+        for l in range(L):
+            b[(o_norms + o) * L + l] = t[l]
         for i in range(n_o):
-            b[z + i] = b[o_work + nr_o + i]
+            for l in range(L):
+                t[l] = b[(o_work + nr_o + i) * L + l]
+            for l in range(L):
+                b[(z + i) * L + l] = t[l]
 
 
 def unpack_blocks(W: np.ndarray, blocks: np.ndarray, p: int, m: int) -> list[dict[str, np.ndarray]]:

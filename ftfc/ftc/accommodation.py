@@ -210,13 +210,14 @@ def reconfigured(k, sv, settle_steps, count):
 
 
 @jit(inline="always")
-def monitor_flagged(b, o_gains, o_handled_ch, o_mism, ip, o_ch, S, threshold):
+def monitor_flagged(b, o_gains, o_handled_ch, o_mism, ip, o_ch, S, threshold, L=1, l=0):
     """The first actuator still in use (``b[o_gains:]``), of a channel not yet handled
     (``b[o_handled_ch + channel]``), whose smoothed position mismatch ``b[o_mism:]`` exceeds
-    ``threshold``: its index, or -1 (``ip[o_ch + s]``: the channel of actuator ``s``)."""
+    ``threshold``: its index, or -1 (``ip[o_ch + s]``: the channel of actuator ``s``). Of lane
+    ``l`` of ``L`` (value ``i`` of the vector at ``o`` is ``b[(o + i) * L + l]``)."""
     for s in range(S):
-        if (b[o_gains + s] > 0.0 and b[o_handled_ch + ip[o_ch + s]] == 0.0
-                and b[o_mism + s] > threshold):
+        if (b[(o_gains + s) * L + l] > 0.0 and b[(o_handled_ch + ip[o_ch + s]) * L + l] == 0.0
+                and b[(o_mism + s) * L + l] > threshold):
             return s
     return -1
 

@@ -56,13 +56,14 @@ def weights(axes, na, nv, altitude_ft, kcas):
 
 
 @jit(inline="always")
-def blend(b, o, n, grid, axes, na, nv, altitude_ft, kcas):
+def blend(b, o, n, grid, axes, na, nv, altitude_ft, kcas, L=1, l=0):
     """``b[o:o + n]`` = the grid's schedulable constants (rows of ``grid``) interpolated at
     ``(altitude_ft, kcas)``.
 
     A node the aircraft cannot fly (a row of NaN: untrimmable, e.g. beyond its Mach limit)
     takes no weight: the others of its cell share it in proportion to theirs. A cell with no
-    node at all leaves the constants as they are.
+    node at all leaves the constants as they are. Into lane ``l`` of ``L`` (value ``i`` at
+    ``b[(o + i) * L + l]``; ``L = 1``: one run).
     """
     n00, n01, n10, n11, w00, w01, w10, w11 = weights(axes, na, nv, altitude_ft, kcas)
     if np.isnan(grid[n00, 0]):
@@ -88,4 +89,4 @@ def blend(b, o, n, grid, axes, na, nv, altitude_ft, kcas):
             x += w10 * grid[n10, i]
         if w11 != 0.0:
             x += w11 * grid[n11, i]
-        b[o + i] = x
+        b[(o + i) * L + l] = x

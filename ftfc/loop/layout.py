@@ -83,11 +83,12 @@ SCHEDULED = ("W", "K", "G", "R0", "u0", "thr", "est", "step_peak")
 AIR_DATA = ("altitude", "kcas", "mach")
 AIR_UNITS = ("ft", "kt", "-")
 
-# "misc": run parameters and accumulators
+# "misc": run parameters and accumulators (M_STOP: why the run stopped, a CODE_*; M_FIRED:
+# this sample's fired pattern)
 (M_FSTART, M_RUNSUM, M_DET_AFTER, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_S_CODE, M_S_J, M_S_ONSET,
  M_S_MAG, M_ONSET, M_H0, M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_PAIR, M_PAIR_PRIMARY, M_PAIR_NEW,
- M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_S_REDUNDANT, M_ACT_FLAG) = range(20)
-N_MISC = 20
+ M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_S_REDUNDANT, M_ACT_FLAG, M_STOP, M_FIRED) = range(22)
+N_MISC = 22
 # "scal": design and run scalars
 (S_DT, S_F_ALPHA, S_M_ALPHA, S_MON_THR, S_MAX_BANK, S_MAX_LOSS, S_STATE_LIMIT, S_AD_ALPHA,
  S_AD_K, S_C_REF, S_V_ALPHA) = range(11)

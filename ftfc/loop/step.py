@@ -26,8 +26,20 @@ plant steps, for any numbers of outputs, inputs, actuators and observers:
 8. the tracking error and the record row.
 
 Drivers decide how many runs and which plant: :mod:`ftfc.loop.batch` advances many runs of the
-linear plant inside compiled code (in parallel over runs); :mod:`ftfc.loop.jsbsim` advances one
-run of the JSBSim plant from Python through :func:`advance`. A run's data live in one flat
+linear plant inside compiled code, four runs side by side in each step (lanes, below) and the
+groups of four in parallel; :mod:`ftfc.loop.jsbsim` advances one run of the JSBSim plant from
+Python through :func:`advance` (one lane).
+
+**Lanes.** The step computes ``L`` runs at once, each in its own lane of every field: value
+``i`` of lane ``l`` of a field at offset ``o`` is ``b[(o + i) * L + l]`` (``L = 1``: a run's
+plain array). ``L`` is a constant of each driver (1 for JSBSim, :data:`ftfc.core.jit.LANES`
+for the batch), so every lane loop is unrolled, and since each reads its lanes before it
+writes any (through a :func:`ftfc.core.jit.scratch`) the compiler packs the four lanes' same
+operation into one vector instruction. Each lane does exactly the operations one run does, in
+the same order, so a run's numbers are the same to the bit in either driver and in any lane.
+What differs per run (a fault's onset, whether the observers restart, which lanes fly on, whose
+supervisor runs) is a per-lane value or a bit of a lane mask; the supervisor runs for one lane
+at a time, on strided views of that lane's fields. A run's data live in one flat
 float array (the fields of :data:`ftfc.loop.layout.FIELDS`, offsets in the shared integer array
 ``ip``; :func:`ftfc.loop.layout.pack` builds both), so the
 design's matrices are plain inputs of the step: a driver may overwrite them between samples
@@ -43,7 +55,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ftfc.core.jit import borrowed, jit, unchecked, unchecked_row
+from ftfc.core.jit import borrowed, fma, jit, lane_view, scratch, unchecked, unchecked_row
 from ftfc.fdi.evaluation import accumulate, evaluate
 from ftfc.fdi.isolation import pair_vote as vote_pairs
 from ftfc.fdi.residuals import bank_step
@@ -66,15 +78,15 @@ from ftfc.loop.layout import (CODE_ALTITUDE, CODE_BANK, CODE_DECIDE, CODE_NON_FI
                               I_IDEAL, I_ISO_PERSIST, I_M, I_N, I_NA, I_ND, I_NO, I_NOISY, I_NSENS,
                               I_NV, I_NZ, I_P, I_PAIR, I_PAIR_N, I_PERSIST, I_Q, I_RATE, I_RESTART,
                               I_RULE, I_S, I_SCHED_EVERY, I_SETTLE, I_USE_SMON, I_WINDOW,
-                              M_ACT_FLAG, M_AIR_SWITCHED, M_AIR_SWITCH_STEP, M_DET_AFTER, M_H0,
-                              M_ISO_AFTER, M_ISO_AFTER_FAULT, M_ONSET, M_PAIR, M_PAIR_NEW,
-                              M_PAIR_PRIMARY, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_RUNSUM, M_S_CODE,
-                              M_S_J, M_S_MAG, M_S_ONSET, M_S_REDUNDANT, NO_AXES, O_F, O_INT, R_AIR,
-                              R_AIR_USED, R_BANK, R_DETECTED, R_FIRED_BITS, R_GAINS, R_LABEL,
-                              R_NORMS, R_REFERENCE, R_SEGMENTS, R_SWITCHED, R_TRACK, R_U_CMD,
-                              R_U_EFF, R_U_KNOWN, R_Y_PRIMARY, R_Y_REDUNDANT, R_Y_USED, S_AD_ALPHA,
-                              S_AD_K, S_C_REF, S_DT, S_F_ALPHA, S_MAX_BANK, S_MAX_LOSS, S_MON_THR,
-                              S_M_ALPHA, S_STATE_LIMIT, S_V_ALPHA)
+                              M_ACT_FLAG, M_AIR_SWITCHED, M_AIR_SWITCH_STEP, M_DET_AFTER, M_FIRED,
+                              M_H0, M_ISO_AFTER, M_ISO_AFTER_FAULT, M_ONSET, M_PAIR, M_PAIR_NEW,
+                              M_PAIR_PRIMARY, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR, M_RUNSUM, M_STOP,
+                              M_S_CODE, M_S_J, M_S_MAG, M_S_ONSET, M_S_REDUNDANT, NO_AXES, O_F,
+                              O_INT, R_AIR, R_AIR_USED, R_BANK, R_DETECTED, R_FIRED_BITS, R_GAINS,
+                              R_LABEL, R_NORMS, R_REFERENCE, R_SEGMENTS, R_SWITCHED, R_TRACK,
+                              R_U_CMD, R_U_EFF, R_U_KNOWN, R_Y_PRIMARY, R_Y_REDUNDANT, R_Y_USED,
+                              S_AD_ALPHA, S_AD_K, S_C_REF, S_DT, S_F_ALPHA, S_MAX_BANK, S_MAX_LOSS,
+                              S_MON_THR, S_M_ALPHA, S_STATE_LIMIT, S_V_ALPHA)
 from ftfc.plant.actuators import actuator_step
 from ftfc.plant.sensors import measure
 
@@ -84,10 +96,12 @@ __all__ = ["step", "decide", "conclude", "advance", "decide_sample", "packed_run
 
 
 @jit(inline="always")
-def fv(b, ip, f):
-    """Field ``f`` (an ``F_*`` index) of a run's float array, as a view (for the supervisor)
-    that holds no reference to the array (:func:`ftfc.core.jit.borrowed`)."""
-    return borrowed(b, ip[O_F + f], ip[O_F + f + 1])
+def fv(b, ip, f, L, l):
+    """Field ``f`` (an ``F_*`` index) of lane ``l`` of a run's float array of ``L`` lanes, as
+    a strided view (for the supervisor) that holds no reference to the array
+    (:func:`ftfc.core.jit.lane_view`)."""
+    lo = ip[O_F + f]
+    return lane_view(b, lo * L + l, ip[O_F + f + 1] - lo, L)
 
 
 @jit(inline="always")
@@ -97,46 +111,75 @@ def _rc(ip, block):
 
 
 @jit(inline="always")
-def finish(k, b, ip, prev, p, m, S):
-    """Finish sample ``k - 1`` with what the plant reached (in the ``inp`` field): its record
-    row ``prev`` gets the measured segment positions and effective deflections, the
-    actuator position monitor compares them with the healthy replica, and the divergence
-    limits are checked. Returns ``CODE_OK`` or why the run stops. ``p, m, S``: the numbers
-    of outputs, inputs and actuators (as ``ip`` holds them)."""
+def limits(b, ip, p, L, l):
+    """The divergence limits of lane ``l`` after a plant step (the plant's reads in the
+    ``inp`` field): ``CODE_OK`` or why the run stops (the step failed; an output not finite or
+    beyond the state limit; the bank angle; the altitude loss)."""
     o = O_F
-    inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
-    mism, expected = ip[o + F_MISM], ip[o + F_ACT] + 3 * S
-    y_trim, ueff_trim = ip[o + F_Y_TRIM], ip[o + F_UEFF_TRIM]
-    c_ueff = inp + 1 + p + 3
-    c_seg = c_ueff + m
-    r_seg, r_eff = _rc(ip, R_SEGMENTS), _rc(ip, R_U_EFF)
-    a = b[scal + S_M_ALPHA]
-    for i in range(S):
-        x = b[c_seg + i]
-        prev[r_seg + i] = x
-        b[mism + i] += a * (abs(x - b[expected + i]) - b[mism + i])
-    for i in range(m):
-        prev[r_eff + i] = b[c_ueff + i] - b[ueff_trim + i]
-    if b[inp] == 0.0:
+    inp, scal, misc, y_trim = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC], ip[o + F_Y_TRIM]
+    if b[inp * L + l] == 0.0:
         return CODE_STEP_FAILED
     for i in range(p):
-        y = b[inp + 1 + i]
+        y = b[(inp + 1 + i) * L + l]
         if not np.isfinite(y):
             return CODE_NON_FINITE
-        if abs(y - b[y_trim + i]) > b[scal + S_STATE_LIMIT]:
+        if abs(y - b[(y_trim + i) * L + l]) > b[(scal + S_STATE_LIMIT) * L + l]:
             return CODE_STATE_LIMIT
     bank = ip[I_BANK]
-    if bank >= 0 and abs(b[inp + 1 + bank]) > b[scal + S_MAX_BANK]:
+    if bank >= 0 and abs(b[(inp + 1 + bank) * L + l]) > b[(scal + S_MAX_BANK) * L + l]:
         return CODE_BANK
-    if ip[I_ALT] != 0 and b[misc + M_H0] - b[inp + 1 + p] > b[scal + S_MAX_LOSS]:
+    if ip[I_ALT] != 0 and (b[(misc + M_H0) * L + l] - b[(inp + 1 + p) * L + l]
+                           > b[(scal + S_MAX_LOSS) * L + l]):
         return CODE_ALTITUDE
     return CODE_OK
 
 
 @jit(inline="always")
-def pair_vote(k, b, ip, fresh, p):
+def finish(k, b, ip, prev, p, m, S, L, live):
+    """Finish sample ``k - 1`` with what the plant reached (in the ``inp`` field): its record
+    row ``prev`` gets the measured segment positions and effective deflections, the
+    actuator position monitor compares them with the healthy replica, and the divergence
+    limits are checked (:func:`limits`) for the lanes in ``live`` (bit ``l``: lane ``l``).
+    Returns the lanes that stop (their ``CODE_*`` in ``misc[M_STOP]``). ``p, m, S``: the
+    numbers of outputs, inputs and actuators (as ``ip`` holds them); ``L`` lanes."""
+    o = O_F
+    inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
+    mism, expected = ip[o + F_MISM], ip[o + F_ACT] + 3 * S
+    ueff_trim = ip[o + F_UEFF_TRIM]
+    c_ueff = inp + 1 + p + 3
+    c_seg = c_ueff + m
+    r_seg, r_eff = _rc(ip, R_SEGMENTS), _rc(ip, R_U_EFF)
+    a = b[(scal + S_M_ALPHA) * L]
+    t = scratch()  # each loop reads into it, then writes (see ftfc.core.jit.scratch)
+    for i in range(S):
+        mi = (mism + i) * L
+        for l in range(L):
+            x = b[(c_seg + i) * L + l]
+            t[l] = x
+            t[L + l] = fma(a, abs(x - b[(expected + i) * L + l]) - b[mi + l], b[mi + l])
+        for l in range(L):
+            prev[(r_seg + i) * L + l] = t[l]
+        for l in range(L):
+            b[mi + l] = t[L + l]
+    for i in range(m):
+        for l in range(L):
+            t[l] = b[(c_ueff + i) * L + l] - b[(ueff_trim + i) * L + l]
+        for l in range(L):
+            prev[(r_eff + i) * L + l] = t[l]
+    stopped = 0
+    for l in range(L):
+        if (live >> l) & 1:
+            code = limits(b, ip, p, L, l)
+            if code != CODE_OK:
+                b[(misc + M_STOP) * L + l] = code
+                stopped |= 1 << l
+    return stopped
+
+
+@jit(inline="always")
+def pair_vote(k, b, ip, fresh, p, L=1, l=0):
     """The sensor-pair comparison as a detector (``[accommodation] sensor_pair_detection``):
-    :func:`ftfc.fdi.isolation.pair_vote` on this run's fields, its decision in ``misc``
+    :func:`ftfc.fdi.isolation.pair_vote` on lane ``l``'s fields, its decision in ``misc``
     (``M_PAIR``, ``M_PAIR_PRIMARY``, ``M_PAIR_NEW``). ``fresh``: the observers restart at
     this sample (their state is no estimate yet)."""
     o = O_F
@@ -146,132 +189,202 @@ def pair_vote(k, b, ip, fresh, p):
         ip[o + F_S_THR], ip[o + F_VOTE_P], ip[o + F_VOTE_R], ip[o + F_VOTE_N],
         ip[o + F_EST_MS], ip[o + F_EST], ip[o + F_HAS_EST], ip[o + F_HANDLED], ip[o + F_PAIR_STEP],
         p, ip[I_NZ],
-        ip[I_PAIR_N], b[scal + S_AD_ALPHA], b[scal + S_V_ALPHA],
-        k >= b[ip[o + F_SV] + SV_BLANK_UNTIL], fresh, k < b[misc + M_ONSET])
-    b[misc + M_PAIR] = pair
-    b[misc + M_PAIR_PRIMARY] = primary
-    b[misc + M_PAIR_NEW] = new
+        ip[I_PAIR_N], b[(scal + S_AD_ALPHA) * L + l], b[(scal + S_V_ALPHA) * L + l],
+        k >= b[(ip[o + F_SV] + SV_BLANK_UNTIL) * L + l], fresh, k < b[(misc + M_ONSET) * L + l],
+        L, l)
+    b[(misc + M_PAIR) * L + l] = pair
+    b[(misc + M_PAIR_PRIMARY) * L + l] = primary
+    b[(misc + M_PAIR_NEW) * L + l] = new
 
 
 @jit(inline="always")
-def monitor_flag(k, b, ip, S):
+def monitor_flag(k, b, ip, S, L=1, l=0):
     """The actuator position monitor as a detector (``[accommodation]
     actuator_monitor_detection``): :func:`ftfc.ftc.accommodation.monitor_flagged` outside a
-    settling time, in ``misc[M_ACT_FLAG]`` (-1: none)."""
+    settling time, in lane ``l``'s ``misc[M_ACT_FLAG]`` (-1: none)."""
     o = O_F
     flag = -1
-    if k >= b[ip[o + F_SV] + SV_BLANK_UNTIL]:
+    if k >= b[(ip[o + F_SV] + SV_BLANK_UNTIL) * L + l]:
         flag = monitor_flagged(b, ip[o + F_GAINS], ip[o + F_HANDLED] + ip[I_NSENS],
-                               ip[o + F_MISM], ip, ip[O_INT], S, b[ip[o + F_SCAL] + S_MON_THR])
-    b[ip[o + F_MISC] + M_ACT_FLAG] = flag
+                               ip[o + F_MISM], ip, ip[O_INT], S,
+                               b[(ip[o + F_SCAL] + S_MON_THR) * L + l], L, l)
+    b[(ip[o + F_MISC] + M_ACT_FLAG) * L + l] = flag
 
 
 @jit(inline="always")
-def sample(k, b, ip, noise, shared, cs, fault_noise, row, grid, axes, p, m, no, S, q):
-    """Sample ``k`` of one run from the plant's reads in the ``inp`` field (see the module
-    docstring): ``noise`` (2p + 6,) this sample's scaled noise of the primary and redundant
-    sensors, then of the primary and redundant air-data sensors, ``shared[cs:]`` (q + m, ...)
-    its reference and excitation, ``fault_noise`` the standard-normal draw of a noise fault,
-    ``row`` its record row (rows of the drivers' arrays, :func:`step`); ``grid`` and
-    ``axes``: a scheduled run's grid (:mod:`ftfc.ftc.schedule`). The channel commands are
-    left in the ``cmd`` field. Returns :data:`CODE_DECIDE` when the supervisor must run (then
-    :func:`decide` finishes the sample), else concludes it and returns :data:`CODE_OK`.
-    ``p, m, no, S, q``: the numbers of outputs, inputs, residuals, actuators and tracked
-    outputs."""
+def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p, m, no, S, q,
+           L, live):
+    """Sample ``k`` of ``L`` lanes from the plant's reads in the ``inp`` field (see the module
+    docstring): ``noise`` (2p + 6 a lane, laid out like the run's array) this sample's scaled
+    noise of the primary and redundant sensors, then of the primary and redundant air-data
+    sensors, ``shared[cs:]`` (q + m, ...) its reference and excitation (the same for every
+    lane), ``fault_noise[c_fault + l]`` lane ``l``'s standard-normal draw of a noise fault,
+    ``row`` its record row (rows of the drivers' arrays, :func:`step`; column ``c`` of lane
+    ``l`` at ``c * L + l``); ``grid`` and ``axes``: a scheduled run's grid
+    (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
+    the lanes of ``live`` whose supervisor must run (bit ``l``: then :func:`decide` finishes
+    lane ``l``'s sample); the others are concluded. ``p, m, no, S, q``: the numbers of
+    outputs, inputs, residuals, actuators and tracked outputs."""
     o = O_F
     inp, scal, misc, sv = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC], ip[o + F_SV]
     y_true, y_p, y_r, y_u = ip[o + F_Y_TRUE], ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U]
-    dt = b[scal + S_DT]
+    dt = b[(scal + S_DT) * L]
     ch_of = ip[O_INT]
-    onset = int(b[misc + M_ONSET])
-    s_code, s_j = int(b[misc + M_S_CODE]), int(b[misc + M_S_J])
-    s_onset, s_mag = int(b[misc + M_S_ONSET]), b[misc + M_S_MAG]
-    a = b[scal + S_M_ALPHA]
+    a = b[(scal + S_M_ALPHA) * L]
+    first = k == 0
+    fresh = 0  # the lanes whose observers restart at this sample
+    before = 0  # the lanes before their fault's onset
+    for l in range(L):
+        if first or b[(sv + SV_PENDING) * L + l] != 0.0:
+            fresh |= 1 << l
+        if k < b[(misc + M_ONSET) * L + l]:
+            before |= 1 << l
+    t = scratch()  # each lane loop reads into it, then writes (see ftfc.core.jit.scratch)
     # ---- air-data sensors (altitude, KCAS, Mach: a primary and a redundant each; a fault of
     # air-data sensor i is sensor fault p + i), their pair monitor, the readings in use
     air_t, air_p, air_r, air_u = ip[o + F_AIR_TRUE], ip[o + F_AIR_P], ip[o + F_AIR_R], ip[o + F_AIR_U]
     air_mism, air_sw, air_thr = ip[o + F_AIR_MISM], ip[o + F_AIR_SWITCHED], ip[o + F_AIR_THR]
     for i in range(3):
-        b[air_t + i] = b[inp + 1 + p + i]
+        for l in range(L):
+            t[l] = b[(inp + 1 + p + i) * L + l]
+        for l in range(L):
+            b[(air_t + i) * L + l] = t[l]
     measure(k, b, air_t, air_p, air_r, ip[o + F_HELD] + 1, 3, noise, 2 * p,
-            ip[I_AIR_NOISY] != 0, s_code if s_j >= p else 0, s_j - p, s_onset, s_mag,
-            fault_noise, dt)
+            ip[I_AIR_NOISY] != 0, misc + M_S_CODE, misc + M_S_J, misc + M_S_ONSET,
+            misc + M_S_MAG, -1, p, fault_noise, c_fault, dt, L)
     r_air_u = _rc(ip, R_AIR_USED)
+    air_mon = ip[I_AIR_MON] != 0
     for i in range(3):
-        ap, ar = b[air_p + i], b[air_r + i]
-        b[air_mism + i] += a * (abs(ap - ar) - b[air_mism + i])
-        if (ip[I_AIR_MON] != 0 and b[air_sw + i] == 0.0 and b[air_mism + i] > b[air_thr + i]
-                and b[misc + M_AIR_SWITCH_STEP] < 0.0):
-            b[air_sw + i] = 1.0  # the pair disagrees: the redundant air-data sensor from now
-            b[misc + M_AIR_SWITCH_STEP] = k
-            b[misc + M_AIR_SWITCHED] = i
-        b[air_u + i] = ar if b[air_sw + i] != 0.0 else ap
-        row[r_air_u + i] = b[air_u + i]
+        mi, sw = (air_mism + i) * L, (air_sw + i) * L
+        for l in range(L):
+            ap, ar = b[(air_p + i) * L + l], b[(air_r + i) * L + l]
+            t[l] = fma(a, abs(ap - ar) - b[mi + l], b[mi + l])
+        for l in range(L):
+            b[mi + l] = t[l]
+        if air_mon:
+            for l in range(L):
+                if (b[sw + l] == 0.0 and b[mi + l] > b[(air_thr + i) * L + l]
+                        and b[(misc + M_AIR_SWITCH_STEP) * L + l] < 0.0):
+                    b[sw + l] = 1.0  # the pair disagrees: the redundant air-data sensor from now
+                    b[(misc + M_AIR_SWITCH_STEP) * L + l] = k
+                    b[(misc + M_AIR_SWITCHED) * L + l] = i
+        for l in range(L):
+            t[l] = b[(air_r + i) * L + l] if b[sw + l] != 0.0 else b[(air_p + i) * L + l]
+        for l in range(L):
+            b[(air_u + i) * L + l] = t[l]
+        for l in range(L):
+            row[(r_air_u + i) * L + l] = t[l]
     # ---- a scheduled design: its constants interpolated on the air data in use
     every = ip[I_SCHED_EVERY]
     if every > 0 and k % every == 0:
         o_w = ip[o + F_W]
-        blend(b, o_w, ip[o + F_STEP_PEAK + 1] - o_w, grid, axes, ip[I_NA], ip[I_NV],
-              b[air_u], b[air_u + 1])
+        for l in range(L):
+            blend(b, o_w, ip[o + F_STEP_PEAK + 1] - o_w, grid, axes, ip[I_NA], ip[I_NV],
+                  b[air_u * L + l], b[(air_u + 1) * L + l], L, l)
     # ---- sensors, sensor-pair comparison, selection
     y_trim, smism, switched = ip[o + F_Y_TRIM], ip[o + F_SMISM], ip[o + F_SWITCHED]
     r_yu, r_yp, r_yr = _rc(ip, R_Y_USED), _rc(ip, R_Y_PRIMARY), _rc(ip, R_Y_REDUNDANT)
     for i in range(p):
-        y = b[inp + 1 + i] - b[y_trim + i]
-        b[y_true + i] = y
-        row[i] = y
+        for l in range(L):
+            t[l] = b[(inp + 1 + i) * L + l] - b[(y_trim + i) * L + l]
+        for l in range(L):
+            b[(y_true + i) * L + l] = t[l]
+        for l in range(L):
+            row[i * L + l] = t[l]
     measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, 0, ip[I_NOISY] != 0,
-            s_code if s_j < p else 0, s_j, s_onset, s_mag, fault_noise, dt,
-            b[misc + M_S_REDUNDANT] != 0.0)
+            misc + M_S_CODE, misc + M_S_J, misc + M_S_ONSET, misc + M_S_MAG,
+            misc + M_S_REDUNDANT, 0, fault_noise, c_fault, dt, L)
     for i in range(p):
-        yp, yr = b[y_p + i], b[y_r + i]
-        b[smism + i] += a * (abs(yp - yr) - b[smism + i])
-        yu = yr if b[switched + i] != 0.0 else yp
-        b[y_u + i] = yu
-        row[r_yu + i] = yu
-        row[r_yp + i] = yp
-        row[r_yr + i] = yr
-    first = k == 0
-    fresh = first or b[sv + SV_PENDING] != 0.0
+        si = (smism + i) * L
+        for l in range(L):
+            yp, yr = b[(y_p + i) * L + l], b[(y_r + i) * L + l]
+            t[l] = fma(a, abs(yp - yr) - b[si + l], b[si + l])
+            t[L + l] = yr if b[(switched + i) * L + l] != 0.0 else yp
+            t[2 * L + l] = yp
+            t[3 * L + l] = yr
+        for l in range(L):
+            b[si + l] = t[l]
+        for l in range(L):
+            b[(y_u + i) * L + l] = t[L + l]
+        for l in range(L):
+            row[(r_yu + i) * L + l] = t[L + l]
+        for l in range(L):
+            row[(r_yp + i) * L + l] = t[2 * L + l]
+        for l in range(L):
+            row[(r_yr + i) * L + l] = t[3 * L + l]
     if ip[I_PAIR] != 0:
-        pair_vote(k, b, ip, fresh, p)
+        for l in range(L):
+            pair_vote(k, b, ip, (fresh >> l) & 1 != 0, p, L, l)
     # ---- controller: u = u0 - K y + G r (+ excitation)
     K, G, u, u0, cmd = ip[o + F_K], ip[o + F_G], ip[o + F_U], ip[o + F_U0], ip[o + F_CMD]
-    has_ref = ip[I_HAS_REF] != 0
+    has_ref, has_exc = ip[I_HAS_REF] != 0, ip[I_HAS_EXC] != 0
     r_u, r_ref = _rc(ip, R_U_CMD), _rc(ip, R_REFERENCE)
     for i in range(m):
-        acc = 0.0
+        ui, ci = (u + i) * L, (cmd + i) * L
+        for l in range(L):
+            t[l] = 0.0  # K y
         for j in range(p):
-            acc += b[y_u + j] * b[K + i * p + j]
-        ui = b[u0 + i] - acc
+            yj, kij = (y_u + j) * L, (K + i * p + j) * L
+            for l in range(L):
+                t[l] = fma(b[yj + l], b[kij + l], t[l])
+        for l in range(L):
+            t[l] = b[(u0 + i) * L + l] - t[l]
         if has_ref and q > 0:
-            g = 0.0
+            for l in range(L):
+                t[L + l] = 0.0  # G r
             for j in range(q):
-                g += shared[cs + j] * b[G + i * q + j]
-            ui = ui + g
-        if ip[I_HAS_EXC] != 0:
-            ui = ui + shared[cs + q + i]
-        b[u + i] = ui
-        b[cmd + i] = ui
-        row[r_u + i] = ui
+                rj, gij = shared[cs + j], (G + i * q + j) * L
+                for l in range(L):
+                    t[L + l] = fma(rj, b[gij + l], t[L + l])
+            for l in range(L):
+                t[l] = t[l] + t[L + l]
+        if has_exc:
+            e = shared[cs + q + i]
+            for l in range(L):
+                t[l] = t[l] + e
+        for l in range(L):
+            b[ui + l] = t[l]
+        for l in range(L):
+            b[ci + l] = t[l]
+        for l in range(L):
+            row[(r_u + i) * L + l] = t[l]
     for j in range(q):
-        row[r_ref + j] = shared[cs + j] if has_ref else 0.0
+        x = shared[cs + j] if has_ref else 0.0
+        for l in range(L):
+            row[(r_ref + j) * L + l] = x
     # ---- segment commands a_k u_i, healthy replica, known channel input
     seg, gains, act, uk = ip[o + F_SEG], ip[o + F_GAINS], ip[o + F_ACT], ip[o + F_U_KNOWN]
     for i in range(S):
-        b[seg + i] = b[u + ip[ch_of + i]] * b[gains + i]
-    actuator_step(b, seg, b, act, b, ip[o + F_ACT_COEF], S, ip[I_IDEAL] != 0, ip[I_RATE] != 0)
+        ui, gi = (u + ip[ch_of + i]) * L, (gains + i) * L
+        for l in range(L):
+            t[l] = b[ui + l] * b[gi + l]
+        for l in range(L):
+            b[(seg + i) * L + l] = t[l]
+    actuator_step(b, seg, b, act, b, ip[o + F_ACT_COEF], S, ip[I_IDEAL] != 0, ip[I_RATE] != 0,
+                  L)
     expected = act + 3 * S
     for i in range(m):
-        b[uk + i] = 0.0
+        for l in range(L):
+            b[(uk + i) * L + l] = 0.0
     for i in range(S):
-        b[uk + ip[ch_of + i]] += b[expected + i]
+        ki, ei = (uk + ip[ch_of + i]) * L, (expected + i) * L
+        for l in range(L):
+            t[l] = b[ki + l] + b[ei + l]
+        for l in range(L):
+            b[ki + l] = t[l]
     nd = ip[I_ND]  # the measured inputs (in ``inp`` after the segments), known to the observers
+    d_trim = ip[o + F_D_TRIM]
     for j in range(nd):
-        b[uk + m + j] = b[inp + 1 + p + 3 + m + S + j] - b[ip[o + F_D_TRIM] + j]
+        for l in range(L):
+            t[l] = b[(inp + 1 + p + 3 + m + S + j) * L + l] - b[(d_trim + j) * L + l]
+        for l in range(L):
+            b[(uk + m + j) * L + l] = t[l]
     r_uk = _rc(ip, R_U_KNOWN)
     for i in range(m):
-        row[r_uk + i] = b[uk + i]
+        for l in range(L):
+            t[l] = b[(uk + i) * L + l]
+        for l in range(L):
+            row[(r_uk + i) * L + l] = t[l]
     # ---- both banks: residual norms, observer update. At the first sample the observers
     # start at the trim the run starts at (x_hat = 0: z = -H S y0) and the filter at 0, its
     # fault-free mean, so the residual is the steady fault-free one from the first sample
@@ -282,98 +395,156 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, row, grid, axes, p, m, no, 
     norms = ip[o + F_NORMS]
     bank_step(b, y_u, uk, ip[o + F_Z], ip[o + F_W], ip[o + F_R0], ip[o + F_FZ],
               ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m + nd,
-              fresh and ip[I_RESTART] != 0, fresh and not first, ip[I_FILTER] != 0,
-              b[scal + S_F_ALPHA], ip[o + F_CP], first)
-    b[sv + SV_PENDING] = 0.0
+              fresh if ip[I_RESTART] != 0 else 0, 0 if first else fresh, ip[I_FILTER] != 0,
+              b[(scal + S_F_ALPHA) * L], ip[o + F_CP], first, L)
+    for l in range(L):
+        b[(sv + SV_PENDING) * L + l] = 0.0
     # ---- evaluation: adaptive thresholds and CUSUM (options), thresholds, persistence, peaks
     thr_eff, cg, cusum = ip[o + F_THR_EFF], ip[o + F_CG], ip[I_CUSUM] != 0
     accumulate(b, norms, ip[o + F_THR], thr_eff, ip[o + F_MS], cg, ip[o + F_CG_PEAK], no,
-               ip[I_ADAPTIVE] != 0, b[scal + S_AD_ALPHA], b[scal + S_AD_K], cusum,
-               b[scal + S_C_REF], dt, fresh, k < onset)
-    code = evaluate(b, norms, thr_eff, ip[o + F_COUNT], ip[o + F_FIRED], no,
-                    ip[I_PERSIST], cusum, cg, ip[o + F_CUSUM_H])
-    pk = ip[o + F_PEAK_AFTER] if k >= onset else ip[o + F_PEAK_BEFORE]
+               ip[I_ADAPTIVE] != 0, b[(scal + S_AD_ALPHA) * L], b[(scal + S_AD_K) * L], cusum,
+               b[(scal + S_C_REF) * L], dt, fresh, before, L)
+    evaluate(b, norms, thr_eff, ip[o + F_COUNT], ip[o + F_FIRED], no, ip[I_PERSIST], cusum, cg,
+             ip[o + F_CUSUM_H], L, misc + M_FIRED)
+    pk_after, pk_before = ip[o + F_PEAK_AFTER], ip[o + F_PEAK_BEFORE]
     r_norm = _rc(ip, R_NORMS)
     for i in range(no):
-        x = b[norms + i]
-        row[r_norm + i] = x
-        if x > b[pk + i]:
-            b[pk + i] = x
-    row[_rc(ip, R_FIRED_BITS)] = code
+        for l in range(L):
+            x = b[(norms + i) * L + l]
+            pi = ((pk_before if (before >> l) & 1 else pk_after) + i) * L + l
+            t[l] = x
+            t[L + l] = x if x > b[pi] else b[pi]
+        for l in range(L):
+            row[(r_norm + i) * L + l] = t[l]
+        for l in range(L):
+            b[((pk_before if (before >> l) & 1 else pk_after) + i) * L + l] = t[L + l]
+    r_bits = _rc(ip, R_FIRED_BITS)
+    for l in range(L):
+        t[l] = b[(misc + M_FIRED) * L + l]
+    for l in range(L):
+        row[r_bits * L + l] = t[l]
+    conclude(k, b, ip, shared, cs, row, p, S, q, L)
     # ---- the supervisor only when something fires or a decision is under way
     if ip[I_ACT_MON] != 0:
-        monitor_flag(k, b, ip, S)
-    if ((code != 0 or b[sv + SV_IDLE] == 0.0 or b[misc + M_PAIR] >= 0.0
-         or b[misc + M_PAIR_NEW] >= 0.0 or b[misc + M_ACT_FLAG] >= 0.0)
-            and k >= b[sv + SV_QUIET_UNTIL]):
-        return CODE_DECIDE
-    row[_rc(ip, R_DETECTED)] = 0.0
-    row[_rc(ip, R_LABEL)] = -1.0
-    conclude(k, b, ip, shared, cs, row, p, S, q)
-    return CODE_OK
+        for l in range(L):
+            monitor_flag(k, b, ip, S, L, l)
+    r_det, r_label = _rc(ip, R_DETECTED), _rc(ip, R_LABEL)
+    decide_lanes = 0
+    for l in range(L):
+        if ((live >> l) & 1 and (
+                b[(misc + M_FIRED) * L + l] != 0.0 or b[(sv + SV_IDLE) * L + l] == 0.0
+                or b[(misc + M_PAIR) * L + l] >= 0.0 or b[(misc + M_PAIR_NEW) * L + l] >= 0.0
+                or b[(misc + M_ACT_FLAG) * L + l] >= 0.0)
+                and k >= b[(sv + SV_QUIET_UNTIL) * L + l]):
+            decide_lanes |= 1 << l
+    for l in range(L):
+        row[r_det * L + l] = 0.0
+    for l in range(L):
+        row[r_label * L + l] = -1.0
+    return decide_lanes
 
 
 @jit(inline="always")
-def conclude(k, b, ip, shared, cs, row, p, S, q):
-    """The end of sample ``k`` (after the supervisor, if it ran): the tracking error (of the
-    tracked outputs, else of every output; references ``shared[cs:]``) and the rest of the
-    record row ``row``."""
+def conclude(k, b, ip, shared, cs, row, p, S, q, L):
+    """The end of sample ``k`` of every lane: the tracking error (of the tracked outputs, else
+    of every output; references ``shared[cs:]``) and the rest of the record row ``row`` (the
+    gains and switched sensors as they are before the supervisor: :func:`decide` writes them
+    again for its lane)."""
     o = O_F
     inp, scal, misc = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC]
-    y_true, gains, switched = ip[o + F_Y_TRUE], ip[o + F_GAINS], ip[o + F_SWITCHED]
+    y_true = ip[o + F_Y_TRUE]
     tracked = ip[O_INT + 1]
-    acc = 0.0
+    t = scratch()
+    for l in range(L):
+        t[l] = 0.0
     if ip[I_HAS_REF] != 0:
         for j in range(q):
-            e = b[y_true + ip[tracked + j]] - shared[cs + j]
-            acc += e * e
+            yj, rj = (y_true + ip[tracked + j]) * L, shared[cs + j]
+            for l in range(L):
+                e = b[yj + l] - rj
+                t[l] = fma(e, e, t[l])
     else:
         for j in range(p):
-            acc += b[y_true + j] * b[y_true + j]
-    b[misc + M_RUNSUM] += acc * b[scal + S_DT]
+            yj = (y_true + j) * L
+            for l in range(L):
+                y = b[yj + l]
+                t[l] = fma(y, y, t[l])
+    rs = (misc + M_RUNSUM) * L
+    dt = b[(scal + S_DT) * L]
+    for l in range(L):
+        t[l] = fma(t[l], dt, b[rs + l])
+    for l in range(L):
+        b[rs + l] = t[l]
+    r_track = _rc(ip, R_TRACK)
+    for l in range(L):
+        row[r_track * L + l] = t[l]
     r_air = _rc(ip, R_AIR)
     for i in range(3):
-        row[r_air + i] = b[inp + 1 + p + i]
+        for l in range(L):
+            t[l] = b[(inp + 1 + p + i) * L + l]
+        for l in range(L):
+            row[(r_air + i) * L + l] = t[l]
     bank = ip[I_BANK]
-    row[_rc(ip, R_BANK)] = b[inp + 1 + bank] if bank >= 0 else 0.0
-    row[_rc(ip, R_TRACK)] = b[misc + M_RUNSUM]
+    r_bank = _rc(ip, R_BANK)
+    for l in range(L):
+        t[l] = b[(inp + 1 + bank) * L + l] if bank >= 0 else 0.0
+    for l in range(L):
+        row[r_bank * L + l] = t[l]
+    record_accommodation(b, ip, row, p, S, L, 0, L)
+
+
+@jit(inline="always")
+def record_accommodation(b, ip, row, p, S, L, lo, hi):
+    """The record row's gains of the actuators and switched sensors, of lanes ``lo`` to
+    ``hi - 1``."""
+    gains, switched = ip[O_F + F_GAINS], ip[O_F + F_SWITCHED]
     r_gain, r_sw = _rc(ip, R_GAINS), _rc(ip, R_SWITCHED)
+    t = scratch()
     for i in range(S):
-        row[r_gain + i] = b[gains + i]
+        for l in range(lo, hi):
+            t[l] = b[(gains + i) * L + l]
+        for l in range(lo, hi):
+            row[(r_gain + i) * L + l] = t[l]
     for i in range(p):
-        row[r_sw + i] = b[switched + i]
+        for l in range(lo, hi):
+            t[l] = b[(switched + i) * L + l]
+        for l in range(lo, hi):
+            row[(r_sw + i) * L + l] = t[l]
 
 
 @jit
-def decide(k, b, ip, shared, ks, cs, rec, rk):
-    """The supervisor at sample ``k`` (after :func:`sample` returned :data:`CODE_DECIDE`),
-    then :func:`conclude`. Its own compiled function: it is called only on the samples where
-    something fires, and takes views of the run's fields (:func:`fv`: views that count no
-    reference: a call 240 -> 174 ns, measured 2026-12-22 in a compiled loop on a paper run)."""
-    sv, misc = fv(b, ip, F_SV), fv(b, ip, F_MISC)
+def decide(k, b, ip, rec, rk, L, l):
+    """The supervisor of lane ``l`` of ``L`` at sample ``k`` (after :func:`sample` asked for
+    it), then :func:`conclude`. Its own compiled function: it is called only on the samples
+    where something fires, and takes strided views of the lane's fields (:func:`fv`: views
+    that count no reference: a call 240 -> 174 ns, measured 2026-12-22 in a compiled loop on
+    a paper run)."""
+    sv, misc = fv(b, ip, F_SV, L, l), fv(b, ip, F_MISC, L, l)
     ch_of = borrowed(ip, ip[O_INT], ip[O_INT + 1])  # each segment's channel
-    code = int(rec[rk, _rc(ip, R_FIRED_BITS)])
-    iso = supervise(k, fv(b, ip, F_FIRED), code, fv(b, ip, F_NORMS), fv(b, ip, F_THR),
-                    fv(b, ip, F_SENS), fv(b, ip, F_OWN), fv(b, ip, F_STEP_PEAK), ip[I_NSENS],
+    code = int(rec[rk, _rc(ip, R_FIRED_BITS) * L + l])
+    iso = supervise(k, fv(b, ip, F_FIRED, L, l), code, fv(b, ip, F_NORMS, L, l),
+                    fv(b, ip, F_THR, L, l), fv(b, ip, F_SENS, L, l), fv(b, ip, F_OWN, L, l),
+                    fv(b, ip, F_STEP_PEAK, L, l), ip[I_NSENS],
                     ch_of, ip[I_RULE], ip[I_WINDOW], ip[I_ISO_PERSIST],
-                    ip[I_SETTLE], ip[I_ENABLED] != 0, b[ip[O_F + F_SCAL] + S_MON_THR],
-                    ip[I_USE_SMON] != 0, fv(b, ip, F_S_THR), sv, fv(b, ip, F_UNION),
-                    fv(b, ip, F_WMAX), fv(b, ip, F_HANDLED), fv(b, ip, F_GAINS),
-                    fv(b, ip, F_SWITCHED), fv(b, ip, F_MISM), fv(b, ip, F_SMISM),
-                    fv(b, ip, F_COUNT), fv(b, ip, F_COS))
+                    ip[I_SETTLE], ip[I_ENABLED] != 0, b[(ip[O_F + F_SCAL] + S_MON_THR) * L + l],
+                    ip[I_USE_SMON] != 0, fv(b, ip, F_S_THR, L, l), sv, fv(b, ip, F_UNION, L, l),
+                    fv(b, ip, F_WMAX, L, l), fv(b, ip, F_HANDLED, L, l), fv(b, ip, F_GAINS, L, l),
+                    fv(b, ip, F_SWITCHED, L, l), fv(b, ip, F_MISM, L, l),
+                    fv(b, ip, F_SMISM, L, l), fv(b, ip, F_COUNT, L, l), fv(b, ip, F_COS, L, l))
     if misc[M_PAIR_NEW] >= 0.0 or misc[M_PAIR] >= 0.0:  # a sensor pair disagrees: detected
         pair_detected(k, sv)
     if misc[M_PAIR] >= 0.0 and iso < 0:  # ... and its vote decided: isolated
         primary = misc[M_PAIR_PRIMARY] != 0.0
         iso = pair_isolate(k, int(misc[M_PAIR]), primary, ip[I_SETTLE], ip[I_ENABLED] != 0, sv,
-                           fv(b, ip, F_HANDLED), fv(b, ip, F_SWITCHED), fv(b, ip, F_COUNT))
+                           fv(b, ip, F_HANDLED, L, l), fv(b, ip, F_SWITCHED, L, l),
+                           fv(b, ip, F_COUNT, L, l))
         if misc[M_PAIR_VOTE] < 0.0:  # the first vote, for the run's summary
             misc[M_PAIR_VOTE] = 1.0 if primary else 0.0
             misc[M_PAIR_VOTE_SENSOR] = iso
     if misc[M_ACT_FLAG] >= 0.0 and iso < 0:  # an actuator's position monitor flags it
         iso = monitor_isolate(k, int(misc[M_ACT_FLAG]), ch_of, ip[I_NSENS],
-                              ip[I_SETTLE], ip[I_ENABLED] != 0, sv, fv(b, ip, F_HANDLED),
-                              fv(b, ip, F_GAINS), fv(b, ip, F_COUNT))
+                              ip[I_SETTLE], ip[I_ENABLED] != 0, sv, fv(b, ip, F_HANDLED, L, l),
+                              fv(b, ip, F_GAINS, L, l), fv(b, ip, F_COUNT, L, l))
     misc[M_PAIR] = misc[M_PAIR_NEW] = misc[M_ACT_FLAG] = -1.0
     supervisor_rest(k, sv)
     if k >= misc[M_ONSET]:
@@ -382,50 +553,76 @@ def decide(k, b, ip, shared, ks, cs, rec, rk):
         if misc[M_ISO_AFTER] < 0.0 and iso >= 0:
             misc[M_ISO_AFTER] = k
             misc[M_ISO_AFTER_FAULT] = iso
-    rec[rk, _rc(ip, R_DETECTED)] = sv[SV_DETECTED]
-    rec[rk, _rc(ip, R_LABEL)] = sv[SV_LABEL]
-    conclude(k, unchecked(b), unchecked(ip), unchecked_row(shared, ks), cs,
-             unchecked_row(rec, rk), ip[I_P], ip[I_S], ip[I_Q])
+    rec[rk, _rc(ip, R_DETECTED) * L + l] = sv[SV_DETECTED]
+    rec[rk, _rc(ip, R_LABEL) * L + l] = sv[SV_LABEL]
+    record_accommodation(unchecked(b), unchecked(ip), unchecked_row(rec, rk), ip[I_P], ip[I_S],
+                         L, l, l + 1)
 
 
 @jit(inline="always")
-def step(k, b, ip, noise, kn, shared, ks, cs, fault_noise, rec, rk, rprev, grid, axes, p, m, no,
-         S, q):
-    """One step of one run: :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row
-    ``rec[rprev]``), then :func:`sample` ``k`` (if ``k < n_steps``, into row ``rec[rk]``, with
-    its noise ``noise[kn]`` and its reference and excitation from column ``cs`` of
-    ``shared[ks]``; the rows are C-contiguous 2-D arrays); returns a ``CODE_*``. After
-    :data:`CODE_DECIDE` the driver calls :func:`decide` before the plant steps. ``p, m, no,
-    S, q``: the dimensions (as ``ip`` holds them). Both drivers pass them as run-time
-    integers, so one compiled step serves every model shape: compiled with them as literal
-    constants (2026-12-22, 1,000 paper runs) the batch flew 1.4-1.5 x faster, at
-    about 70 s of compiling per shape and with the tracking integral one rounding apart in 4
-    of the 1,000 runs. The run's float array, ``ip`` and the rows are read through raw
-    pointers (:func:`ftfc.core.jit.unchecked`: no wrap-around of negative indices, none of
-    which the step ever forms)."""
-    bp, ipp = unchecked(b), unchecked(ip)
-    if k > 0:
-        code = finish(k, bp, ipp, unchecked_row(rec, rprev), p, m, S)
-        if code != CODE_OK:
-            return code
-    if k >= ipp[I_N]:
-        return CODE_OK
-    return sample(k, bp, ipp, unchecked_row(noise, kn), unchecked_row(shared, ks), cs,
-                  fault_noise, unchecked_row(rec, rk), grid, axes, p, m, no, S, q)
+def step(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault, rec, rk, rprev, grid,
+         axes, p, m, no, S, q, L, live):
+    """One step of ``L`` lanes (runs side by side) of which ``live`` fly on (bit ``l``: lane
+    ``l``): :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row ``rec[rprev]``),
+    then :func:`sample` ``k`` (if ``k < n_steps`` and a lane flies on, into row ``rec[rk]``,
+    with its noise ``noise[kn]``, its reference and excitation from column ``cs`` of
+    ``shared[ks]`` and its fault noise from column ``c_fault`` of ``fault_noise[kf]``; the rows
+    are C-contiguous 2-D arrays). Returns ``(stopped, decide)``: the lanes that stopped
+    (their ``CODE_*`` in ``misc[M_STOP]``) and those whose supervisor must run
+    (:func:`decide`, before the plant steps). ``p, m, no, S, q``: the dimensions (as ``ip``
+    holds them). Both drivers pass them as run-time integers, so one compiled step serves
+    every model shape: compiled with them as literal constants (2026-12-22, 1,000 paper runs)
+    the batch flew 1.4-1.5 x faster, at about 70 s of compiling per shape and with the
+    tracking integral one rounding apart in 4 of the 1,000 runs. ``L`` is a constant of each
+    driver (1: the JSBSim driver; :data:`ftfc.core.jit.LANES`: the batch driver), so the
+    compiler unrolls each lane loop into vector instructions. The run's float array, ``ip``
+    and the rows are read through raw pointers (:func:`ftfc.core.jit.unchecked`: no
+    wrap-around of negative indices, none of which the step ever forms)."""
+    stopped = step_finish(k, b, ip, rec, rprev, p, m, S, L, live)
+    return stopped, step_sample(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault,
+                                rec, rk, grid, axes, p, m, no, S, q, L, live & ~stopped)
+
+
+@jit(inline="always")
+def step_finish(k, b, ip, rec, rprev, p, m, S, L, live):
+    """The first half of :func:`step`: :func:`finish` sample ``k - 1`` (nothing at ``k = 0``);
+    returns the lanes that stop. A driver of several lanes takes a stopped run's state here,
+    before :func:`step_sample` computes the sample of the lanes flying on."""
+    if k == 0:
+        return 0
+    return finish(k, unchecked(b), unchecked(ip), unchecked_row(rec, rprev), p, m, S, L, live)
+
+
+@jit(inline="always")
+def step_sample(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault, rec, rk, grid,
+                axes, p, m, no, S, q, L, live):
+    """The second half of :func:`step`: :func:`sample` ``k`` of the lanes ``live`` (nothing
+    after the last sample or when none flies on); returns the lanes whose supervisor must
+    run."""
+    ipp = unchecked(ip)
+    if k >= ipp[I_N] or live == 0:
+        return 0
+    return sample(k, unchecked(b), ipp, unchecked_row(noise, kn), unchecked_row(shared, ks), cs,
+                  unchecked_row(fault_noise, kf), c_fault, unchecked_row(rec, rk), grid, axes,
+                  p, m, no, S, q, L, live)
 
 
 @jit
 def advance(k, b, ip, inputs, record, grid, axes):
-    """:func:`step` for a driver in Python (the JSBSim loop): sample ``k`` of the run in ``b``,
-    with its per-sample ``inputs`` (n_steps, ci: the scaled noise of the 2p sensors and of the
-    6 air-data sensors, the reference, the excitation, the fault noise), ``record`` (n_steps +
-    1, cr; the last row is scratch) and a scheduled run's ``grid`` and ``axes``. After
-    :data:`CODE_DECIDE` call :func:`decide_sample`."""
+    """:func:`step` for a driver in Python (the JSBSim loop), one lane: sample ``k`` of the run
+    in ``b``, with its per-sample ``inputs`` (n_steps, ci: the scaled noise of the 2p sensors
+    and of the 6 air-data sensors, the reference, the excitation, the fault noise), ``record``
+    (n_steps + 1, cr; the last row is scratch) and a scheduled run's ``grid`` and ``axes``.
+    Returns a ``CODE_*``; after :data:`CODE_DECIDE` call :func:`decide_sample`."""
     p, q, m, N = ip[I_P], ip[I_Q], ip[I_M], ip[I_N]
     kk = k if k < N else N - 1
     c = 2 * p + 6
-    return step(k, b, ip, inputs, kk, inputs, kk, c, inputs[kk, c + q + m], record,
-                k if k < N else N, k - 1 if k > 0 else N, grid, axes, p, m, ip[I_NO], ip[I_S], q)
+    stopped, dec = step(k, b, ip, inputs, kk, inputs, kk, c, inputs, kk, c + q + m, record,
+                        k if k < N else N, k - 1 if k > 0 else N, grid, axes, p, m, ip[I_NO],
+                        ip[I_S], q, 1, 1)
+    if stopped:
+        return int(b[ip[O_F + F_MISC] + M_STOP])
+    return CODE_DECIDE if dec else CODE_OK
 
 
 #: The tail :func:`packed_run` appends to ``ip``: the 7 offsets of its parts in the packed array
@@ -495,7 +692,7 @@ def decide_packed(k, big, ipx):
 @jit
 def decide_sample(k, b, ip, inputs, record):
     """:func:`decide` for the run of :func:`advance` at sample ``k``."""
-    decide(k, b, ip, inputs, k, 2 * ip[I_P] + 6, record, k)
+    decide(k, b, ip, record, k, 1, 0)
 
 
 def warm_up() -> None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftfc.core.actuators import SegmentLayout
-from ftfc.core.jit import jit
+from ftfc.core.jit import jit, scratch
 
 __all__ = ["ActuatorModel", "actuator_step", "actuator_fault", "ACTUATOR_FAULT_CODES"]
 
@@ -68,8 +68,10 @@ class ActuatorModel:
 
 
 @jit(inline="always")
-def actuator_step(c, o_cmd, s, o_state, co, o_coef, n, ideal, rate_limited):
-    """Advance ``n`` segments one sample with commands ``c[o_cmd:]``.
+def actuator_step(c, o_cmd, s, o_state, co, o_coef, n, ideal, rate_limited, L=1):
+    """Advance ``n`` segments one sample with commands ``c[o_cmd:]``, in each of ``L`` lanes
+    (value ``i`` of lane ``l`` of the vector at ``o`` is ``c[(o + i) * L + l]``, likewise in
+    ``s`` and ``co``; ``L = 1``: one run).
 
     ``s[o_state:]`` holds four vectors of n: the lag input, the lag output, the rate-limited
     output (the states, updated in place) and the clipped output (written). ``co[o_coef:]``
@@ -79,28 +81,43 @@ def actuator_step(c, o_cmd, s, o_state, co, o_coef, n, ideal, rate_limited):
     lag_in, lag_out, rate_out, out = o_state, o_state + n, o_state + 2 * n, o_state + 3 * n
     ca, cb, has_lag, max_step, limit = (o_coef, o_coef + n, o_coef + 2 * n, o_coef + 3 * n,
                                         o_coef + 4 * n)
+    t = scratch()  # read, then write: vector instructions (see ftfc.core.jit.scratch)
     for i in range(n):
-        x = c[o_cmd + i]
         if ideal:
-            s[out + i] = x
+            for l in range(L):
+                t[l] = c[(o_cmd + i) * L + l]
+            for l in range(L):
+                s[(out + i) * L + l] = t[l]
             continue
-        lo = co[ca + i] * (x + s[lag_in + i]) + co[cb + i] * s[lag_out + i] \
-            if co[has_lag + i] != 0.0 else x
-        s[lag_in + i] = x
-        s[lag_out + i] = lo
-        d = lo - s[rate_out + i]
-        if rate_limited:
-            ms = co[max_step + i]
-            d = -ms if d < -ms else (ms if d > ms else d)
-        ro = s[rate_out + i] + d
-        s[rate_out + i] = ro
-        li = co[limit + i]
-        s[out + i] = -li if ro < -li else (li if ro > li else ro)
+        for l in range(L):
+            x = c[(o_cmd + i) * L + l]
+            lo = co[(ca + i) * L + l] * (x + s[(lag_in + i) * L + l]) \
+                + co[(cb + i) * L + l] * s[(lag_out + i) * L + l] \
+                if co[(has_lag + i) * L + l] != 0.0 else x
+            d = lo - s[(rate_out + i) * L + l]
+            if rate_limited:
+                ms = co[(max_step + i) * L + l]
+                d = -ms if d < -ms else (ms if d > ms else d)
+            ro = s[(rate_out + i) * L + l] + d
+            li = co[(limit + i) * L + l]
+            t[l] = x
+            t[L + l] = lo
+            t[2 * L + l] = ro
+            t[3 * L + l] = -li if ro < -li else (li if ro > li else ro)
+        for l in range(L):
+            s[(lag_in + i) * L + l] = t[l]
+        for l in range(L):
+            s[(lag_out + i) * L + l] = t[L + l]
+        for l in range(L):
+            s[(rate_out + i) * L + l] = t[2 * L + l]
+        for l in range(L):
+            s[(out + i) * L + l] = t[3 * L + l]
 
 
 @jit(inline="always")
-def actuator_fault(k, onset, code, seg, magnitude, hard_stop, s, o_out, o_held):
-    """Turn the healthy output ``s[o_out + seg]`` of sample ``k`` into the faulty one.
+def actuator_fault(k, onset, code, seg, magnitude, hard_stop, s, o_out, o_held, L=1, lane=0):
+    """Turn the healthy output ``s[o_out + seg]`` of sample ``k`` into the faulty one (of lane
+    ``lane`` of ``L``, laid out as in :func:`actuator_step`).
 
     ``code``: :data:`ACTUATOR_FAULT_CODES`; ``s[o_held]`` keeps a stuck segment's output;
     ``hard_stop``: the hard-over position (the segment's stop on the side of the magnitude's
@@ -108,11 +125,12 @@ def actuator_fault(k, onset, code, seg, magnitude, hard_stop, s, o_out, o_held):
     """
     if code == 0 or k < onset:
         return
-    i = o_out + seg
+    i = (o_out + seg) * L + lane
+    h = o_held * L + lane
     if code == 3:  # stuck: the output at the onset, held
         if k == onset:
-            s[o_held] = s[i]
-        s[i] = s[o_held]
+            s[h] = s[i]
+        s[i] = s[h]
     elif code == 1:  # bias
         s[i] = s[i] + magnitude
     elif code == 5:  # float: no output
