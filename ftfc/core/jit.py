@@ -210,6 +210,13 @@ else:
         """Whether numba type ``a`` is a 1-D C-contiguous array."""
         return isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
 
+    def _tile_signature(name, b, *ints):
+        """The signature of a tile intrinsic (:func:`tile_columns`, :func:`tile_lanes`): the
+        offset after the tile from ``b`` and integer offsets, which are checked."""
+        if not all(isinstance(t, types.Integer) for t in ints):
+            raise errors.TypingError(f"{name}() needs integer offsets, not {ints}")
+        return types.intp(b, *ints)
+
     def _data(context, builder, ty, value):
         """The data pointer of array ``value`` of numba type ``ty``."""
         return context.make_array(ty)(context, builder, value).data
@@ -280,10 +287,7 @@ else:
                                          f"array or pointer, not {b}")
         elif not (isinstance(b, types.CPointer) and b.dtype == types.float64):
             raise errors.TypingError(f"tile_columns() needs a float64 array or pointer, not {b}")
-        ints = (out, w, y, n_y, z, n_z, u, n_u)
-        if not all(isinstance(t, types.Integer) for t in ints):
-            raise errors.TypingError(f"tile_columns() needs integer offsets, not {ints}")
-        sig = types.intp(b, *ints)
+        sig = _tile_signature("tile_columns", b, out, w, y, n_y, z, n_z, u, n_u)
 
         def codegen(context, builder, signature, args):
             if isinstance(signature.args[0], types.Array):
@@ -365,10 +369,7 @@ else:
         Returns the offset after the tile's last column."""
         if not (isinstance(b, types.CPointer) and b.dtype == types.float64):
             raise errors.TypingError(f"tile_lanes() needs a float64 pointer, not {b}")
-        ints = (out, w, y, n_y, z, n_z, u, n_u)
-        if not all(isinstance(t, types.Integer) for t in ints):
-            raise errors.TypingError(f"tile_lanes() needs integer offsets, not {ints}")
-        sig = types.intp(b, *ints)
+        sig = _tile_signature("tile_lanes", b, out, w, y, n_y, z, n_z, u, n_u)
 
         def codegen(context, builder, signature, args):
             ptr = args[0]

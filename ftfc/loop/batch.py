@@ -417,7 +417,7 @@ def _hold_after_stop(light: np.ndarray, last: np.ndarray) -> None:
 
 def warm_up() -> None:
     """Load the compiled :func:`run_batch` now (from the on-disk cache, or compile it on the
-    first use after an install: about 100 s), for the array types :func:`simulate_linear` gives
+    first use after an install: about 5 minutes), for the array types :func:`simulate_linear` gives
     it, e.g. in a new worker process before its first run."""
     from numba import types
 
