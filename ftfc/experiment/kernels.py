@@ -1,9 +1,9 @@
 """The compiled per-sample kernels, made in a child process before a campaign flies them.
 
 Compiling the drivers (:func:`ftfc.loop.batch.run_batch`, the JSBSim driver's
-:func:`ftfc.loop.jsbsim.advance_held` and the step's entry points) takes about 5 minutes for
-the batch driver (its step in four lanes, 2026-12-24) and 1-2 for the JSBSim driver, and
-400-500 MiB of LLVM's memory (measured 2026-12-22, before the lanes), once per source version (:mod:`ftfc.core.jit` keeps them on disk).
+:func:`ftfc.loop.jsbsim.advance_held` and the step's entry points) takes about 55 s for the
+batch driver and 40 s for the JSBSim driver (2026-12-24), and 400-500 MiB of LLVM's memory
+(measured 2026-12-22), once per source version (:mod:`ftfc.core.jit` keeps them on disk).
 A process that compiles and then flies keeps that memory as its floor: a 10,000-run linear
 campaign with a cold cache peaked at 1,088 MiB against 610 MiB with the kernels loaded
 (measured 2026-12-22). :func:`prepare_kernels` therefore compiles what a campaign needs in a
@@ -85,7 +85,7 @@ def prepare_kernels(kinds: Iterable[str], *, concurrent: bool = False) -> list[s
     if not todo:
         return []
     print(f"ftfc: compiling the per-sample kernels ({', '.join(todo)}) in a child process: once "
-          "per install or code change, a few minutes", file=sys.stderr, flush=True)
+          "per install or code change, about a minute", file=sys.stderr, flush=True)
     groups = [[k] for k in todo] if concurrent else [todo]
     # the child imports this very package, wherever it was imported from
     package_root = str(Path(__file__).resolve().parents[2])

@@ -69,7 +69,10 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     so numba's parallel passes do not analyse the whole inlined step (they took minutes to).
     """
     for g in numba.prange(bufs.shape[0]):
-        fly_group(g, bufs[g], ip, pbs[g], Ad, Bd, C, noise[g], shared, fault_noise[g],
+        # the parallel loop's own function gets the index unsigned: as a signed integer it
+        # calls the fly_group compiled for this loop's first typing (compiled twice otherwise,
+        # about 2 minutes each)
+        fly_group(np.int64(g), bufs[g], ip, pbs[g], Ad, Bd, C, noise[g], shared, fault_noise[g],
                   act_fault, rec[g], x_rec[g], light_cols, light[g], final, track_end, codes,
                   last, grid, axes, plant_grid, n_runs, P, M, NO, S_, Q)
 
@@ -123,7 +126,7 @@ def fly_group(g, b_batch, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, af, rr
             live |= 1 << l
     # the plant's side through raw pointers too (see ftfc.loop.step.step)
     bp, ipp, pbp = unchecked(b), unchecked(ip), unchecked(pb)
-    k = 0
+    k = np.int64(0)  # not the literal 0: the step's functions would be compiled for k = 0 too
     while True:
         plant_outputs(C, pbp, 0, bp, inp + 1, L)  # deviations: the linear plant's trim is zero
         for i in range(m):
@@ -417,7 +420,7 @@ def _hold_after_stop(light: np.ndarray, last: np.ndarray) -> None:
 
 def warm_up() -> None:
     """Load the compiled :func:`run_batch` now (from the on-disk cache, or compile it on the
-    first use after an install: about 5 minutes), for the array types :func:`simulate_linear` gives
+    first use after an install: about a minute), for the array types :func:`simulate_linear` gives
     it, e.g. in a new worker process before its first run."""
     from numba import types
 

@@ -211,7 +211,7 @@ def monitor_flag(k, b, ip, S, L=1, l=0):
     b[(ip[o + F_MISC] + M_ACT_FLAG) * L + l] = flag
 
 
-@jit(inline="always")
+@jit
 def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p, m, no, S, q,
            L, live):
     """Sample ``k`` of ``L`` lanes from the plant's reads in the ``inp`` field (see the module
@@ -224,7 +224,13 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
     (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
     the lanes of ``live`` whose supervisor must run (bit ``l``: then :func:`decide` finishes
     lane ``l``'s sample); the others are concluded. ``p, m, no, S, q``: the numbers of
-    outputs, inputs, residuals, actuators and tracked outputs."""
+    outputs, inputs, residuals, actuators and tracked outputs.
+
+    Its own compiled function, one for each number of lanes (``L`` a literal constant, so its
+    lane loops unroll as they did inlined): inlined into its callers, numba copied its whole
+    intermediate code at each level of inlining, about 30 s a level (the JSBSim driver's
+    entry point compiled in 2 minutes, 94 s of it inlining; measured 2026-12-24)."""
+    numba.literally(L)
     o = O_F
     inp, scal, misc, sv = ip[o + F_INP], ip[o + F_SCAL], ip[o + F_MISC], ip[o + F_SV]
     y_true, y_p, y_r, y_u = ip[o + F_Y_TRUE], ip[o + F_Y_P], ip[o + F_Y_R], ip[o + F_Y_U]
