@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from ftfc.core.faults import FaultSpec
+from ftfc.core.jit import LANES
 from ftfc.core.models import zoh
 from ftfc.experiment.build import build_design, run_limits
 from ftfc.experiment.scenarios import load_scenario
@@ -451,7 +452,7 @@ def test_a_designs_packed_constants_are_made_once_and_cannot_be_changed_through_
 
 
 def test_runs_side_by_side_in_lanes_fly_as_they_fly_alone():
-    """The batch driver flies its runs four to a group (ftfc.core.jit.LANES), each run in its
+    """The batch driver flies its runs LANES to a group (ftfc.core.jit.LANES), each run in its
     own lane of every field: nine runs with different faults (sensor and actuator, noise,
     stuck, drift, hard-over), seeds and onsets, two of them stopping at a bank limit, in one
     batch, give each run's outcome and record bit for bit as the run flown alone (in lane 0 of
@@ -465,7 +466,8 @@ def test_runs_side_by_side_in_lanes_fly_as_they_fly_alone():
     faults = [None, *FAULTS[1:7], FAULTS[9], FAULTS[8]]
     specs = [RunSpec(11 + i, None if f is None else replace(f, onset_s=1.0 + 0.25 * i))
              for i, f in enumerate(faults)]
-    assert len(specs) == 9  # two full groups and one of a single run
+    assert len(specs) % LANES != 0  # the last group partly filled
+    assert 4 // LANES == 5 // LANES == 6 // LANES == 7 // LANES  # runs 4-7 in one group
     std = np.radians([0.1, 0.03, 0.03, 0.05])
     exc = np.zeros((600, 2))
     exc[20:60, 0] = 0.05

@@ -188,11 +188,11 @@ def _through_lane_view(a, lo, n, stride):
 def test_a_lane_view_reads_and_writes_its_lane_only():
     """The supervisor's views of one lane (ftfc.loop.step.fv): every stride-th value from lo,
     read and written, no other."""
-    a = np.arange(20.0)
+    a = np.arange(5.0 * LANES)
     s, n = _through_lane_view(a, 1 * LANES + 2, 3, LANES)
     picked = [1 * LANES + 2 + j * LANES for j in range(3)]
     assert (s, n) == (float(sum(picked)), 3)
-    expected = np.arange(20.0)
+    expected = np.arange(5.0 * LANES)
     expected[picked] *= -1.0
     assert np.array_equal(a, expected)
     assert _through_lane_view(np.arange(4.0), 2, 0, LANES) == (0.0, 0)  # an empty view

@@ -28,9 +28,11 @@ __all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_
            "borrowed", "lane_view", "scratch", "fma", "LANES", "SCRATCH", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 #: The lanes of the batch driver's step: runs flown side by side in one compiled step, value
-#: ``i`` of lane ``l`` of a field at ``(offset + i) * LANES + l`` (four doubles: one 256-bit
-#: vector, so each operation of the step is one vector instruction for four runs).
-LANES = 4
+#: ``i`` of lane ``l`` of a field at ``(offset + i) * LANES + l`` (eight doubles: one 512-bit
+#: vector, or two of 256 bits, so each operation of the step is one or two vector
+#: instructions for eight runs). Four lanes were 1.1-1.25 x slower, alternated on 1,000 paper
+#: runs (2026-12-24): the step's cost is mostly its bookkeeping, shared by the lanes.
+LANES = 8
 #: The doubles of one :func:`scratch` (a few values of every lane).
 SCRATCH = 4 * LANES
 
@@ -81,11 +83,15 @@ def jit_cache_dir() -> Path:
 
 def _configure() -> None:
     # LLVM's straight-line vectoriser on (numba leaves it off): it turns each lane loop of the
-    # batch step (four runs side by side, LANES) into vector instructions; it packs the same
+    # batch step (LANES runs side by side) into vector instructions; it packs the same
     # operations the scalar code does, so a result is the same to the bit with it or without
     # (no reassociation: fastmath allows contraction only, see jit). For every function this
-    # process compiles, ours being the ones it compiles.
-    numba.config.SLP_VECTORIZE = 1
+    # process compiles, ours being the ones it compiles. Through the environment: numba
+    # re-reads its whole configuration from the environment before each compilation once the
+    # environment changed (below, NUMBA_CACHE_DIR), so a value set only in numba.config is
+    # lost by then (until 2026-12-24 it was, and the step compiled without the vectoriser).
+    os.environ.setdefault("NUMBA_SLP_VECTORIZE", "1")
+    numba.config.SLP_VECTORIZE = int(os.environ["NUMBA_SLP_VECTORIZE"])
     if numba.config.DISABLE_JIT:
         return
     folder = jit_cache_dir()
@@ -364,7 +370,7 @@ else:
         """:func:`tile_columns` for :data:`LANES` runs side by side: ``b`` a raw pointer
         (:func:`unchecked`) to a lanes array (value ``i`` of lane ``l`` at ``i * LANES + l``;
         the offsets in values), each lane's own matrix in its own lane. The 8 rows of a lane
-        are 8 vector sums of the 4 lanes, one fused multiply-add each per column, in column
+        are 8 vector sums of the lanes, one fused multiply-add each per column, in column
         order from 0.0: each lane does what :func:`tile_columns` does for one run, to the bit.
         Returns the offset after the tile's last column."""
         if not (isinstance(b, types.CPointer) and b.dtype == types.float64):
@@ -379,7 +385,7 @@ else:
             v4 = ir.VectorType(ir.DoubleType(), LANES)
             v4p = v4.as_pointer()
             fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4] * 3),
-                                                 "llvm.fma.v4f64")
+                                                 f"llvm.fma.v{LANES}f64")
             lanes, eight = ir.Constant(intp, LANES), ir.Constant(intp, 8)
 
             def vec(i):  # the lanes of value i
@@ -451,8 +457,8 @@ else:
     @intrinsic
     def fma(typingctx, a, x, c):
         """``a * x + c`` with one rounding (``llvm.fma``), whatever the compiler does around
-        it. Where the step's lane loops sum products, the four lanes' sums become one vector
-        instruction, and the compiler then fused some of them where the one-lane code was fused
+        it. Where the step's lane loops sum products, the lanes' sums become vector
+        instructions, and the compiler then fused some of them where the one-lane code was fused
         and some not (a norm one rounding apart in the batch against the JSBSim driver); an
         explicit fused multiply-add is the same operation in either. With the JIT off,
         ``a * x + c``."""

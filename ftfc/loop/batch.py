@@ -3,9 +3,9 @@
 The plant ``x' = A x + B u_eff``, ``y = C x`` is discretised exactly for inputs held over the
 sample (zero-order hold, :func:`ftfc.core.models.zoh`); its actuators are
 :func:`ftfc.plant.actuators.actuator_step` with the run's actuator fault
-(:func:`ftfc.plant.actuators.actuator_fault`) on their outputs. Runs fly four to a group
+(:func:`ftfc.plant.actuators.actuator_fault`) on their outputs. Runs fly eight to a group
 (:data:`ftfc.core.jit.LANES`), side by side in the lanes of every field (see
-:mod:`ftfc.loop.step`), so each operation of a sample is one vector instruction for four runs;
+:mod:`ftfc.loop.step`), so each operation of a sample is one vector operation for the group;
 every sample of a group is :func:`ftfc.loop.step.step`, the same step the JSBSim driver calls
 with one lane. Groups are independent, so :func:`run_batch` spreads them over the cores (numba
 ``prange``). Runs are counted in
@@ -214,6 +214,11 @@ def _lanes(a: np.ndarray, groups: int) -> np.ndarray:
                                                               + (a.shape[-1] * L,))
 
 
+def _lane(bufs: np.ndarray, r: int) -> np.ndarray:
+    """Run ``r``'s values in a lanes array (G, w LANES): a strided view of its lane."""
+    return bufs[r // LANES, r % LANES::LANES]
+
+
 def _runs(a: np.ndarray, n_runs: int) -> np.ndarray:
     """The inverse of :func:`_lanes`: (G, ..., w LANES) as per-run rows (n_runs, ..., w)."""
     L = LANES
@@ -324,15 +329,18 @@ def simulate_linear(
     buf0, ip = pack(design, spec)
     L = LANES
     G = -(-R // L)  # groups of LANES runs side by side
-    bufs = np.tile(buf0, (R, 1))
+    # the runs' arrays made in lanes (run r in lane r % L of group r // L), each its own data;
+    # the lanes after the last run fly a copy of it
+    bufs = np.tile(np.repeat(buf0, L), (G, 1))
     for r, sp in enumerate(specs):
         f = sp.fault
         onset = N if f is None else int(round(f.onset_s / dt))
         s_fault = None
         if f is not None and f.target == "sensor":
             s_fault = (sensor_index(plant, f.component), f.kind, float(f.magnitude), f.redundant)
-        set_run(bufs[r], ip, onset, s_fault)
-    bufs = _lanes(bufs, G)
+        set_run(_lane(bufs, r), ip, onset, s_fault)
+    for r in range(R, G * L):
+        _lane(bufs, r)[:] = _lane(bufs, R - 1)
     # per-sample inputs: scaled noise per run (drawn into its lane), shared reference and
     # excitation, fault noise
     c_n = 2 * p + 6
@@ -363,9 +371,12 @@ def simulate_linear(
             and sp.fault.target == "sensor" and sp.fault.kind == "noise"]
     fault_noise = np.zeros((G, 1, L))
     if rows:
-        per_run = np.zeros((R, N, 1))
-        per_run[rows] = draw_noise([specs[r].seed + FAULT_NOISE_SEED_OFFSET for r in rows], N, 1)
-        fault_noise = _lanes(per_run, G)
+        fault_noise = np.zeros((G, N, L))
+        draws = draw_noise([specs[r].seed + FAULT_NOISE_SEED_OFFSET for r in rows], N, 1)
+        for r, x in zip(rows, draws):
+            fault_noise[r // L, :, r % L] = x[:, 0]
+        if R < G * L and rows[-1] == R - 1:  # the lanes after the last run fly a copy of it
+            fault_noise[-1, :, R % L:] = fault_noise[-1, :, R % L - 1:R % L]
     cr = int(ip[I_CR])
     full = record is True
     q = len(design.controller.reference_names)
@@ -402,8 +413,8 @@ def simulate_linear(
         light_series = {"y_true": np.ascontiguousarray(np.swapaxes(light[:, :, 1:1 + p], 0, 1)),
                         "u_cmd": np.ascontiguousarray(np.swapaxes(light[:, :, 1 + p:], 0, 1))}
     else:
-        # only the integral at the end is known: it stands for every sample
-        track = np.tile(track_end[:R], (N, 1))
+        # only the integral at the end is known: it stands for every sample (a read-only view)
+        track = np.broadcast_to(track_end[:R].copy(), (N, R))
     out = collect(final[:R], ip, dt, N, codes, last, track, series)
     out.light = light_series
     return out
