@@ -1,7 +1,7 @@
 """The compiled per-sample kernels, made in a child process before a campaign flies them.
 
 Compiling the drivers (:func:`ftfc.loop.batch.run_batch`, the JSBSim driver's
-:func:`ftfc.loop.jsbsim.advance_held` and the step's entry points) takes about 55 s for the
+:func:`ftfc.loop.jsbsim.advance_held` and the step's entry points) takes about 50 s for the
 batch driver and 40 s for the JSBSim driver (2026-12-24), and 400-500 MiB of LLVM's memory
 (measured 2026-12-22), once per source version (:mod:`ftfc.core.jit` keeps them on disk).
 A process that compiles and then flies keeps that memory as its floor: a 10,000-run linear
