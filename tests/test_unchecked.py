@@ -224,3 +224,25 @@ def test_each_scratch_is_its_own_memory():
     """Two scratches of one function do not share memory (each call site its own)."""
     a = np.arange(1.0, SCRATCH + 1.0)
     assert _two_scratches(a) == -float(np.sum(a * a))
+
+
+def test_the_vectoriser_is_on_for_a_compilation_after_the_environment_changed():
+    """numba re-reads its whole configuration from the environment before a compilation once
+    the environment changed since it last read it; ftfc.core.jit turns LLVM's straight-line
+    vectoriser on (which the lanes of the batch step rely on to become vector instructions)
+    through the environment, so a compilation after any change of the environment still has
+    it. Until 2026-12-24 it was set in numba.config only, and lost at the first such reading
+    (ftfc.core.jit itself changes NUMBA_CACHE_DIR)."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import os, numba\n"
+             "import ftfc.core.jit\n"
+             "os.environ['FTFC_TEST_PROBE'] = '1'  # any change of the environment\n"
+             "numba.njit(lambda x: x + 1)(1)  # a compilation: numba re-reads its settings\n"
+             "print(numba.config.SLP_VECTORIZE)\n")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_SLP_VECTORIZE"}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert out[-1] == "1"
