@@ -28,11 +28,15 @@ __all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_
            "borrowed", "lane_view", "scratch", "fma", "LANES", "SCRATCH", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 #: The lanes of the batch driver's step: runs flown side by side in one compiled step, value
-#: ``i`` of lane ``l`` of a field at ``(offset + i) * LANES + l`` (eight doubles: one 512-bit
-#: vector, or two of 256 bits, so each operation of the step is one or two vector
-#: instructions for eight runs). Four lanes were 1.1-1.25 x slower, alternated on 1,000 paper
-#: runs (2026-12-24): the step's cost is mostly its bookkeeping, shared by the lanes.
-LANES = 8
+#: ``i`` of lane ``l`` of a field at ``(offset + i) * LANES + l`` (sixteen doubles: two
+#: 512-bit vectors, or four of 256 bits, so each operation of the step is a few vector
+#: instructions for sixteen runs). The step's cost is mostly its bookkeeping (offsets,
+#: branches, small loops), shared by the lanes: alternated on 1,000 paper runs (2026-12-24),
+#: eight lanes were 1.05-1.25 x faster than four and sixteen 1.05-1.4 x faster than eight
+#: (the fastest batch of each of five pairs); compiled for an AVX2 machine
+#: (``NUMBA_CPU_NAME=haswell``, no AVX-512) sixteen against eight 0.8-1.45 x, faster in four
+#: pairs of five. A batch of fewer runs still flies one group of all lanes.
+LANES = 16
 #: The doubles of one :func:`scratch` (a few values of every lane).
 SCRATCH = 4 * LANES
 

@@ -3,7 +3,7 @@
 The plant ``x' = A x + B u_eff``, ``y = C x`` is discretised exactly for inputs held over the
 sample (zero-order hold, :func:`ftfc.core.models.zoh`); its actuators are
 :func:`ftfc.plant.actuators.actuator_step` with the run's actuator fault
-(:func:`ftfc.plant.actuators.actuator_fault`) on their outputs. Runs fly eight to a group
+(:func:`ftfc.plant.actuators.actuator_fault`) on their outputs. Runs fly sixteen to a group
 (:data:`ftfc.core.jit.LANES`), side by side in the lanes of every field (see
 :mod:`ftfc.loop.step`), so each operation of a sample is one vector operation for the group;
 every sample of a group is :func:`ftfc.loop.step.step`, the same step the JSBSim driver calls
