@@ -246,3 +246,9 @@ def test_the_vectoriser_is_on_for_a_compilation_after_the_environment_changed():
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
                          text=True, check=True).stdout.split()
     assert out[-1] == "1"
+    # a value the user set is kept, and one numba cannot read is read as numba reads it (off),
+    # not a failure to import
+    for value, expected in (("0", "0"), ("not a number", "0")):
+        out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                             env={**env, "NUMBA_SLP_VECTORIZE": value}, check=True).stdout.split()
+        assert out[-1] == expected, value

@@ -94,8 +94,13 @@ def _configure() -> None:
     # re-reads its whole configuration from the environment before each compilation once the
     # environment changed (below, NUMBA_CACHE_DIR), so a value set only in numba.config is
     # lost by then (until 2026-12-24 it was, and the step compiled without the vectoriser).
+    # A value the user set is kept, read as numba reads it (anything but an integer: numba
+    # warns and takes its default, off).
     os.environ.setdefault("NUMBA_SLP_VECTORIZE", "1")
-    numba.config.SLP_VECTORIZE = int(os.environ["NUMBA_SLP_VECTORIZE"])
+    try:
+        numba.config.SLP_VECTORIZE = int(os.environ["NUMBA_SLP_VECTORIZE"])
+    except ValueError:
+        numba.config.SLP_VECTORIZE = 0
     if numba.config.DISABLE_JIT:
         return
     folder = jit_cache_dir()

@@ -130,7 +130,8 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
 
     Each tile of 8 rows is :func:`ftfc.core.jit.tile_columns` (one lane: two 4-lane vectors of
     sums in registers, one fused multiply-add each per column of ``[y, z_o, u]``) or
-    :func:`ftfc.core.jit.tile_lanes` (:data:`ftfc.core.jit.LANES` lanes: 8 vectors of the runs' sums), every
+    :func:`ftfc.core.jit.tile_lanes` (:data:`ftfc.core.jit.LANES` lanes: 8 vectors of the
+    runs' sums), every
     output summing its terms in index order (no reassociation), so a row's result is the same
     bits as a scalar contracted sum, in either. Written as 8 scalar sums the compiler kept
     them scalar, and read through numba's array indexing it also put a wrap-around select

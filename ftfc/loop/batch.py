@@ -71,7 +71,7 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     for g in numba.prange(bufs.shape[0]):
         # the parallel loop's own function gets the index unsigned: as a signed integer it
         # calls the fly_group compiled for this loop's first typing (compiled twice otherwise,
-        # about 2 minutes each)
+        # about 100 s each, measured 2026-12-24)
         fly_group(np.int64(g), bufs[g], ip, pbs[g], Ad, Bd, C, noise[g], shared, fault_noise[g],
                   act_fault, rec[g], x_rec[g], light_cols, light[g], final, track_end, codes,
                   last, grid, axes, plant_grid, n_runs, P, M, NO, S_, Q)

@@ -27,16 +27,17 @@ plant steps, for any numbers of outputs, inputs, actuators and observers:
 
 Drivers decide how many runs and which plant: :mod:`ftfc.loop.batch` advances many runs of the
 linear plant inside compiled code, :data:`ftfc.core.jit.LANES` runs side by side in each step
-(lanes, below) and the groups in parallel; :mod:`ftfc.loop.jsbsim` advances one run of the JSBSim plant from
-Python through :func:`advance` (one lane).
+(lanes, below) and the groups in parallel; :mod:`ftfc.loop.jsbsim` advances one run of the
+JSBSim plant from Python through :func:`advance` (one lane).
 
 **Lanes.** The step computes ``L`` runs at once, each in its own lane of every field: value
 ``i`` of lane ``l`` of a field at offset ``o`` is ``b[(o + i) * L + l]`` (``L = 1``: a run's
 plain array). ``L`` is a constant of each driver (1 for JSBSim, :data:`ftfc.core.jit.LANES`
 for the batch), so every lane loop is unrolled, and since each reads its lanes before it
 writes any (through a :func:`ftfc.core.jit.scratch`) the compiler packs the lanes' same
-operation into vector instructions (LLVM's SLP vectoriser, turned on in :mod:`ftfc.core.jit`). Each lane does exactly the operations one run does, in
-the same order, so a run's numbers are the same to the bit in either driver and in any lane.
+operation into vector instructions (LLVM's SLP vectoriser, turned on in :mod:`ftfc.core.jit`).
+Each lane does exactly the operations one run does, in the same order, so a run's numbers are
+the same to the bit in either driver and in any lane.
 What differs per run (a fault's onset, whether the observers restart, which lanes fly on, whose
 supervisor runs) is a per-lane value or a bit of a lane mask; the supervisor runs for one lane
 at a time, on strided views of that lane's fields. A run's data live in one flat
