@@ -120,13 +120,18 @@ def test_the_tile_refuses_a_strided_or_integer_array():
 
 
 @jit(cache=False)
-def _through_borrowed(a, lo, hi):
-    v = borrowed(a, lo, hi)
+def _sum_and_negate(v):
+    """The sum of a view's values and its length, each value negated in place."""
     s = 0.0
     for j in range(v.size):
         s += v[j]
         v[j] = -v[j]
     return s, v.size
+
+
+@jit(cache=False)
+def _through_borrowed(a, lo, hi):
+    return _sum_and_negate(borrowed(a, lo, hi))
 
 
 def test_a_borrowed_view_reads_and_writes_its_slice_only():
@@ -177,12 +182,7 @@ def test_the_lanes_tile_is_the_one_run_tile_of_each_lane_bit_for_bit(n_y, n_z, n
 
 @jit(cache=False)
 def _through_lane_view(a, lo, n, stride):
-    v = lane_view(a, lo, n, stride)
-    s = 0.0
-    for j in range(v.size):
-        s += v[j]
-        v[j] = -v[j]
-    return s, v.size
+    return _sum_and_negate(lane_view(a, lo, n, stride))
 
 
 def test_a_lane_view_reads_and_writes_its_lane_only():

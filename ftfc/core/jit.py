@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_lanes",
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_lanes", "put",
            "borrowed", "lane_view", "scratch", "fma", "LANES", "SCRATCH", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 #: The lanes of the batch driver's step: runs flown side by side in one compiled step, value
@@ -453,8 +453,8 @@ else:
         that the compiler knows no other pointer reaches. A lane loop that reads the run's
         array and writes it back cannot be turned into vector instructions (a write to lane 0
         might change what lane 1 reads next); one that reads into a scratch and a second that
-        writes the scratch back can, and the scratch lives in registers. With the JIT off, a
-        small array."""
+        writes the scratch back (:func:`put`, a row at a time) can, and the scratch lives in
+        registers. With the JIT off, a small array."""
         sig = types.CPointer(types.float64)()
 
         def codegen(context, builder, signature, args):
@@ -484,3 +484,14 @@ else:
             return builder.call(f, vals)
 
         return sig, codegen
+
+
+@jit
+def put(dst, base, t, k, L):
+    """Row ``k`` of a :func:`scratch` (its ``L`` lanes, ``t[k L + l]``) written to
+    ``dst[base + l]``, lane by lane: the write half of a lane loop that read into the scratch
+    first (see :func:`scratch`). ``base``: the first lane's index (``offset * L`` of a lanes
+    field). ``L`` is a constant of the caller (a literal), so the copy unrolls."""
+    numba.literally(L)
+    for l in range(L):
+        dst[base + l] = t[k * L + l]

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftfc.core.jit import jit, scratch
+from ftfc.core.jit import jit, put, scratch
 
 __all__ = ["evaluate", "accumulate"]
 
@@ -84,8 +84,7 @@ def evaluate(b, o_norms, o_threshold, o_count, o_fired, n, persistence, cusum=Fa
         for l in range(L):
             t[l] = b[c + l] + 1.0 if b[(o_norms + i) * L + l] >= b[(o_threshold + i) * L + l] \
                 else 0.0
-        for l in range(L):
-            b[c + l] = t[l]
+        put(b, c, t, 0, L)
     code = 0
     for l in range(L):
         code = 0

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftfc.core.jit import fma, jit, scratch, tile_columns, tile_lanes
+from ftfc.core.jit import fma, jit, put, scratch, tile_columns, tile_lanes
 from ftfc.fdi.banks import StackedObservers
 
 __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size", "restart_matrix",
@@ -177,17 +177,14 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
                     t[L + l] = r
                 t[l] = fma(r, r, t[l])
             if filtered:
-                for l in range(L):
-                    b[(o_fz + r0 + i) * L + l] = t[L + l]
+                put(b, (o_fz + r0 + i) * L, t, 1, L)
         for l in range(L):
             t[l] = np.sqrt(t[l])
-        for l in range(L):
-            b[(o_norms + o) * L + l] = t[l]
+        put(b, (o_norms + o) * L, t, 0, L)
         for i in range(n_o):
             for l in range(L):
                 t[l] = b[(o_work + nr_o + i) * L + l]
-            for l in range(L):
-                b[(z + i) * L + l] = t[l]
+            put(b, (z + i) * L, t, 0, L)
 
 
 def unpack_blocks(W: np.ndarray, blocks: np.ndarray, p: int, m: int) -> list[dict[str, np.ndarray]]:

@@ -56,7 +56,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ftfc.core.jit import borrowed, fma, jit, lane_view, scratch, unchecked, unchecked_row
+from ftfc.core.jit import borrowed, fma, jit, lane_view, put, scratch, unchecked, unchecked_row
 from ftfc.fdi.evaluation import accumulate, evaluate
 from ftfc.fdi.isolation import pair_vote as vote_pairs
 from ftfc.fdi.residuals import bank_step
@@ -158,15 +158,12 @@ def finish(k, b, ip, prev, p, m, S, L, live):
             x = b[(c_seg + i) * L + l]
             t[l] = x
             t[L + l] = fma(a, abs(x - b[(expected + i) * L + l]) - b[mi + l], b[mi + l])
-        for l in range(L):
-            prev[(r_seg + i) * L + l] = t[l]
-        for l in range(L):
-            b[mi + l] = t[L + l]
+        put(prev, (r_seg + i) * L, t, 0, L)
+        put(b, mi, t, 1, L)
     for i in range(m):
         for l in range(L):
             t[l] = b[(c_ueff + i) * L + l] - b[(ueff_trim + i) * L + l]
-        for l in range(L):
-            prev[(r_eff + i) * L + l] = t[l]
+        put(prev, (r_eff + i) * L, t, 0, L)
     stopped = 0
     for l in range(L):
         if (live >> l) & 1:
@@ -254,8 +251,7 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
     for i in range(3):
         for l in range(L):
             t[l] = b[(inp + 1 + p + i) * L + l]
-        for l in range(L):
-            b[(air_t + i) * L + l] = t[l]
+        put(b, (air_t + i) * L, t, 0, L)
     measure(k, b, air_t, air_p, air_r, ip[o + F_HELD] + 1, 3, noise, 2 * p,
             ip[I_AIR_NOISY] != 0, misc + M_S_CODE, misc + M_S_J, misc + M_S_ONSET,
             misc + M_S_MAG, -1, p, fault_noise, c_fault, dt, L)
@@ -266,8 +262,7 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
         for l in range(L):
             ap, ar = b[(air_p + i) * L + l], b[(air_r + i) * L + l]
             t[l] = fma(a, abs(ap - ar) - b[mi + l], b[mi + l])
-        for l in range(L):
-            b[mi + l] = t[l]
+        put(b, mi, t, 0, L)
         if air_mon:
             for l in range(L):
                 if (b[sw + l] == 0.0 and b[mi + l] > b[(air_thr + i) * L + l]
@@ -277,10 +272,8 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
                     b[(misc + M_AIR_SWITCHED) * L + l] = i
         for l in range(L):
             t[l] = b[(air_r + i) * L + l] if b[sw + l] != 0.0 else b[(air_p + i) * L + l]
-        for l in range(L):
-            b[(air_u + i) * L + l] = t[l]
-        for l in range(L):
-            row[(r_air_u + i) * L + l] = t[l]
+        put(b, (air_u + i) * L, t, 0, L)
+        put(row, (r_air_u + i) * L, t, 0, L)
     # ---- a scheduled design: its constants interpolated on the air data in use
     every = ip[I_SCHED_EVERY]
     if every > 0 and k % every == 0:
@@ -294,10 +287,8 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
     for i in range(p):
         for l in range(L):
             t[l] = b[(inp + 1 + i) * L + l] - b[(y_trim + i) * L + l]
-        for l in range(L):
-            b[(y_true + i) * L + l] = t[l]
-        for l in range(L):
-            row[i * L + l] = t[l]
+        put(b, (y_true + i) * L, t, 0, L)
+        put(row, i * L, t, 0, L)
     measure(k, b, y_true, y_p, y_r, ip[o + F_HELD], p, noise, 0, ip[I_NOISY] != 0,
             misc + M_S_CODE, misc + M_S_J, misc + M_S_ONSET, misc + M_S_MAG,
             misc + M_S_REDUNDANT, 0, fault_noise, c_fault, dt, L)
@@ -309,16 +300,11 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
             t[L + l] = yr if b[(switched + i) * L + l] != 0.0 else yp
             t[2 * L + l] = yp
             t[3 * L + l] = yr
-        for l in range(L):
-            b[si + l] = t[l]
-        for l in range(L):
-            b[(y_u + i) * L + l] = t[L + l]
-        for l in range(L):
-            row[(r_yu + i) * L + l] = t[L + l]
-        for l in range(L):
-            row[(r_yp + i) * L + l] = t[2 * L + l]
-        for l in range(L):
-            row[(r_yr + i) * L + l] = t[3 * L + l]
+        put(b, si, t, 0, L)
+        put(b, (y_u + i) * L, t, 1, L)
+        put(row, (r_yu + i) * L, t, 1, L)
+        put(row, (r_yp + i) * L, t, 2, L)
+        put(row, (r_yr + i) * L, t, 3, L)
     if ip[I_PAIR] != 0:
         for l in range(L):
             pair_vote(k, b, ip, (fresh >> l) & 1 != 0, p, L, l)
@@ -349,12 +335,9 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
             e = shared[cs + q + i]
             for l in range(L):
                 t[l] = t[l] + e
-        for l in range(L):
-            b[ui + l] = t[l]
-        for l in range(L):
-            b[ci + l] = t[l]
-        for l in range(L):
-            row[(r_u + i) * L + l] = t[l]
+        put(b, ui, t, 0, L)
+        put(b, ci, t, 0, L)
+        put(row, (r_u + i) * L, t, 0, L)
     for j in range(q):
         x = shared[cs + j] if has_ref else 0.0
         for l in range(L):
@@ -365,8 +348,7 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
         ui, gi = (u + ip[ch_of + i]) * L, (gains + i) * L
         for l in range(L):
             t[l] = b[ui + l] * b[gi + l]
-        for l in range(L):
-            b[(seg + i) * L + l] = t[l]
+        put(b, (seg + i) * L, t, 0, L)
     actuator_step(b, seg, b, act, b, ip[o + F_ACT_COEF], S, ip[I_IDEAL] != 0, ip[I_RATE] != 0,
                   L)
     expected = act + 3 * S
@@ -377,21 +359,18 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
         ki, ei = (uk + ip[ch_of + i]) * L, (expected + i) * L
         for l in range(L):
             t[l] = b[ki + l] + b[ei + l]
-        for l in range(L):
-            b[ki + l] = t[l]
+        put(b, ki, t, 0, L)
     nd = ip[I_ND]  # the measured inputs (in ``inp`` after the segments), known to the observers
     d_trim = ip[o + F_D_TRIM]
     for j in range(nd):
         for l in range(L):
             t[l] = b[(inp + 1 + p + 3 + m + S + j) * L + l] - b[(d_trim + j) * L + l]
-        for l in range(L):
-            b[(uk + m + j) * L + l] = t[l]
+        put(b, (uk + m + j) * L, t, 0, L)
     r_uk = _rc(ip, R_U_KNOWN)
     for i in range(m):
         for l in range(L):
             t[l] = b[(uk + i) * L + l]
-        for l in range(L):
-            row[(r_uk + i) * L + l] = t[l]
+        put(row, (r_uk + i) * L, t, 0, L)
     # ---- both banks: residual norms, observer update. At the first sample the observers
     # start at the trim the run starts at (x_hat = 0: z = -H S y0) and the filter at 0, its
     # fault-free mean, so the residual is the steady fault-free one from the first sample
@@ -421,15 +400,13 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
             pi = ((pk_before if (before >> l) & 1 else pk_after) + i) * L + l
             t[l] = x
             t[L + l] = x if x > b[pi] else b[pi]
-        for l in range(L):
-            row[(r_norm + i) * L + l] = t[l]
+        put(row, (r_norm + i) * L, t, 0, L)
         for l in range(L):
             b[((pk_before if (before >> l) & 1 else pk_after) + i) * L + l] = t[L + l]
     r_bits = _rc(ip, R_FIRED_BITS)
     for l in range(L):
         t[l] = b[(misc + M_FIRED) * L + l]
-    for l in range(L):
-        row[r_bits * L + l] = t[l]
+    put(row, r_bits * L, t, 0, L)
     conclude(k, b, ip, shared, cs, row, p, S, q, L)
     # ---- the supervisor only when something fires or a decision is under way
     if ip[I_ACT_MON] != 0:
@@ -480,23 +457,19 @@ def conclude(k, b, ip, shared, cs, row, p, S, q, L):
     dt = b[(scal + S_DT) * L]
     for l in range(L):
         t[l] = fma(t[l], dt, b[rs + l])
-    for l in range(L):
-        b[rs + l] = t[l]
+    put(b, rs, t, 0, L)
     r_track = _rc(ip, R_TRACK)
-    for l in range(L):
-        row[r_track * L + l] = t[l]
+    put(row, r_track * L, t, 0, L)
     r_air = _rc(ip, R_AIR)
     for i in range(3):
         for l in range(L):
             t[l] = b[(inp + 1 + p + i) * L + l]
-        for l in range(L):
-            row[(r_air + i) * L + l] = t[l]
+        put(row, (r_air + i) * L, t, 0, L)
     bank = ip[I_BANK]
     r_bank = _rc(ip, R_BANK)
     for l in range(L):
         t[l] = b[(inp + 1 + bank) * L + l] if bank >= 0 else 0.0
-    for l in range(L):
-        row[r_bank * L + l] = t[l]
+    put(row, r_bank * L, t, 0, L)
     record_accommodation(b, ip, row, p, S, L, 0, L)
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftfc.core.actuators import SegmentLayout
-from ftfc.core.jit import jit, scratch
+from ftfc.core.jit import jit, put, scratch
 
 __all__ = ["ActuatorModel", "actuator_step", "actuator_fault", "ACTUATOR_FAULT_CODES"]
 
@@ -86,8 +86,7 @@ def actuator_step(c, o_cmd, s, o_state, co, o_coef, n, ideal, rate_limited, L=1)
         if ideal:
             for l in range(L):
                 t[l] = c[(o_cmd + i) * L + l]
-            for l in range(L):
-                s[(out + i) * L + l] = t[l]
+            put(s, (out + i) * L, t, 0, L)
             continue
         for l in range(L):
             x = c[(o_cmd + i) * L + l]
@@ -104,14 +103,10 @@ def actuator_step(c, o_cmd, s, o_state, co, o_coef, n, ideal, rate_limited, L=1)
             t[L + l] = lo
             t[2 * L + l] = ro
             t[3 * L + l] = -li if ro < -li else (li if ro > li else ro)
-        for l in range(L):
-            s[(lag_in + i) * L + l] = t[l]
-        for l in range(L):
-            s[(lag_out + i) * L + l] = t[L + l]
-        for l in range(L):
-            s[(rate_out + i) * L + l] = t[2 * L + l]
-        for l in range(L):
-            s[(out + i) * L + l] = t[3 * L + l]
+        put(s, (lag_in + i) * L, t, 0, L)
+        put(s, (lag_out + i) * L, t, 1, L)
+        put(s, (rate_out + i) * L, t, 2, L)
+        put(s, (out + i) * L, t, 3, L)
 
 
 @jit(inline="always")

@@ -19,7 +19,7 @@ Vectors are a flat float array and offsets into it, as in :mod:`ftfc.plant.actua
 
 from __future__ import annotations
 
-from ftfc.core.jit import jit, scratch
+from ftfc.core.jit import jit, put, scratch
 
 __all__ = ["measure", "SENSOR_FAULT_CODES"]
 
@@ -52,10 +52,8 @@ def measure(k, b, o_true, o_primary, o_redundant, o_held, p, noise, c_noise, noi
             else:
                 t[l] = y
                 t[L + l] = y
-        for l in range(L):
-            b[(o_primary + i) * L + l] = t[l]
-        for l in range(L):
-            b[(o_redundant + i) * L + l] = t[L + l]
+        put(b, (o_primary + i) * L, t, 0, L)
+        put(b, (o_redundant + i) * L, t, 1, L)
     for l in range(L):
         code = int(b[o_code * L + l])
         j = int(b[o_j * L + l]) - j0
