@@ -375,8 +375,8 @@ def simulate_linear(
         draws = draw_noise([specs[r].seed + FAULT_NOISE_SEED_OFFSET for r in rows], N, 1)
         for r, x in zip(rows, draws):
             fault_noise[r // L, :, r % L] = x[:, 0]
-        if R < G * L and rows[-1] == R - 1:  # the lanes after the last run fly a copy of it
-            fault_noise[-1, :, R % L:] = fault_noise[-1, :, R % L - 1:R % L]
+        for r in range(R, G * L):  # the lanes after the last run fly a copy of it
+            fault_noise[r // L, :, r % L] = fault_noise[(R - 1) // L, :, (R - 1) % L]
     cr = int(ip[I_CR])
     full = record is True
     q = len(design.controller.reference_names)
