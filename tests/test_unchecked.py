@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ftfc.core.jit import (LANES, SCRATCH, borrowed, jit, lane_view, scratch, tile_columns,
-                           tile_lanes, unchecked, unchecked_row)
+                           tile_common, tile_lanes, unchecked, unchecked_row)
 
 pytestmark = pytest.mark.skipif(numba.config.DISABLE_JIT, reason="the pointers are compiled "
                                 "code; with the JIT off they are the arrays themselves")
@@ -178,6 +178,52 @@ def test_the_lanes_tile_is_the_one_run_tile_of_each_lane_bit_for_bit(n_y, n_z, n
         assert _tile_vector(alone[lane], out, w, y, n_y, z, n_z, u, n_u) == w + 8 * n_cols
     assert _tile_lanes(lanes, out, w, y, n_y, z, n_z, u, n_u) == w + 8 * n_cols
     assert lanes.reshape(size, LANES).T.tobytes() == alone.tobytes()
+
+
+@jit(cache=False)
+def _tile_common(b, one, out, w, y, n_y, z, n_z, u, n_u):
+    return tile_common(unchecked(b), unchecked(one), out, w, y, n_y, z, n_z, u, n_u)
+
+
+@pytest.mark.parametrize("n_y, n_z, n_u", [(4, 4, 2), (3, 7, 0), (0, 1, 5), (0, 0, 0), (9, 12, 3)])
+def test_the_common_matrix_tile_is_the_lanes_tile_with_that_matrix_in_every_lane(n_y, n_z, n_u):
+    """The batch's tile of a design every lane shares (the matrix read once, from a one-lane
+    array, broadcast to the lanes) gives every lane the bits the lanes tile gives it with the
+    same matrix copied into each lane, each lane's vectors different; it reads the matrix from
+    the one-lane array only (the lanes' own copy holds other values here), writes only the
+    tile's rows, and leaves the one-lane array as it was."""
+    rng = np.random.default_rng(17 + n_y * 100 + n_z * 10 + n_u)
+    n_cols = n_y + n_z + n_u
+    y, z, u, w, out = 3, 3 + n_y + 1, 3 + n_y + n_z + 5, 41, 41 + 8 * n_cols + 3
+    size = out + 11
+    runs = rng.standard_normal((LANES, size)) * 10.0 ** rng.integers(-8, 8, (LANES, size))
+    one = rng.standard_normal(size) * 10.0 ** rng.integers(-8, 8, size)
+    runs[:, w:w + 8 * n_cols] = one[w:w + 8 * n_cols]  # the matrix, the same in every lane
+    lanes = np.ascontiguousarray(runs.T).ravel()
+    common = lanes.copy()
+    mat = slice(w * LANES, (w + 8 * n_cols) * LANES)  # the lanes' own matrix: other values,
+    common[mat] = rng.standard_normal(common[mat].size)  # which the common tile must not read
+    own = common[mat].copy()
+    one_before = one.copy()
+    assert _tile_lanes(lanes, out, w, y, n_y, z, n_z, u, n_u) == w + 8 * n_cols
+    assert _tile_common(common, one, out, w, y, n_y, z, n_z, u, n_u) == w + 8 * n_cols
+    lanes[mat] = own
+    assert common.tobytes() == lanes.tobytes()
+    assert one.tobytes() == one_before.tobytes()
+    if n_cols:  # the rows were written (not left as they were)
+        assert not np.array_equal(common.reshape(size, LANES)[out:out + 8], runs.T[out:out + 8])
+
+
+def test_the_common_tile_refuses_an_array_for_its_matrix():
+    """Both its arrays are raw pointers (ftfc.core.jit.unchecked); an array is refused when
+    compiling, not read as a pointer."""
+
+    @jit(cache=False)
+    def wrong(b, one):
+        return tile_common(unchecked(b), one, 0, 0, 0, 1, 0, 0, 0, 0)
+
+    with pytest.raises(numba.core.errors.TypingError, match="float64 pointers"):
+        wrong(np.zeros(8 * LANES), np.zeros(8))
 
 
 @jit(cache=False)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_lanes", "put",
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_lanes", "tile_common", "put",
            "borrowed", "lane_view", "scratch", "fma", "LANES", "SCRATCH", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 #: The lanes of the batch driver's step: runs flown side by side in one compiled step, value
@@ -186,6 +186,23 @@ def _tile_lanes_python(b, out, w, y, n_y, z, n_z, u, n_u):
     return w
 
 
+def _tile_common_python(b, wp, out, w, y, n_y, z, n_z, u, n_u):
+    """With the JIT off: :func:`_tile_lanes_python` with the matrix ``wp`` (one lane) in every
+    lane."""
+    L = LANES
+    acc = [[0.0] * L for _ in range(8)]
+    for src, n in ((y, n_y), (z, n_z), (u, n_u)):
+        for j in range(n):
+            for r in range(8):
+                for lane in range(L):
+                    acc[r][lane] += wp[w + r] * b[(src + j) * L + lane]
+            w += 8
+    for r in range(8):
+        for lane in range(L):
+            b[(out + r) * L + lane] = acc[r][lane]
+    return w
+
+
 def _scratch_python():
     """With the JIT off: a small array of its own."""
     import numpy as np
@@ -212,6 +229,7 @@ if numba.config.DISABLE_JIT:
     unchecked, unchecked_row = _unchecked_python, _unchecked_row_python
     tile_columns = _tile_columns_python
     tile_lanes = _tile_lanes_python
+    tile_common = _tile_common_python
     borrowed = _borrowed_python
     lane_view = _lane_view_python
     scratch = _scratch_python
@@ -225,12 +243,13 @@ else:
         """Whether numba type ``a`` is a 1-D C-contiguous array."""
         return isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
 
-    def _tile_signature(name, b, *ints):
-        """The signature of a tile intrinsic (:func:`tile_columns`, :func:`tile_lanes`): the
-        offset after the tile from ``b`` and integer offsets, which are checked."""
+    def _tile_signature(name, arrays, *ints):
+        """The signature of a tile intrinsic (:func:`tile_columns`, :func:`tile_lanes`,
+        :func:`tile_common`): the offset after the tile from ``arrays`` (``b``, the matrix's
+        pointer) and integer offsets, which are checked."""
         if not all(isinstance(t, types.Integer) for t in ints):
             raise errors.TypingError(f"{name}() needs integer offsets, not {ints}")
-        return types.intp(b, *ints)
+        return types.intp(*arrays, *ints)
 
     def _data(context, builder, ty, value):
         """The data pointer of array ``value`` of numba type ``ty``."""
@@ -302,7 +321,7 @@ else:
                                          f"array or pointer, not {b}")
         elif not (isinstance(b, types.CPointer) and b.dtype == types.float64):
             raise errors.TypingError(f"tile_columns() needs a float64 array or pointer, not {b}")
-        sig = _tile_signature("tile_columns", b, out, w, y, n_y, z, n_z, u, n_u)
+        sig = _tile_signature("tile_columns", (b,), out, w, y, n_y, z, n_z, u, n_u)
 
         def codegen(context, builder, signature, args):
             if isinstance(signature.args[0], types.Array):
@@ -374,31 +393,35 @@ else:
 
         return sig, codegen
 
-    @intrinsic
-    def tile_lanes(typingctx, b, out, w, y, n_y, z, n_z, u, n_u):
-        """:func:`tile_columns` for :data:`LANES` runs side by side: ``b`` a raw pointer
-        (:func:`unchecked`) to a lanes array (value ``i`` of lane ``l`` at ``i * LANES + l``;
-        the offsets in values), each lane's own matrix in its own lane. The 8 rows of a lane
-        are 8 vector sums of the lanes, one fused multiply-add each per column, in column
-        order from 0.0: each lane does what :func:`tile_columns` does for one run, to the bit.
-        Returns the offset after the tile's last column."""
-        if not (isinstance(b, types.CPointer) and b.dtype == types.float64):
-            raise errors.TypingError(f"tile_lanes() needs a float64 pointer, not {b}")
-        sig = _tile_signature("tile_lanes", b, out, w, y, n_y, z, n_z, u, n_u)
+    def _tile_lanes_codegen(common):
+        """The code of :func:`tile_lanes` (``common`` False: each lane's matrix in its lane of
+        ``b``) or :func:`tile_common` (True: one matrix for every lane, from its own pointer,
+        each value broadcast to the lanes)."""
 
         def codegen(context, builder, signature, args):
             ptr = args[0]
+            wp = args[1] if common else None
+            first = 2 if common else 1
             out_i, w_i, *parts = (context.cast(builder, a, t, types.intp)
-                                  for a, t in zip(args[1:], signature.args[1:]))
+                                  for a, t in zip(args[first:], signature.args[first:]))
             intp = context.get_value_type(types.intp)
             v4 = ir.VectorType(ir.DoubleType(), LANES)
             v4p = v4.as_pointer()
             fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(v4, [v4] * 3),
                                                  f"llvm.fma.v{LANES}f64")
             lanes, eight = ir.Constant(intp, LANES), ir.Constant(intp, 8)
+            splat = ir.Constant(ir.VectorType(ir.IntType(32), LANES), [0] * LANES)
+            i0 = ir.Constant(ir.IntType(32), 0)
 
             def vec(i):  # the lanes of value i
                 return builder.bitcast(builder.gep(ptr, [builder.mul(i, lanes)]), v4p)
+
+            def matrix(i):  # value i of the matrix, for every lane
+                if not common:
+                    return builder.load(vec(i), align=8)
+                x = builder.insert_element(ir.Constant(v4, ir.Undefined),
+                                           builder.load(builder.gep(wp, [i])), i0)
+                return builder.shuffle_vector(x, ir.Constant(v4, ir.Undefined), splat)
 
             zero = ir.Constant(v4, [0.0] * LANES)
             acc = [cgutils.alloca_once_value(builder, zero) for _ in range(8)]
@@ -408,7 +431,7 @@ else:
                     c = builder.load(col)
                     x = builder.load(vec(builder.add(src, loop.index)), align=8)
                     for r in range(8):
-                        wr = builder.load(vec(builder.add(c, ir.Constant(intp, r))), align=8)
+                        wr = matrix(builder.add(c, ir.Constant(intp, r)))
                         builder.store(builder.call(fma, [wr, x, builder.load(acc[r])]), acc[r])
                     builder.store(builder.add(c, eight), col)
             for r in range(8):
@@ -416,7 +439,36 @@ else:
                               align=8)
             return builder.load(col)
 
-        return sig, codegen
+        return codegen
+
+    def _f64_pointer(name, *ptrs):
+        """Refuse anything but float64 pointers (:func:`unchecked`)."""
+        if not all(isinstance(b, types.CPointer) and b.dtype == types.float64 for b in ptrs):
+            raise errors.TypingError(f"{name}() needs float64 pointers, not {ptrs}")
+
+    @intrinsic
+    def tile_lanes(typingctx, b, out, w, y, n_y, z, n_z, u, n_u):
+        """:func:`tile_columns` for :data:`LANES` runs side by side: ``b`` a raw pointer
+        (:func:`unchecked`) to a lanes array (value ``i`` of lane ``l`` at ``i * LANES + l``;
+        the offsets in values), each lane's own matrix in its own lane. The 8 rows of a lane
+        are 8 vector sums of the lanes, one fused multiply-add each per column, in column
+        order from 0.0: each lane does what :func:`tile_columns` does for one run, to the bit.
+        Returns the offset after the tile's last column."""
+        _f64_pointer("tile_lanes", b)
+        sig = _tile_signature("tile_lanes", (b,), out, w, y, n_y, z, n_z, u, n_u)
+        return sig, _tile_lanes_codegen(False)
+
+    @intrinsic
+    def tile_common(typingctx, b, wp, out, w, y, n_y, z, n_z, u, n_u):
+        """:func:`tile_lanes` with one matrix for every lane: its value ``i`` at ``wp[i]`` (a
+        raw pointer to a one-lane array, the offsets those of ``b``'s values), each broadcast
+        to the lanes. The same operations in the same order as :func:`tile_lanes` with that
+        matrix in every lane, so the same bits; the matrix read is a sixteenth of the
+        memory (the batch's runs share their design: its observers' matrices, 480 values
+        a lane for the paper's, otherwise stream through the cache at every sample)."""
+        _f64_pointer("tile_common", b, wp)
+        sig = _tile_signature("tile_common", (b, wp), out, w, y, n_y, z, n_z, u, n_u)
+        return sig, _tile_lanes_codegen(True)
 
     @intrinsic
     def lane_view(typingctx, a, lo, n, stride):

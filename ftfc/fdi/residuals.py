@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftfc.core.jit import fma, jit, put, scratch, tile_columns, tile_lanes
+from ftfc.core.jit import fma, jit, put, scratch, tile_columns, tile_common, tile_lanes
 from ftfc.fdi.banks import StackedObservers
 
 __all__ = ["BLOCK_COLUMNS", "TILE", "pack_blocks", "unpack_blocks", "work_size", "restart_matrix",
@@ -111,7 +111,7 @@ def output_estimates(C: np.ndarray, observers, output_names) -> tuple[np.ndarray
 
 @jit(inline="always")
 def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_blocks, n_obs, p,
-              m, restart, restart_filter, filtered, alpha, o_cp=0, from_trim=False, L=1):
+              m, restart, restart_filter, filtered, alpha, o_cp, from_trim, L, common, uniform):
     """One sample of every observer: residual norms into ``b[o_norms:]``, then the update.
 
     Vectors are a flat float array ``b`` and offsets (see :mod:`ftfc.plant.actuators`): the
@@ -162,6 +162,8 @@ def bank_step(b, o_y, o_u, o_z, o_w, o_r0, o_fz, o_work, o_norms, blocks, o_bloc
         for row in range(0, n_rows, TILE):  # the columns of y, then z_o, then u
             if L == 1:
                 c = tile_columns(b, o_work + row, c, o_y, p, z, n_o, o_u, m)
+            elif uniform:
+                c = tile_common(b, common, o_work + row, c, o_y, p, z, n_o, o_u, m)
             else:
                 c = tile_lanes(b, o_work + row, c, o_y, p, z, n_o, o_u, m)
         t = scratch()  # the lanes' sums of squares, then the states (see scratch)

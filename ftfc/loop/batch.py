@@ -119,6 +119,11 @@ def fly_group(g, b_batch, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, af, rr
     Bk = pm[n * n:].reshape((n, m))
     Ak[:, :] = Ad
     Bk[:, :] = Bd
+    # the design's constants are every lane's (a batch flies one design) unless scheduled,
+    # where each lane's are interpolated on its own air data: then lane 0's values serve all
+    common = np.empty(size if ip[I_SCHED_EVERY] == 0 else 0)
+    for i in range(common.size):
+        common[i] = b[i * L]
     r0 = g * L
     live = 0
     for l in range(L):
@@ -167,8 +172,8 @@ def fly_group(g, b_batch, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, af, rr
             live &= ~done
         if live == 0:
             break
-        dec = step_sample(k, b, ip, nr_, kn, shared, ks_, 0, fn, kf, 0, rr, rk, grid, axes, P,
-                          M, NO, S_, Q, L, live)
+        dec = step_sample(k, b, ip, nr_, kn, shared, ks_, 0, fn, kf, 0, rr, rk, grid, axes,
+                          common, P, M, NO, S_, Q, L, live)
         while dec:  # error_model numpy keeps this call cheap to have here
             l = _lowest(dec)
             decide(k, b, ip, rr, rk, L, l)

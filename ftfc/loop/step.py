@@ -39,7 +39,10 @@ operation into vector instructions (LLVM's SLP vectoriser, turned on in :mod:`ft
 Each lane does exactly the operations one run does, in the same order, so a run's numbers are
 the same to the bit in either driver and in any lane.
 What differs per run (a fault's onset, whether the observers restart, which lanes fly on, whose
-supervisor runs) is a per-lane value or a bit of a lane mask; the supervisor runs for one lane
+supervisor runs) is a per-lane value or a bit of a lane mask. A batch's lanes fly one design,
+so unless it is scheduled the observers' matrices (480 values a lane for the paper's six) are
+read once from a one-lane copy and broadcast to the lanes, not streamed from every lane at
+every sample (1.17 x on 1,000 paper runs, measured 2026-12-25). The supervisor runs for one lane
 at a time, on strided views of that lane's fields. A run's data live in one flat
 float array (the fields of :data:`ftfc.loop.layout.FIELDS`, offsets in the shared integer array
 ``ip``; :func:`ftfc.loop.layout.pack` builds both), so the
@@ -210,8 +213,8 @@ def monitor_flag(k, b, ip, S, L=1, l=0):
 
 
 @jit
-def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p, m, no, S, q,
-           L, live):
+def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, common, p, m, no,
+           S, q, L, live):
     """Sample ``k`` of ``L`` lanes from the plant's reads in the ``inp`` field (see the module
     docstring): ``noise`` (2p + 6 a lane, laid out like the run's array) this sample's scaled
     noise of the primary and redundant sensors, then of the primary and redundant air-data
@@ -221,8 +224,12 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
     ``l`` at ``c * L + l``); ``grid`` and ``axes``: a scheduled run's grid
     (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
     the lanes of ``live`` whose supervisor must run (bit ``l``: then :func:`decide` finishes
-    lane ``l``'s sample); the others are concluded. ``p, m, no, S, q``: the numbers of
-    outputs, inputs, residuals, actuators and tracked outputs.
+    lane ``l``'s sample); the others are concluded. ``common``: lane 0's values as a one-lane
+    array when every lane flies the same design constants (a batch of one design, not
+    scheduled: the observers then read their matrices there, once for all lanes,
+    :func:`ftfc.core.jit.tile_common`), else empty; the JSBSim driver (one lane) passes its
+    run's array. ``p, m, no, S, q``: the numbers of outputs, inputs, residuals, actuators and
+    tracked outputs.
 
     Its own compiled function, one for each number of lanes (``L`` a literal constant, so its
     lane loops unroll as they did inlined): inlined into its callers, numba copied its whole
@@ -382,7 +389,8 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, p
     bank_step(b, y_u, uk, ip[o + F_Z], ip[o + F_W], ip[o + F_R0], ip[o + F_FZ],
               ip[o + F_WORK], norms, ip, ip[O_INT + 2], no, p, m + nd,
               fresh if ip[I_RESTART] != 0 else 0, 0 if first else fresh, ip[I_FILTER] != 0,
-              b[(scal + S_F_ALPHA) * L], ip[o + F_CP], first, L)
+              b[(scal + S_F_ALPHA) * L], ip[o + F_CP], first, L, unchecked(common),
+              common.size > 0)
     for l in range(L):
         b[(sv + SV_PENDING) * L + l] = 0.0
     # ---- evaluation: adaptive thresholds and CUSUM (options), thresholds, persistence, peaks
@@ -541,7 +549,7 @@ def decide(k, b, ip, rec, rk, L, l):
 
 @jit(inline="always")
 def step(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault, rec, rk, rprev, grid,
-         axes, p, m, no, S, q, L, live):
+         axes, common, p, m, no, S, q, L, live):
     """One step of ``L`` lanes (runs side by side) of which ``live`` fly on (bit ``l``: lane
     ``l``): :func:`finish` sample ``k - 1`` (if ``k > 0``, into record row ``rec[rprev]``),
     then :func:`sample` ``k`` (if ``k < n_steps`` and a lane flies on, into row ``rec[rk]``,
@@ -551,16 +559,17 @@ def step(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault, rec, rk,
     (their ``CODE_*`` in ``misc[M_STOP]``) and those whose supervisor must run
     (:func:`decide`, before the plant steps). ``p, m, no, S, q``: the dimensions (as ``ip``
     holds them). Both drivers pass them as run-time integers, so one compiled step serves
-    every model shape: compiled with them as literal constants (2026-12-22, 1,000 paper runs)
-    the batch flew 1.4-1.5 x faster, at about 70 s of compiling per shape and with the
-    tracking integral one rounding apart in 4 of the 1,000 runs. ``L`` is a constant of each
+    every model shape: compiled with them as literal constants the batch flew 1.4-1.5 x
+    faster on 2026-12-22 (before the vectoriser was on, four lanes), no faster on 2026-12-25
+    (sixteen lanes; 1,000 paper runs). ``common``: the lanes' common values (one lane, see
+    :func:`sample`). ``L`` is a constant of each
     driver (1: the JSBSim driver; :data:`ftfc.core.jit.LANES`: the batch driver), so the
     compiler unrolls each lane loop into vector instructions. The run's float array, ``ip``
     and the rows are read through raw pointers (:func:`ftfc.core.jit.unchecked`: no
     wrap-around of negative indices, none of which the step ever forms)."""
     stopped = step_finish(k, b, ip, rec, rprev, p, m, S, L, live)
     return stopped, step_sample(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault,
-                                rec, rk, grid, axes, p, m, no, S, q, L, live & ~stopped)
+                                rec, rk, grid, axes, common, p, m, no, S, q, L, live & ~stopped)
 
 
 @jit(inline="always")
@@ -575,7 +584,7 @@ def step_finish(k, b, ip, rec, rprev, p, m, S, L, live):
 
 @jit(inline="always")
 def step_sample(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault, rec, rk, grid,
-                axes, p, m, no, S, q, L, live):
+                axes, common, p, m, no, S, q, L, live):
     """The second half of :func:`step`: :func:`sample` ``k`` of the lanes ``live`` (nothing
     after the last sample or when none flies on); returns the lanes whose supervisor must
     run."""
@@ -584,7 +593,7 @@ def step_sample(k, b, ip, noise, kn, shared, ks, cs, fault_noise, kf, c_fault, r
         return 0
     return sample(k, unchecked(b), ipp, unchecked_row(noise, kn), unchecked_row(shared, ks), cs,
                   unchecked_row(fault_noise, kf), c_fault, unchecked_row(rec, rk), grid, axes,
-                  p, m, no, S, q, L, live)
+                  common, p, m, no, S, q, L, live)
 
 
 @jit
@@ -598,8 +607,8 @@ def advance(k, b, ip, inputs, record, grid, axes):
     kk = k if k < N else N - 1
     c = 2 * p + 6
     stopped, dec = step(k, b, ip, inputs, kk, inputs, kk, c, inputs, kk, c + q + m, record,
-                        k if k < N else N, k - 1 if k > 0 else N, grid, axes, p, m, ip[I_NO],
-                        ip[I_S], q, 1, 1)
+                        k if k < N else N, k - 1 if k > 0 else N, grid, axes, b, p, m,
+                        ip[I_NO], ip[I_S], q, 1, 1)
     if stopped:
         return int(b[ip[O_F + F_MISC] + M_STOP])
     return CODE_DECIDE if dec else CODE_OK
