@@ -45,7 +45,7 @@ MARGIN = 0.02
 SINGLE_CANDIDATE_MIN_COSINE = 0.5
 
 
-@jit
+@jit(inline="always")  # into the supervisor, see ftfc.ftc.accommodation.supervise
 def match_pattern(pattern, sensitive, own, strict, handled):
     """Index of the one unhandled fault consistent with ``pattern`` (n_res,), -1 if none or
     several are, or if nothing fired. ``sensitive`` and ``own`` (n_f x n_res, flat row-major):

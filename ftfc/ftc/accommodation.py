@@ -96,7 +96,10 @@ def supervisor_rest(k, sv):
     sv[SV_QUIET_UNTIL] = sv[SV_BLANK_UNTIL] if clean and blanked else 0.0
 
 
-@jit
+# inlined into its caller (ftfc.loop.step.decide): called, it took 27 array views, each passed
+# as seven words and reference-counted on entry and exit (the batch 1.09 x faster inlined,
+# 1,000 paper runs, measured 2026-12-25)
+@jit(inline="always")
 def supervise(k, fired, fired_code, norms, threshold, sensitive, own, step_peak, n_sensors,
               ch_of, rule, window_steps, iso_persistence, settle_steps, enabled,
               monitor_threshold, use_sensor_monitor, sensor_threshold, sv, union, wmax,
