@@ -30,7 +30,7 @@ from ftfc.loop.outcome import (AIR_NOISE_SEED_OFFSET, FAULT_NOISE_SEED_OFFSET, B
 from ftfc.loop.layout import (F_ACT_COEF, F_INP, F_MISC, F_SEG, I_CR, I_IDEAL, I_M, I_N, I_NA,
                               I_NO, I_NV, I_P, I_Q, I_RATE, I_S, I_SCHED_EVERY, M_STOP, NO_AXES,
                               NO_GRID, O_F, O_INT, R_TRACK, RunLimits, ScheduleData, StepSpec,
-                              pack, set_run)
+                              field, pack, set_runs)
 from ftfc.loop.step import decide, step_finish, step_sample
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
@@ -39,16 +39,17 @@ __all__ = ["simulate_linear", "run_batch", "warm_up"]
 
 
 @jit(parallel=True)
-def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec, x_rec,
-              light_cols, light, final, track_end, codes, last, grid, axes, plant_grid, n_runs,
-              P, M, NO, S_, Q):
+def run_batch(buf0, miscs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec,
+              x_rec, light_cols, light, final, track_end, codes, last, grid, axes, plant_grid,
+              n_runs, P, M, NO, S_, Q):
     """Fly every run to its end or its divergence, :data:`LANES` runs side by side in each
     group (``G`` groups), the groups in parallel.
 
-    Every per-run array is laid out in lanes (value ``i`` of the group's lane ``l`` at
-    ``i * LANES + l`` along its last axis): ``bufs`` (G, LANES size) the runs' float arrays,
-    ``pbs`` (G, LANES (2n + 4S + 1)) each run's plant state (x, x next, its actuators, a stuck
-    output held), ``noise`` (G, N or 1, LANES (2p + 6)) scaled sensor and air-data sensor
+    Every run starts from the float array ``buf0`` (size) with its own ``misc`` field
+    (:func:`ftfc.loop.layout.set_runs`). Every per-run array is laid out in lanes (value ``i``
+    of the group's lane ``l`` at ``i * LANES + l`` along its last axis): ``miscs`` (G, LANES
+    n_misc) the runs' ``misc`` fields, ``pbs`` (G, LANES (2n + 4S + 1)) each run's plant
+    state (x, x next, its actuators, a stuck output held), ``noise`` (G, N or 1, LANES (2p + 6)) scaled sensor and air-data sensor
     noise, ``fault_noise`` (G, N or 1, LANES), ``rec`` (G, N + 1, LANES cr) when recording,
     else (G, 2, LANES cr) scratch, ``x_rec`` (G, N, LANES n) or (G, 0, ...), ``light`` (G, N,
     LANES len(light_cols)) or (G, 0, ...): the record columns ``light_cols`` of every sample
@@ -68,18 +69,19 @@ def run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, r
     Each group is :func:`fly_group`, its own compiled function: the parallel loop stays small,
     so numba's parallel passes do not analyse the whole inlined step (they took minutes to).
     """
-    for g in numba.prange(bufs.shape[0]):
+    for g in numba.prange(miscs.shape[0]):
         # the parallel loop's own function gets the index unsigned: as a signed integer it
         # calls the fly_group compiled for this loop's first typing (compiled twice otherwise,
         # about 100 s each, measured 2026-12-24)
-        fly_group(np.int64(g), bufs[g], ip, pbs[g], Ad, Bd, C, noise[g], shared, fault_noise[g],
-                  act_fault, rec[g], x_rec[g], light_cols, light[g], final, track_end, codes,
-                  last, grid, axes, plant_grid, n_runs, P, M, NO, S_, Q)
+        fly_group(np.int64(g), buf0, miscs[g], ip, pbs[g], Ad, Bd, C, noise[g], shared,
+                  fault_noise[g], act_fault, rec[g], x_rec[g], light_cols, light[g], final,
+                  track_end, codes, last, grid, axes, plant_grid, n_runs, P, M, NO, S_, Q)
 
 
 @jit
-def fly_group(g, b_batch, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, af, rr, xr, light_cols,
-              lr, final, track_end, codes, last, grid, axes, plant_grid, n_runs, P, M, NO, S_, Q):
+def fly_group(g, buf0, misc_g, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, af, rr, xr,
+              light_cols, lr, final, track_end, codes, last, grid, axes, plant_grid, n_runs, P,
+              M, NO, S_, Q):
     """Group ``g`` of :func:`run_batch` (its rows of the batch's arrays): its :data:`LANES`
     runs side by side, each sample one :func:`ftfc.loop.step.step` of all lanes, the
     supervisor (:func:`ftfc.loop.step.decide`) of each lane that asks for it, one plant step
@@ -88,19 +90,26 @@ def fly_group(g, b_batch, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, af, rr
     records of a run after its last step are zeroed by the reader) until the group's last
     run stops.
 
-    The group flies its own copies of its float array and of ``ip``: :func:`decide` takes
-    views of both, and a view counts a reference on its parent's allocation atomically, so
+    The group makes its lanes' float array (``buf0`` in every lane, then each run's ``misc``)
+    and flies its own copy of ``ip``: :func:`decide` takes views of both, and a view counts a reference on its parent's allocation atomically, so
     views of rows of one batch array, taken by both threads at every decision sample, made the
     threads wait on each other (measured 2026-12-22, 1,000 paper runs: 1.29 x from one thread
     to two, 1.76 x fault-free, where no decision runs). The supervisor's views now count no
     reference at all (:func:`ftfc.core.jit.lane_view`); the copies stay, so that no other
     access to a shared allocation can bring the wait back."""
     L = LANES
-    b, ip = b_batch.copy(), ip_batch.copy()
+    ip = ip_batch.copy()
+    size = buf0.size
+    b = np.empty(size * L)
+    for i in range(size):
+        for l in range(L):
+            b[i * L + l] = buf0[i]
+    lo_misc = ip[O_F + F_MISC] * L
+    for i in range(misc_g.size):
+        b[lo_misc + i] = misc_g[i]
     pb = pb_batch.copy()
     N, p, m, S = ip[I_N], P, M, S_
     n = Ad.shape[0]
-    size = b.size // L
     recording = rr.shape[0] == N + 1
     inp, misc = ip[O_F + F_INP], ip[O_F + F_MISC]
     c_ueff = inp + 1 + p + 3
@@ -219,11 +228,6 @@ def _lanes(a: np.ndarray, groups: int) -> np.ndarray:
                                                               + (a.shape[-1] * L,))
 
 
-def _lane(bufs: np.ndarray, r: int) -> np.ndarray:
-    """Run ``r``'s values in a lanes array (G, w LANES): a strided view of its lane."""
-    return bufs[r // LANES, r % LANES::LANES]
-
-
 def _runs(a: np.ndarray, n_runs: int) -> np.ndarray:
     """The inverse of :func:`_lanes`: (G, ..., w LANES) as per-run rows (n_runs, ..., w)."""
     L = LANES
@@ -334,18 +338,17 @@ def simulate_linear(
     buf0, ip = pack(design, spec)
     L = LANES
     G = -(-R // L)  # groups of LANES runs side by side
-    # the runs' arrays made in lanes (run r in lane r % L of group r // L), each its own data;
-    # the lanes after the last run fly a copy of it
-    bufs = np.tile(np.repeat(buf0, L), (G, 1))
-    for r, sp in enumerate(specs):
+    # each run's own data (its misc field), in lanes (run r in lane r % L of group r // L); the
+    # lanes after the last run fly a copy of it
+    onsets, s_faults = [], []
+    for sp in specs:
         f = sp.fault
-        onset = N if f is None else int(round(f.onset_s / dt))
-        s_fault = None
-        if f is not None and f.target == "sensor":
-            s_fault = (sensor_index(plant, f.component), f.kind, float(f.magnitude), f.redundant)
-        set_run(_lane(bufs, r), ip, onset, s_fault)
-    for r in range(R, G * L):
-        _lane(bufs, r)[:] = _lane(bufs, R - 1)
+        onsets.append(N if f is None else int(round(f.onset_s / dt)))
+        s_faults.append(None if f is None or f.target != "sensor" else (
+            sensor_index(plant, f.component), f.kind, float(f.magnitude), f.redundant))
+    miscs = np.tile(field(buf0, ip, "misc"), (R, 1))
+    set_runs(miscs, onsets, s_faults)
+    miscs = _lanes(miscs, G)
     # per-sample inputs: scaled noise per run (drawn into its lane), shared reference and
     # excitation, fault noise
     c_n = 2 * p + 6
@@ -378,8 +381,8 @@ def simulate_linear(
     if rows:
         fault_noise = np.zeros((G, N, L))
         draws = draw_noise([specs[r].seed + FAULT_NOISE_SEED_OFFSET for r in rows], N, 1)
-        for r, x in zip(rows, draws):
-            fault_noise[r // L, :, r % L] = x[:, 0]
+        at = np.array(rows)
+        fault_noise[at // L, :, at % L] = draws[:, :, 0]
         for r in range(R, G * L):  # the lanes after the last run fly a copy of it
             fault_noise[r // L, :, r % L] = fault_noise[(R - 1) // L, :, (R - 1) % L]
     cr = int(ip[I_CR])
@@ -403,8 +406,8 @@ def simulate_linear(
     C = np.array(plant.C, dtype=float, order="C")  # a writable copy: one compiled signature
     grid, axes = (NO_GRID, NO_AXES) if schedule is None else (schedule.grid, schedule.axes)
     plant_grid = NO_GRID if schedule is None or schedule.plant_grid is None else schedule.plant_grid
-    run_batch(bufs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec, x_rec,
-              light_cols, light, final, track_end, codes, last, grid, axes, plant_grid, R,
+    run_batch(buf0, miscs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_fault, rec,
+              x_rec, light_cols, light, final, track_end, codes, last, grid, axes, plant_grid, R,
               int(ip[I_P]), int(ip[I_M]), int(ip[I_NO]), int(ip[I_S]), int(ip[I_Q]))
     codes, last = codes[:R], last[:R]
     series, light_series = None, {}
@@ -442,6 +445,6 @@ def warm_up() -> None:
 
     f1, f2, f3, i1 = (types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1],
                       types.int64[::1])
-    run_batch.compile((f2, i1, f2, f2, f2, f2, f3, f2, f3, f2, f3, f3, i1, f3, f2, f1, i1, i1, f2,
-                       f1, f2, types.int64, types.int64, types.int64, types.int64, types.int64,
+    run_batch.compile((f1, f2, i1, f2, f2, f2, f2, f3, f2, f3, f2, f3, f3, i1, f3, f2, f1, i1, i1,
+                       f2, f1, f2, types.int64, types.int64, types.int64, types.int64, types.int64,
                        types.int64))

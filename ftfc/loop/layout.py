@@ -33,7 +33,7 @@ __all__ = ["CODE_OK", "CODE_DECIDE", "CODE_STEP_FAILED", "CODE_BANK", "CODE_ALTI
            "CODE_NON_FINITE", "CODE_STATE_LIMIT", "DIVERGED_REASONS", "FIELDS", "SCHEDULED",
            "AIR_DATA", "AIR_UNITS", "RECORD", "record_columns", "RunLimits", "StepSpec",
            "ScheduleData", "NO_GRID", "NO_AXES", "pack", "schedulable_values",
-           "schedulable_block", "field", "set_run"]
+           "schedulable_block", "field", "set_run", "set_runs"]
 
 # step() return codes
 CODE_OK = 0  # sample k computed
@@ -377,15 +377,24 @@ def field(buf: np.ndarray, ip: np.ndarray, name: str) -> np.ndarray:
 
 def set_run(buf: np.ndarray, ip: np.ndarray, onset: int, sensor_fault=None,
             altitude_reference_ft: float = 0.0) -> None:
-    """A run's own data: the fault onset sample (splits residual peaks and decisions), the
-    sensor fault ``(output index, kind, magnitude, redundant)`` (``redundant``: of the pair's
-    redundant sensor, else of the primary) or None, and the altitude the altitude-loss limit
-    counts from [ft] (where the plant gives air data)."""
-    misc = field(buf, ip, "misc")
-    misc[M_ONSET] = onset
-    misc[M_H0] = altitude_reference_ft
-    if sensor_fault is not None:
-        j, kind, mag, redundant = sensor_fault
-        misc[M_S_CODE], misc[M_S_J], misc[M_S_ONSET], misc[M_S_MAG] = (
-            SENSOR_FAULT_CODES[kind], j, onset, mag)
-        misc[M_S_REDUNDANT] = 1.0 if redundant else 0.0
+    """A run's own data (:func:`set_runs` for one run, into its float array ``buf``)."""
+    set_runs(field(buf, ip, "misc")[np.newaxis], [onset], [sensor_fault], altitude_reference_ft)
+
+
+def set_runs(misc: np.ndarray, onsets, sensor_faults, altitude_reference_ft: float = 0.0) -> None:
+    """Each run's own data, into its row of ``misc`` (R, the ``misc`` field of its float
+    array): the fault onset sample (splits residual peaks and decisions), the sensor fault
+    ``(output index, kind, magnitude, redundant)`` (``redundant``: of the pair's redundant
+    sensor, else of the primary) or None, and the altitude the altitude-loss limit counts from
+    [ft] (where the plant gives air data)."""
+    onsets = np.asarray(onsets, dtype=float)
+    misc[:, M_ONSET] = onsets
+    misc[:, M_H0] = altitude_reference_ft
+    rows = [r for r, f in enumerate(sensor_faults) if f is not None]
+    if rows:
+        j, kind, mag, redundant = zip(*(sensor_faults[r] for r in rows))
+        misc[rows, M_S_CODE] = [SENSOR_FAULT_CODES[k] for k in kind]
+        misc[rows, M_S_J] = j
+        misc[rows, M_S_ONSET] = onsets[rows]
+        misc[rows, M_S_MAG] = mag
+        misc[rows, M_S_REDUNDANT] = [1.0 if x else 0.0 for x in redundant]

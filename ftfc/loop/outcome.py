@@ -17,9 +17,9 @@ from ftfc.fdi.isolation import PAIR_STEP_RECORD, PAIR_STEP_WIDTH
 from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV_FIRST_DETECTION,
                                     SV_ISOLATED_FAULT, SV_ISOLATION_STEP, SV_N_RECONF,
                                     SV_UNACCOMMODATED)
-from ftfc.loop.layout import (M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_DET_AFTER, M_ISO_AFTER,
-                              M_ISO_AFTER_FAULT, M_ONSET, M_PAIR_VOTE, M_PAIR_VOTE_SENSOR,
-                              M_RUNSUM, field as step_field, record_columns)
+from ftfc.loop.layout import (AIR_DATA, M_AIR_SWITCH_STEP, M_AIR_SWITCHED, M_DET_AFTER,
+                              M_ISO_AFTER, M_ISO_AFTER_FAULT, M_ONSET, M_PAIR_VOTE,
+                              M_PAIR_VOTE_SENSOR, M_RUNSUM, field as step_field, record_columns)
 
 __all__ = ["RunSpec", "BatchResult", "draw_noise", "sensor_index", "AIR_NOISE_SEED_OFFSET", "collect", "split_record", "record_starts",
            "series_from_record", "concat",
@@ -35,8 +35,6 @@ AIR_NOISE_SEED_OFFSET = 2_000_003
 def sensor_index(model, component: str) -> int:
     """The step's index of a sensor: an output of the model, or an air-data sensor
     (:data:`ftfc.loop.layout.AIR_DATA`, after the outputs)."""
-    from ftfc.loop.layout import AIR_DATA
-
     if component in AIR_DATA:
         return model.n_outputs + AIR_DATA.index(component)
     return model.index("output", component)
