@@ -289,7 +289,13 @@ def test_both_drivers_give_the_same_record(name):
     an output without an estimate (none of these in a one-fault run of this design). The
     supervisor's and the isolation rules' branches are pinned on the compiled functions
     themselves by tests/test_evaluation.py. (The one branch not taken in ``actuator_fault``,
-    past its last ``elif``, has no fault code to take it.)
+    past its last ``elif``, has no fault code to take it.) Checked again on 2026-12-25 for
+    ftfc/fdi/residuals.py's bank_step (both lane tiles: a design's matrices common to the lanes,
+    and each lane's own in the scheduled cases), ftfc/fdi/evaluation.py (every line; of its
+    branches only ``evaluate`` without a stored code, which tests/test_evaluation.py takes) and
+    ftfc/loop/batch.py's fly_group (all but the scheduled plant and the per-sample record of
+    ``record=False``, which tests/test_schedule.py's linear twin and the linear campaigns of
+    the campaign tests take).
     """
     case = CASES[name]()
     batch = case.batch()

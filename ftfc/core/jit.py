@@ -172,30 +172,26 @@ def _tile_columns_python(b, out, w, y, n_y, z, n_z, u, n_u):
 
 def _tile_lanes_python(b, out, w, y, n_y, z, n_z, u, n_u):
     """With the JIT off: :func:`_tile_columns_python` for each of the :data:`LANES` lanes."""
-    L = LANES
-    acc = [[0.0] * L for _ in range(8)]
-    for src, n in ((y, n_y), (z, n_z), (u, n_u)):
-        for j in range(n):
-            for r in range(8):
-                for lane in range(L):
-                    acc[r][lane] += b[(w + r) * L + lane] * b[(src + j) * L + lane]
-            w += 8
-    for r in range(8):
-        for lane in range(L):
-            b[(out + r) * L + lane] = acc[r][lane]
-    return w
+    return _lanes_tile_python(b, lambda c, lane: b[c * LANES + lane], out, w, y, n_y, z, n_z, u,
+                              n_u)
 
 
 def _tile_common_python(b, wp, out, w, y, n_y, z, n_z, u, n_u):
     """With the JIT off: :func:`_tile_lanes_python` with the matrix ``wp`` (one lane) in every
     lane."""
+    return _lanes_tile_python(b, lambda c, lane: wp[c], out, w, y, n_y, z, n_z, u, n_u)
+
+
+def _lanes_tile_python(b, matrix, out, w, y, n_y, z, n_z, u, n_u):
+    """The lanes' tile with the JIT off, matrix value ``c`` of lane ``lane`` from
+    ``matrix(c, lane)``."""
     L = LANES
     acc = [[0.0] * L for _ in range(8)]
     for src, n in ((y, n_y), (z, n_z), (u, n_u)):
         for j in range(n):
             for r in range(8):
                 for lane in range(L):
-                    acc[r][lane] += wp[w + r] * b[(src + j) * L + lane]
+                    acc[r][lane] += matrix(w + r, lane) * b[(src + j) * L + lane]
             w += 8
     for r in range(8):
         for lane in range(L):
