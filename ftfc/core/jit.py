@@ -24,8 +24,9 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_lanes", "tile_common", "put",
-           "borrowed", "lane_view", "scratch", "fma", "LANES", "SCRATCH", "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
+__all__ = ["jit", "direct", "unchecked", "unchecked_row", "tile_columns", "tile_lanes",
+           "tile_common", "put", "borrowed", "lane_view", "scratch", "fma", "LANES", "SCRATCH",
+           "JIT_SOURCES", "jit_fingerprint", "jit_cache_dir"]
 
 #: The lanes of the batch driver's step: runs flown side by side in one compiled step, value
 #: ``i`` of lane ``l`` of a field at ``(offset + i) * LANES + l`` (sixteen doubles: two

@@ -46,20 +46,21 @@ def run_batch(buf0, miscs, ip, pbs, Ad, Bd, C, noise, shared, fault_noise, act_f
     group (``G`` groups), the groups in parallel.
 
     Every run starts from the float array ``buf0`` (size) with its own ``misc`` field
-    (:func:`ftfc.loop.layout.set_runs`). Every per-run array is laid out in lanes (value ``i``
-    of the group's lane ``l`` at ``i * LANES + l`` along its last axis): ``miscs`` (G, LANES
-    n_misc) the runs' ``misc`` fields, ``pbs`` (G, LANES (2n + 4S + 1)) each run's plant
-    state (x, x next, its actuators, a stuck output held), ``noise`` (G, N or 1, LANES (2p + 6)) scaled sensor and air-data sensor
-    noise, ``fault_noise`` (G, N or 1, LANES), ``rec`` (G, N + 1, LANES cr) when recording,
-    else (G, 2, LANES cr) scratch, ``x_rec`` (G, N, LANES n) or (G, 0, ...), ``light`` (G, N,
-    LANES len(light_cols)) or (G, 0, ...): the record columns ``light_cols`` of every sample
+    (:func:`ftfc.loop.layout.set_runs`). Every per-run array is laid out in lanes
+    (value ``i`` of the group's lane ``l`` at ``i * LANES + l`` along its last axis): ``miscs``
+    (G, LANES n_misc) the runs' ``misc`` fields, ``pbs`` (G, LANES (2n + 4S + 1)) each run's
+    plant state (x, x next, its actuators, a stuck output held), ``noise``
+    (G, N or 1, LANES (2p + 6)) scaled sensor and air-data sensor noise, ``fault_noise``
+    (G, N or 1, LANES), ``rec`` (G, N + 1, LANES cr) when recording, else (G, 2, LANES cr)
+    scratch, ``x_rec`` (G, N, LANES n) or (G, 0, ...), ``light`` (G, N, LANES len(light_cols))
+    or (G, 0, ...): the record columns ``light_cols`` of every sample
     (kept when the whole record is not). ``shared`` (N or 1, q + m + 3): reference, excitation
-    and the true air data of the linear plant (a profile of altitude [ft], KCAS [kt], Mach),
-    the same for every run; ``act_fault`` (G LANES, 5): the plant actuator fault of each run
+    and the true air data of the linear plant (a profile of altitude [ft], KCAS [kt], Mach), the
+    same for every run; ``act_fault`` (G LANES, 5): the plant actuator fault of each run
     (code, segment, magnitude, hard-over stop, onset); the plant's actuators have the design's
     actuator model (the replica's coefficients). ``grid``, ``axes``: a scheduled design
-    (:class:`ftfc.loop.layout.ScheduleData`); ``plant_grid`` (n_nodes, n n + n m) or (0, 0):
-    the scheduled plant, interpolated on the true air data every ``I_SCHED_EVERY`` samples.
+    (:class:`ftfc.loop.layout.ScheduleData`); ``plant_grid`` (n_nodes, n n + n m) or (0, 0): the
+    scheduled plant, interpolated on the true air data every ``I_SCHED_EVERY`` samples.
     Out, per run (G LANES; the first ``n_runs`` are runs, the rest fill the last group):
     ``final`` (.., size) its float array after its last step, ``track_end`` its tracking
     integral then, ``codes`` (why it stopped, 0 = flew to the end) and ``last`` (its last
@@ -91,12 +92,13 @@ def fly_group(g, buf0, misc_g, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, a
     run stops.
 
     The group makes its lanes' float array (``buf0`` in every lane, then each run's ``misc``)
-    and flies its own copy of ``ip``: :func:`decide` takes views of both, and a view counts a reference on its parent's allocation atomically, so
-    views of rows of one batch array, taken by both threads at every decision sample, made the
-    threads wait on each other (measured 2026-12-22, 1,000 paper runs: 1.29 x from one thread
-    to two, 1.76 x fault-free, where no decision runs). The supervisor's views now count no
-    reference at all (:func:`ftfc.core.jit.lane_view`); the copies stay, so that no other
-    access to a shared allocation can bring the wait back."""
+    and flies its own copy of ``ip``: :func:`decide` takes views of both, and a view counts a
+    reference on its parent's allocation atomically, so views of rows of one batch array, taken
+    by both threads at every decision sample, made the threads wait on each other (measured
+    2026-12-22, 1,000 paper runs: 1.29 x from one thread to two, 1.76 x fault-free, where no
+    decision runs). The supervisor's views now count no reference at all
+    (:func:`ftfc.core.jit.lane_view`); the copies stay, so that no other access to a shared
+    allocation can bring the wait back."""
     L = LANES
     ip = ip_batch.copy()
     size = buf0.size
@@ -128,8 +130,8 @@ def fly_group(g, buf0, misc_g, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, a
     Bk = pm[n * n:].reshape((n, m))
     Ak[:, :] = Ad
     Bk[:, :] = Bd
-    # the design's constants are every lane's (a batch flies one design) unless scheduled,
-    # where each lane's are interpolated on its own air data: then lane 0's values serve all
+    # a batch flies one design: its constants are the same in every lane unless scheduled
+    # (each lane's interpolated on its own air data), so lane 0's values serve every lane
     common = np.empty(size if ip[I_SCHED_EVERY] == 0 else 0)
     for i in range(common.size):
         common[i] = b[i * L]
