@@ -30,7 +30,7 @@ from ftfc.ftc.accommodation import (SV_ACCOMMODATION_STEP, SV_FAILED_SEGMENT, SV
                                     SV_UNACCOMMODATED)
 from ftfc.loop.layout import (CODE_BANK, CODE_DECIDE, CODE_NON_FINITE, CODE_OK, CODE_STATE_LIMIT,
                               F_SEG, I_CR, NO_AXES, NO_GRID, O_F, SCHEDULED, RunLimits,
-                              ScheduleData, StepSpec, field, pack, set_run)
+                              ScheduleData, StepSpec, field, pack, set_run, set_runs)
 from ftfc.loop.step import advance, decide_sample
 from ftfc.plant.actuators import ACTUATOR_FAULT_CODES, ActuatorModel, actuator_fault, actuator_step
 from ftfc.plant.linear import plant_outputs, plant_update
@@ -146,6 +146,29 @@ def run_limits_for(design):
 def _paper(settings=None):
     sc = load_scenario(ROOT / "scenarios/paper_sensor_fault.toml").without_faults()
     return build_design(sc.with_overrides(settings or {}))[0]
+
+
+def test_the_runs_own_data_set_for_many_runs_is_each_set_alone():
+    """The batch driver sets its runs' own data (onset, sensor fault, altitude reference) for
+    all runs at once (set_runs, into each run's misc field); the JSBSim driver sets one run's
+    in its float array (set_run). Every run's misc field is the same bytes either way, for runs
+    with and without a sensor fault of every kind, of the primary and of the redundant sensor,
+    and nothing else of the float array is written."""
+    design = _paper()
+    buf0, ip = pack(design, StepSpec(100, np.zeros(4), np.zeros(2), RunLimits(state_limit=1e3)))
+    runs = [(100, None), (12, (0, "bias", 0.01, False)), (40, (3, "stuck", -0.2, True)),
+            (0, None), (99, (1, "drift", 1e-3, True)), (7, (2, "noise", 0.05, False)),
+            (55, (4, "bias", 30.0, False))]  # 4: the first air-data sensor
+    rows = np.tile(field(buf0, ip, "misc"), (len(runs), 1))
+    set_runs(rows, [o for o, _ in runs], [f for _, f in runs], 1234.5)
+    for r, (onset, fault) in enumerate(runs):
+        buf = buf0.copy()
+        set_run(buf, ip, onset, fault, 1234.5)
+        assert field(buf, ip, "misc").tobytes() == rows[r].tobytes()
+        rest = np.ones(buf.size, dtype=bool)
+        rest[field(np.arange(buf.size), ip, "misc")] = False
+        assert buf[rest].tobytes() == buf0[rest].tobytes()
+    assert len({rows[r].tobytes() for r in range(len(runs))}) == len(runs)
 
 
 def _grid(design):
