@@ -161,17 +161,25 @@ def _tile_lanes(b, out, w, y, n_y, z, n_z, u, n_u):
     return tile_lanes(unchecked(b), out, w, y, n_y, z, n_z, u, n_u)
 
 
+def _lanes_tile_case(seed, n_y, n_z, n_u):
+    """A tile's case for the lanes: its generator, columns, offsets ``(y, z, u, w, out)`` (odd,
+    so vectors are unaligned), array size and every lane's run (LANES, size), values spread
+    over many magnitudes."""
+    rng = np.random.default_rng(seed + n_y * 100 + n_z * 10 + n_u)
+    n_cols = n_y + n_z + n_u
+    offsets = 3, 3 + n_y + 1, 3 + n_y + n_z + 5, 41, 41 + 8 * n_cols + 3
+    size = offsets[-1] + 11
+    runs = rng.standard_normal((LANES, size)) * 10.0 ** rng.integers(-8, 8, (LANES, size))
+    return rng, n_cols, offsets, size, runs
+
+
 @pytest.mark.parametrize("n_y, n_z, n_u", [(4, 4, 2), (3, 7, 0), (0, 1, 5), (0, 0, 0), (9, 12, 3)])
 def test_the_lanes_tile_is_the_one_run_tile_of_each_lane_bit_for_bit(n_y, n_z, n_u):
-    """The batch driver's tile (four runs side by side, each with its own matrix: value i of
+    """The batch driver's tile (LANES runs side by side, each with its own matrix: value i of
     lane l at i * LANES + l) gives each lane exactly what the one-run tile gives that lane's
     run alone: the same bits, every lane's values and matrix different, and nothing else
     written."""
-    rng = np.random.default_rng(7 + n_y * 100 + n_z * 10 + n_u)
-    n_cols = n_y + n_z + n_u
-    y, z, u, w, out = 3, 3 + n_y + 1, 3 + n_y + n_z + 5, 41, 41 + 8 * n_cols + 3
-    size = out + 11
-    runs = rng.standard_normal((LANES, size)) * 10.0 ** rng.integers(-8, 8, (LANES, size))
+    rng, n_cols, (y, z, u, w, out), size, runs = _lanes_tile_case(7, n_y, n_z, n_u)
     lanes = np.ascontiguousarray(runs.T).ravel()  # value i of run l at i * LANES + l
     alone = runs.copy()
     for lane in range(LANES):
@@ -192,11 +200,7 @@ def test_the_common_matrix_tile_is_the_lanes_tile_with_that_matrix_in_every_lane
     same matrix copied into each lane, each lane's vectors different; it reads the matrix from
     the one-lane array only (the lanes' own copy holds other values here), writes only the
     tile's rows, and leaves the one-lane array as it was."""
-    rng = np.random.default_rng(17 + n_y * 100 + n_z * 10 + n_u)
-    n_cols = n_y + n_z + n_u
-    y, z, u, w, out = 3, 3 + n_y + 1, 3 + n_y + n_z + 5, 41, 41 + 8 * n_cols + 3
-    size = out + 11
-    runs = rng.standard_normal((LANES, size)) * 10.0 ** rng.integers(-8, 8, (LANES, size))
+    rng, n_cols, (y, z, u, w, out), size, runs = _lanes_tile_case(17, n_y, n_z, n_u)
     one = rng.standard_normal(size) * 10.0 ** rng.integers(-8, 8, size)
     runs[:, w:w + 8 * n_cols] = one[w:w + 8 * n_cols]  # the matrix, the same in every lane
     lanes = np.ascontiguousarray(runs.T).ravel()

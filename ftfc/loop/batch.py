@@ -130,11 +130,9 @@ def fly_group(g, buf0, misc_g, ip_batch, pb_batch, Ad, Bd, C, nr_, shared, fn, a
     Bk = pm[n * n:].reshape((n, m))
     Ak[:, :] = Ad
     Bk[:, :] = Bd
-    # a batch flies one design: its constants are the same in every lane unless scheduled
-    # (each lane's interpolated on its own air data), so lane 0's values serve every lane
-    common = np.empty(size if ip[I_SCHED_EVERY] == 0 else 0)
-    for i in range(common.size):
-        common[i] = b[i * L]
+    # a batch flies one design: its constants are buf0's in every lane unless scheduled (each
+    # lane's interpolated on its own air data); the group's own copy, as for b and ip
+    common = buf0.copy() if ip[I_SCHED_EVERY] == 0 else np.empty(0)
     r0 = g * L
     live = 0
     for l in range(L):
@@ -385,8 +383,8 @@ def simulate_linear(
         draws = draw_noise([specs[r].seed + FAULT_NOISE_SEED_OFFSET for r in rows], N, 1)
         at = np.array(rows)
         fault_noise[at // L, :, at % L] = draws[:, :, 0]
-        for r in range(R, G * L):  # the lanes after the last run fly a copy of it
-            fault_noise[r // L, :, r % L] = fault_noise[(R - 1) // L, :, (R - 1) % L]
+        pad = np.arange(R, G * L)  # the lanes after the last run fly a copy of it
+        fault_noise[pad // L, :, pad % L] = fault_noise[(R - 1) // L, :, (R - 1) % L]
     cr = int(ip[I_CR])
     full = record is True
     q = len(design.controller.reference_names)

@@ -224,8 +224,8 @@ def sample(k, b, ip, noise, shared, cs, fault_noise, c_fault, row, grid, axes, c
     ``l`` at ``c * L + l``); ``grid`` and ``axes``: a scheduled run's grid
     (:mod:`ftfc.ftc.schedule`). The channel commands are left in the ``cmd`` field. Returns
     the lanes of ``live`` whose supervisor must run (bit ``l``: then :func:`decide` finishes
-    lane ``l``'s sample); the others are concluded. ``common``: lane 0's values as a one-lane
-    array when every lane flies the same design constants (a batch of one design, not
+    lane ``l``'s sample); the others are concluded. ``common``: the run's float array as packed
+    (one lane) when every lane flies the same design constants (a batch of one design, not
     scheduled: the observers then read their matrices there, once for all lanes,
     :func:`ftfc.core.jit.tile_common`), else empty; the JSBSim driver (one lane) passes its
     run's array. ``p, m, no, S, q``: the numbers of outputs, inputs, residuals, actuators and
